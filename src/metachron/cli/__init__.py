@@ -1,0 +1,1 @@
+"""The ``metachron`` command line. Nothing in the library imports this package."""

@@ -1,0 +1,200 @@
+"""The array's hydrodynamic coupling: adjacency ``A``, its eigenbasis and the coupling solve.
+
+Eq. (1) is implicit in the time derivative: ``(I - eps A) dh/dt = N(h)``, where ``A`` is the
+nearest-neighbour adjacency of the array (a symmetric circulant for a periodic ring, the
+tridiagonal path matrix for an open chain). ``A`` acts along the flagellum index and the
+operators of :mod:`metachron.operators` along ``xi``, so the two commute and every mode ``k`` of
+``A`` (eigenvalue ``lambda_k``) evolves on its own with the *gain* ``g_k = 1/(1 - eps lambda_k)``.
+
+The mode transforms are real and orthonormal, so the field stays real (no stray imaginary parts
+to grow, see REFERENCE.md):
+
+* periodic ring: the discrete Hartley transform ``cas(2 pi j k / N) / sqrt(N)``, which
+  diagonalises every symmetric circulant (``lambda_k = 2 cos(2 pi k / N)``); via one FFT;
+* open chain: the orthonormal DST-I, ``sqrt(2/(N+1)) sin(pi (j+1)(k+1)/(N+1))``
+  (``lambda_k = 2 cos(pi (k+1)/(N+1))``);
+* any other symmetric coupling (e.g. longer-range kernels): a dense eigenbasis from ``eigh``.
+
+All transforms act on axis ``-2`` (the flagellum axis) of arrays shaped ``(..., N_c, n)``.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from functools import cached_property
+
+import numpy as np
+import scipy.fft
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def adjacency(n_flagella: int, bc: str) -> FloatArray:
+    """Nearest-neighbour adjacency matrix ``A`` of Eq. (1).
+
+    For a periodic ring ``A[j, j +- 1 mod N] += 1`` (so ``N = 1`` gives ``A = [[2]]``, a
+    flagellum coupled to its two images, and ``N = 2`` gives ``[[0, 2], [2, 0]]``). For an open
+    chain the end flagella have one neighbour.
+    """
+    n = n_flagella
+    A = np.zeros((n, n))
+    idx = np.arange(n)
+    if bc == "periodic":
+        np.add.at(A, (idx, (idx + 1) % n), 1.0)
+        np.add.at(A, (idx, (idx - 1) % n), 1.0)
+    elif bc == "open":
+        A[idx[:-1], idx[1:]] = 1.0
+        A[idx[1:], idx[:-1]] = 1.0
+    else:
+        raise ValueError(f"unknown array boundary {bc!r}")
+    return A
+
+
+class ModeBasis(abc.ABC):
+    """An orthonormal real eigenbasis of a symmetric coupling matrix ``A``."""
+
+    n_flagella: int
+
+    @property
+    @abc.abstractmethod
+    def eigenvalues(self) -> FloatArray:
+        """Eigenvalues ``lambda_k`` of ``A``, in the order of the mode index."""
+
+    @abc.abstractmethod
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        """Coefficients of ``x`` (shape ``(..., N_c, n)``) in the basis, along axis -2."""
+
+    @abc.abstractmethod
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        """Inverse of :meth:`to_modes`."""
+
+    def gains(self, eps: float) -> FloatArray:
+        """Gains ``g_k = 1 / (1 - eps lambda_k)`` of the coupling solve, mode by mode."""
+        result: FloatArray = 1.0 / (1.0 - eps * self.eigenvalues)
+        return result
+
+    def solve(self, eps: float, rhs: FloatArray) -> FloatArray:
+        """Solve ``(I - eps A) y = rhs`` exactly (along axis -2)."""
+        g = self.gains(eps)[:, None]
+        return self.from_modes(g * self.to_modes(rhs))
+
+
+#: Above this many flagella the Hartley/sine transforms use FFTs instead of dense products
+#: (measured: a dense ``N x N`` product beats the FFT up to a few hundred flagella).
+FFT_THRESHOLD = 256
+
+
+class _MatrixBasis(ModeBasis):
+    """A basis applied as a dense orthonormal product ``Q^T x`` (``Q``: eigenvectors)."""
+
+    @property
+    @abc.abstractmethod
+    def vectors(self) -> FloatArray:
+        """Orthonormal eigenvectors of ``A`` as columns, ``Q[j, k]``."""
+
+    def _dense_to(self, x: FloatArray) -> FloatArray:
+        result: FloatArray = np.matmul(self.vectors.T, x)
+        return result
+
+    def _dense_from(self, x: FloatArray) -> FloatArray:
+        result: FloatArray = np.matmul(self.vectors, x)
+        return result
+
+
+@dataclasses.dataclass(frozen=True)
+class HartleyBasis(_MatrixBasis):
+    """Periodic ring: orthonormal discrete Hartley transform (real, self-inverse)."""
+
+    n_flagella: int
+
+    @cached_property
+    def eigenvalues(self) -> FloatArray:
+        k = np.arange(self.n_flagella)
+        return 2.0 * np.cos(2.0 * np.pi * k / self.n_flagella)
+
+    @cached_property
+    def vectors(self) -> FloatArray:
+        n = self.n_flagella
+        arg = 2.0 * np.pi * np.outer(np.arange(n), np.arange(n)) / n
+        return (np.cos(arg) + np.sin(arg)) / np.sqrt(n)
+
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        if self.n_flagella <= FFT_THRESHOLD:
+            return self._dense_to(x)
+        X = scipy.fft.fft(x, axis=-2, norm="ortho")
+        result: FloatArray = X.real - X.imag
+        return result
+
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        return self.to_modes(x)
+
+
+@dataclasses.dataclass(frozen=True)
+class SineBasis(_MatrixBasis):
+    """Open chain: orthonormal DST-I (real, self-inverse)."""
+
+    n_flagella: int
+
+    @cached_property
+    def eigenvalues(self) -> FloatArray:
+        k = np.arange(1, self.n_flagella + 1)
+        return 2.0 * np.cos(np.pi * k / (self.n_flagella + 1))
+
+    @cached_property
+    def vectors(self) -> FloatArray:
+        n = self.n_flagella
+        j = np.arange(1, n + 1)
+        return np.sqrt(2.0 / (n + 1)) * np.sin(np.pi * np.outer(j, j) / (n + 1))
+
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        if self.n_flagella <= FFT_THRESHOLD:
+            return self._dense_to(x)
+        result: FloatArray = scipy.fft.dst(x, type=1, axis=-2, norm="ortho")
+        return result
+
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        return self.to_modes(x)
+
+
+class DenseBasis(_MatrixBasis):
+    """Any symmetric coupling matrix, through its dense eigendecomposition.
+
+    Parameters
+    ----------
+    matrix
+        Symmetric ``N_c x N_c`` coupling matrix ``A``.
+    """
+
+    def __init__(self, matrix: FloatArray) -> None:
+        matrix = np.asarray(matrix, dtype=float)
+        if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:
+            raise ValueError(f"coupling matrix must be square, got shape {matrix.shape}")
+        if not np.allclose(matrix, matrix.T, atol=1e-12):
+            raise ValueError("coupling matrix must be symmetric")
+        self.n_flagella = matrix.shape[0]
+        self._eigenvalues, self._vectors = np.linalg.eigh(matrix)
+
+    @property
+    def eigenvalues(self) -> FloatArray:
+        return self._eigenvalues
+
+    @property
+    def vectors(self) -> FloatArray:
+        return self._vectors
+
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        return self._dense_to(x)
+
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        return self._dense_from(x)
+
+
+def mode_basis(n_flagella: int, bc: str) -> ModeBasis:
+    """The fast real eigenbasis of the nearest-neighbour coupling for ``bc``."""
+    if bc == "periodic":
+        return HartleyBasis(n_flagella)
+    if bc == "open":
+        return SineBasis(n_flagella)
+    raise ValueError(f"unknown array boundary {bc!r}")

@@ -1,0 +1,161 @@
+"""Files: atomic writes, the netCDF run file and checkpoints.
+
+Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF through xarray:
+
+* variable ``h`` (float64), dimensions ``(time, flagellum, xi)``: the transverse displacement;
+* coordinates ``time`` (uniform, the recording interval apart), ``flagellum`` (``1..N_c``),
+  ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored);
+* variable ``theta0`` (flagellum): the initial phases of Eq. (4), when known;
+* attributes: every :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``,
+  ``record_every``, ``t_end``, ``steps``, ``metachron_version``, ``created``.
+
+Checkpoints are ``.npz`` archives holding the scheme's full state, the frames recorded so far
+and a JSON header; a run resumed from one ends bit-identical to an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import xarray as xr
+from numpy.typing import NDArray
+
+from metachron.errors import MetachronError, RunFileError
+
+RUN_FORMAT = "metachron-run"
+RUN_FORMAT_VERSION = 1
+CHECKPOINT_FORMAT = "metachron-checkpoint"
+NETCDF_ENGINE: Final = "h5netcdf"
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
+
+    A reader never sees a half-written file under the final name: the temporary file is in the
+    same directory (so the rename is atomic) and is removed if the block raises.
+    """
+    final = Path(path)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """Refuse an output location that cannot be written, before any long computation."""
+    target = Path(path)
+    parent = target.parent if str(target.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise MetachronError(f"cannot write to {str(parent)!r}: {exc.strerror or exc}") from exc
+    if target.is_dir():
+        raise MetachronError(f"output path {str(target)!r} is a directory")
+
+
+def _netcdf_attr(value: Any) -> Any:
+    if isinstance(value, bool):
+        return int(value)
+    if value is None:
+        return ""
+    return value
+
+
+def write_dataset(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
+    """Write any dataset to netCDF atomically (``h5netcdf`` engine)."""
+    ds = ds.copy()
+    ds.attrs = {k: _netcdf_attr(v) for k, v in ds.attrs.items()}
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
+    return Path(path)
+
+
+def write_run(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
+    """Write a run dataset to ``path`` atomically, after validating it."""
+    validate_run(ds)
+    return write_dataset(ds, path)
+
+
+def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset:
+    """Load a whole netCDF file into memory, with a one-line error if it is unreadable."""
+    p = Path(path)
+    if not p.is_file():
+        raise RunFileError(f"{what} {str(p)!r} does not exist")
+    try:
+        with xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
+            return ds.load()
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RunFileError(f"{str(p)!r} is not a readable netCDF {what}: {exc}") from exc
+
+
+def validate_run(ds: xr.Dataset) -> None:
+    """Check that ``ds`` follows the run-file format; raise :class:`RunFileError` if not."""
+    if ds.attrs.get("format") != RUN_FORMAT:
+        raise RunFileError(f"not a metachron run file (attribute format != {RUN_FORMAT!r})")
+    if "h" not in ds:
+        raise RunFileError("run file lacks the variable 'h'")
+    if ds["h"].dims != ("time", "flagellum", "xi"):
+        raise RunFileError(f"variable 'h' has dims {ds['h'].dims}, expected (time, flagellum, xi)")
+    for key in ("n_flagella", "bc", "c", "eps", "length", "dx", "scheme", "dt"):
+        if key not in ds.attrs:
+            raise RunFileError(f"run file lacks the attribute {key!r}")
+
+
+def read_run(path: str | os.PathLike[str]) -> xr.Dataset:
+    """Read and validate a run file written by :func:`write_run`."""
+    ds = open_dataset(path, "run file")
+    validate_run(ds)
+    return ds
+
+
+# -- checkpoints --------------------------------------------------------------------------
+
+
+def write_checkpoint(
+    path: str | os.PathLike[str], header: Mapping[str, Any], arrays: Mapping[str, NDArray[Any]]
+) -> None:
+    """Write a checkpoint (JSON header plus arrays) atomically."""
+    payload = {f"a_{k}": np.asarray(v) for k, v in arrays.items()}
+    meta = json.dumps({"format": CHECKPOINT_FORMAT, **header}, sort_keys=True)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
+    """Read a checkpoint; a truncated or foreign file raises :class:`RunFileError`."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data["header"]))
+            arrays = {k[2:]: data[k] for k in data.files if k.startswith("a_")}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+        raise RunFileError(f"checkpoint {str(path)!r} is corrupt or unreadable: {exc}") from exc
+    if header.get("format") != CHECKPOINT_FORMAT:
+        raise RunFileError(f"{str(path)!r} is not a metachron checkpoint")
+    return header, arrays
+
+
+def checkpoint_path_for(output: str | os.PathLike[str]) -> Path:
+    """The checkpoint file that belongs beside an output file: ``RUN.checkpoint.npz``."""
+    out = Path(output)
+    return out.with_name(out.stem + ".checkpoint.npz")

@@ -1,0 +1,92 @@
+"""Right-hand side of Eq. (1) and its pieces, for an array of ``N_c`` flagella.
+
+Eq. (1) reads ``(I - eps A) dh/dt = N(h)`` with, per flagellum,
+
+    N(h) = -c h_xi - 2 h_xixi - h_xixixixi + (h_xixi)^3          (Eq. single-flagella-main)
+
+split here into the stiff linear part ``L h`` (:attr:`ArrayModel.linear`, an ``n x n`` matrix
+acting along ``xi``) and the cubic saturation ``(h_xixi)^3`` (:meth:`ArrayModel.nonlinear`).
+Fields have shape ``(..., N_c, n)``: any leading batch axes, the flagellum axis, then ``xi``.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import NDArray
+
+from metachron.coupling import ModeBasis, mode_basis
+from metachron.operators import FlagellumGrid
+from metachron.params import ModelParams
+from metachron.seeding import initial_phases
+
+FloatArray = NDArray[np.float64]
+
+
+class ArrayModel:
+    """The discretised Eq. (1) for given parameters.
+
+    Parameters
+    ----------
+    params
+        Model parameters (validated on construction of :class:`ModelParams`).
+    basis
+        Eigenbasis of the coupling matrix; by default the nearest-neighbour one for
+        ``params.bc`` (Hartley modes for a ring, sine modes for a chain).
+    """
+
+    def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
+        self.params = params
+        self.grid = FlagellumGrid(params.length, params.dx)
+        self.basis = basis if basis is not None else mode_basis(params.n_flagella, params.bc)
+        if self.basis.n_flagella != params.n_flagella:
+            raise ValueError("basis size does not match n_flagella")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape ``(N_c, n)`` of one state."""
+        return (self.params.n_flagella, self.grid.n)
+
+    @cached_property
+    def linear(self) -> FloatArray:
+        """Matrix ``L = -c D1 - 2 D2 - D4`` of the linear part of ``N``."""
+        return self.grid.linear_operator(self.params.c)
+
+    @cached_property
+    def gains(self) -> FloatArray:
+        """Mode gains ``g_k = 1/(1 - eps lambda_k)`` of the coupling solve."""
+        return self.basis.gains(self.params.eps)
+
+    def nonlinear(self, h: FloatArray) -> FloatArray:
+        """Cubic saturation ``(h_xixi)^3`` of Eq. (1)."""
+        d2 = self.grid.second_derivative(h)
+        result: FloatArray = d2 * d2 * d2
+        return result
+
+    def single_rhs(self, h: FloatArray) -> FloatArray:
+        """``N(h)`` of one or more flagella, without coupling (Eq. single-flagella-main)."""
+        result: FloatArray = h @ self.linear.T + self.nonlinear(h)
+        return result
+
+    def time_derivative(self, h: FloatArray) -> FloatArray:
+        """``dh/dt = (I - eps A)^{-1} N(h)``, the coupling solved exactly (Eq. 1)."""
+        return self.basis.solve(self.params.eps, self.single_rhs(h))
+
+    def initial_condition(self, phases: FloatArray | None = None) -> FloatArray:
+        """Initial state of Eq. (4): ``A xi^3 (xi - L)^4 sin(4 pi xi / L + theta_j)``.
+
+        Parameters
+        ----------
+        phases
+            Phases ``theta_j^0``; by default drawn uniformly on ``[0, 2 pi)`` from
+            ``params.seed`` (:func:`metachron.seeding.initial_phases`).
+        """
+        p = self.params
+        if phases is None:
+            phases = initial_phases(p.seed, p.n_flagella)
+        phases = np.asarray(phases, dtype=float)
+        xi = self.grid.xi
+        envelope = p.amplitude * xi**3 * (xi - p.length) ** 4
+        result: FloatArray = envelope * np.sin(4.0 * np.pi * xi / p.length + phases[..., :, None])
+        return result

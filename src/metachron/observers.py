@@ -1,0 +1,183 @@
+"""Observers of the time loop: recording, checkpoints, progress, blow-up detection, stopping.
+
+The loop in :mod:`metachron.simulate` is the only owner of time. It calls every observer's
+:meth:`Observer.start` once, :meth:`Observer.observe` every ``interval`` (a whole number of time
+steps) and :meth:`Observer.finish` at the end, in the spirit of py-pde's trackers. An observer
+asks the loop to stop by calling :meth:`RunContext.request_stop`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from metachron.errors import ParameterError, SimulationBlowUp
+from metachron.io import write_checkpoint
+from metachron.schemes.base import Stepper
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclasses.dataclass
+class RunContext:
+    """What observers see of a running simulation."""
+
+    stepper: Stepper
+    dt: float
+    total_steps: int
+    step: int = 0
+    stop_reason: str | None = None
+    observers: tuple[Observer, ...] = ()
+
+    @property
+    def t(self) -> float:
+        """Current time, ``step * dt`` (exact in the step count, so resumption is exact)."""
+        return self.step * self.dt
+
+    @property
+    def t_end(self) -> float:
+        """Final time of the run."""
+        return self.total_steps * self.dt
+
+    def request_stop(self, reason: str) -> None:
+        """Ask the loop to stop after the current observation."""
+        self.stop_reason = reason
+
+
+def steps_per_interval(name: str, interval: float, dt: float) -> int:
+    """Number of time steps in ``interval``, which must be a positive multiple of ``dt``."""
+    if not math.isfinite(interval) or interval <= 0:
+        raise ParameterError(name, interval, "must be a finite number > 0")
+    ratio = interval / dt
+    stride = round(ratio)
+    if stride < 1 or abs(ratio - stride) > 1e-6 * max(1.0, ratio):
+        raise ParameterError(
+            name, interval, f"must be a positive whole multiple of dt = {dt:g} (ratio {ratio:.6g})"
+        )
+    return stride
+
+
+class Observer:
+    """Base class: override what you need. ``interval`` is in time units (None: never)."""
+
+    interval: float | None = None
+    #: Key under which :meth:`get_state` is stored in checkpoints (None: stateless).
+    state_key: str | None = None
+
+    def start(self, run: RunContext) -> None:
+        """Called once before the first step (also on resumption)."""
+
+    def observe(self, run: RunContext) -> None:
+        """Called every ``interval`` and at step 0 of a fresh run."""
+
+    def finish(self, run: RunContext) -> None:
+        """Called once after the last step (also when stopped early)."""
+
+    def get_state(self) -> dict[str, NDArray[Any]]:
+        """Arrays to save in a checkpoint."""
+        return {}
+
+    def set_state(self, state: dict[str, NDArray[Any]]) -> None:
+        """Restore what :meth:`get_state` returned."""
+
+
+class Recorder(Observer):
+    """Keep the physical state every ``interval`` (the frames of the run file)."""
+
+    state_key = "recorder"
+
+    def __init__(self, interval: float) -> None:
+        self.interval = interval
+        self.times: list[float] = []
+        self.frames: list[FloatArray] = []
+
+    def observe(self, run: RunContext) -> None:
+        self.times.append(run.t)
+        self.frames.append(run.stepper.h.copy())
+
+    def get_state(self) -> dict[str, NDArray[Any]]:
+        if not self.frames:
+            return {"times": np.zeros(0), "frames": np.zeros((0,))}
+        return {"times": np.asarray(self.times), "frames": np.stack(self.frames)}
+
+    def set_state(self, state: dict[str, NDArray[Any]]) -> None:
+        self.times = [float(t) for t in state["times"]]
+        self.frames = [np.array(f) for f in state["frames"]] if len(self.times) else []
+
+    def as_arrays(self) -> tuple[FloatArray, FloatArray]:
+        """Times and frames as arrays, shapes ``(T,)`` and ``(T, ..., N_c, n)``."""
+        return np.asarray(self.times), np.stack(self.frames)
+
+
+class FiniteGuard(Observer):
+    """Stop with :class:`SimulationBlowUp` as soon as the state holds NaN or infinity."""
+
+    def __init__(self, interval: float, checkpoint: Path | None = None) -> None:
+        self.interval = interval
+        self.checkpoint = checkpoint
+
+    def observe(self, run: RunContext) -> None:
+        if run.stepper.is_finite():
+            return
+        kept = f"; last checkpoint kept at {self.checkpoint}" if self.checkpoint else ""
+        raise SimulationBlowUp(
+            f"the solution became non-finite by t = {run.t:.6g} (scheme {run.stepper.name!r}, "
+            f"dt = {run.dt:g}, {run.stepper.model.params}){kept}; try a smaller dt"
+        )
+
+
+class Checkpointer(Observer):
+    """Write the full state of the run (scheme and observers) atomically every ``interval``."""
+
+    def __init__(self, path: Path, interval: float, header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.interval = interval
+        self.header = header
+
+    def observe(self, run: RunContext) -> None:
+        if run.step == 0:
+            return
+        self.write(run)
+
+    def write(self, run: RunContext) -> None:
+        """Write the checkpoint now."""
+        arrays: dict[str, NDArray[Any]] = {
+            f"stepper.{k}": v for k, v in run.stepper.get_state().items()
+        }
+        for obs in run.observers:
+            if obs.state_key is not None:
+                for k, v in obs.get_state().items():
+                    arrays[f"{obs.state_key}.{k}"] = v
+        write_checkpoint(self.path, {**self.header, "step": run.step}, arrays)
+
+
+class ProgressBar(Observer):
+    """A tqdm progress bar over simulated time (shown on a terminal only, by default)."""
+
+    def __init__(self, interval: float, enabled: bool | None = None) -> None:
+        self.interval = interval
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._bar: Any = None
+
+    def start(self, run: RunContext) -> None:
+        if not self.enabled:
+            return
+        from tqdm.auto import tqdm
+
+        self._bar = tqdm(total=run.total_steps, initial=run.step, unit="step", desc="simulate")
+
+    def observe(self, run: RunContext) -> None:
+        if self._bar is not None:
+            self._bar.update(run.step - self._bar.n)
+            self._bar.set_postfix(t=f"{run.t:.2f}")
+
+    def finish(self, run: RunContext) -> None:
+        if self._bar is not None:
+            self._bar.update(run.step - self._bar.n)
+            self._bar.close()

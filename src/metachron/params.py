@@ -1,0 +1,183 @@
+"""Validated, frozen parameters of the flagellar-array model, Eq. (1).
+
+Defaults are the paper's (Sec. III): ``c = 1.5``, ``eps = 0.4``, ``dx = 0.15``, initial amplitude
+``A = 1e-8`` (Eq. 4). The flagellum length is not stated in the paper; ``L = 12`` (80 grid
+intervals) is the choice argued for in ``shared/REFERENCE.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, Literal
+
+from metachron.errors import ParameterError
+
+ArrayBoundary = Literal["periodic", "open"]
+ARRAY_BOUNDARIES: tuple[str, ...] = ("periodic", "open")
+
+#: Largest number of flagella accepted (a guard against typos such as 1e9).
+MAX_FLAGELLA = 100_000
+#: Largest number of grid intervals along one flagellum.
+MAX_INTERVALS = 20_000
+
+
+def _finite_number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(name, value, "must be a real number")
+    if not math.isfinite(value):
+        raise ParameterError(name, value, "must be finite")
+    return float(value)
+
+
+def _integer(name: str, value: Any) -> int:
+    if isinstance(value, bool):
+        raise ParameterError(name, value, "must be an integer")
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if not isinstance(value, int):
+        raise ParameterError(name, value, "must be an integer")
+    return value
+
+
+def max_coupling(n_flagella: int, bc: str) -> float:
+    """Largest coupling strength for which ``I - eps A`` is positive definite.
+
+    Parameters
+    ----------
+    n_flagella
+        Number of flagella ``N_c``.
+    bc
+        Array boundary, ``"periodic"`` or ``"open"``.
+
+    Returns
+    -------
+    float
+        ``1 / lambda_max(A)``: ``1/2`` for a periodic ring (``A`` has eigenvalues
+        ``2 cos(2 pi k / N_c)``), ``1 / (2 cos(pi / (N_c + 1)))`` for an open chain, and
+        infinity for a single open flagellum (no neighbours).
+    """
+    if bc == "periodic":
+        return 0.5
+    if n_flagella == 1:
+        return math.inf
+    return 1.0 / (2.0 * math.cos(math.pi / (n_flagella + 1)))
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelParams:
+    """Parameters of Eq. (1) for an array of ``N_c`` flagella.
+
+    Parameters
+    ----------
+    n_flagella
+        Number of flagella ``N_c >= 1``. ``N_c = 1`` with ``bc="open"`` is the isolated
+        flagellum; ``N_c = 1`` with ``bc="periodic"`` is a flagellum coupled to its own
+        images, i.e. the in-phase state of Eq. (8).
+    bc
+        Boundary of the array along ``nu``: ``"periodic"`` (a ring) or ``"open"`` (a chain).
+    c
+        Advection speed of bending waves, ``c > 0`` (paper: 1.5).
+    eps
+        Hydrodynamic coupling strength, ``0 <= eps < 1/lambda_max(A)`` (paper: 0.4).
+    length
+        Flagellum length ``L`` (default 12, see module docstring).
+    dx
+        Grid spacing; ``L / dx`` must be an integer of at least 8 (paper: 0.15).
+    amplitude
+        Amplitude ``A`` of the initial condition Eq. (4) (paper: 1e-8).
+    seed
+        Seed of the initial phases ``theta_j^0`` (a non-negative integer).
+    """
+
+    n_flagella: int = 30
+    bc: ArrayBoundary = "periodic"
+    c: float = 1.5
+    eps: float = 0.4
+    length: float = 12.0
+    dx: float = 0.15
+    amplitude: float = 1e-8
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        n = _integer("n_flagella", self.n_flagella)
+        if not 1 <= n <= MAX_FLAGELLA:
+            raise ParameterError("n_flagella", self.n_flagella, f"must be in [1, {MAX_FLAGELLA}]")
+        set_(self, "n_flagella", n)
+        if self.bc not in ARRAY_BOUNDARIES:
+            raise ParameterError("bc", self.bc, f"must be one of {', '.join(ARRAY_BOUNDARIES)}")
+        c = _finite_number("c", self.c)
+        if c <= 0:
+            raise ParameterError("c", self.c, "must be > 0 (upwind advection towards +xi)")
+        set_(self, "c", c)
+        length = _finite_number("length", self.length)
+        if length <= 0:
+            raise ParameterError("length", self.length, "must be > 0")
+        set_(self, "length", length)
+        dx = _finite_number("dx", self.dx)
+        if dx <= 0:
+            raise ParameterError("dx", self.dx, "must be > 0")
+        set_(self, "dx", dx)
+        ratio = length / dx
+        n_int = round(ratio)
+        if abs(ratio - n_int) > 1e-9 * max(1.0, ratio):
+            raise ParameterError(
+                "length", length, f"must be an integer multiple of dx = {dx} (L/dx = {ratio:.6g})"
+            )
+        if not 8 <= n_int <= MAX_INTERVALS:
+            raise ParameterError(
+                "dx", dx, f"L/dx = {n_int} intervals; must be in [8, {MAX_INTERVALS}]"
+            )
+        eps = _finite_number("eps", self.eps)
+        eps_max = max_coupling(n, self.bc)
+        if not 0 <= eps < eps_max:
+            raise ParameterError(
+                "eps",
+                self.eps,
+                f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A is positive definite "
+                f"({self.bc} array, N_c = {n})",
+            )
+        set_(self, "eps", eps)
+        amp = _finite_number("amplitude", self.amplitude)
+        if not 0 < amp <= 1e3:
+            raise ParameterError("amplitude", self.amplitude, "must be in (0, 1e3]")
+        set_(self, "amplitude", amp)
+        seed = _integer("seed", self.seed)
+        if not 0 <= seed < 2**63:
+            raise ParameterError("seed", self.seed, "must be an integer in [0, 2**63)")
+        set_(self, "seed", seed)
+
+    @property
+    def n_intervals(self) -> int:
+        """Number of grid intervals ``L / dx``; also the number of unknowns per flagellum."""
+        return round(self.length / self.dx)
+
+    def replace(self, **changes: Any) -> ModelParams:
+        """Return a copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form, used for netCDF attributes and JSON output."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ModelParams:
+        """Build from a mapping, refusing unknown keys.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown key or an invalid value.
+        """
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            key = unknown[0]
+            raise ParameterError(key, data[key], f"unknown key; known: {sorted(names)}")
+        kwargs = dict(data)
+        for key in ("n_flagella", "seed"):
+            if key in kwargs and hasattr(kwargs[key], "item"):
+                kwargs[key] = kwargs[key].item()
+        return cls(**kwargs)

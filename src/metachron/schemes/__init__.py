@@ -1,0 +1,26 @@
+"""Time-steppers for Eq. (1), registered by name.
+
+``paper``
+    Explicit Euler, the paper's scheme (dt = 1e-5).
+``sbdf2`` (default)
+    Second-order IMEX BDF: linear part implicit in the coupling's mode basis.
+``cnab2``
+    Crank-Nicolson / Adams-Bashforth 2, second order, for cross-checks.
+``imex-euler``
+    First-order IMEX Euler.
+"""
+
+from metachron.schemes import explicit, imex
+from metachron.schemes.base import Stepper, get_scheme, register, scheme_names
+
+DEFAULT_SCHEME = "sbdf2"
+
+__all__ = [
+    "DEFAULT_SCHEME",
+    "Stepper",
+    "explicit",
+    "get_scheme",
+    "imex",
+    "register",
+    "scheme_names",
+]

@@ -1,0 +1,143 @@
+"""The time-stepper contract and the registry of schemes by name.
+
+A scheme advances the modal state ``u = P h`` (``P`` the coupling's real orthonormal mode
+transform, :mod:`metachron.coupling`) of Eq. (1), in which every mode ``k`` obeys
+
+    du_k/dt = g_k [L u_k + P (h_xixi)^3]_k,        g_k = 1 / (1 - eps lambda_k).
+
+A subclass implements :meth:`Stepper.step` only; the time loop (:mod:`metachron.simulate`) owns
+everything else. Schemes are registered with :func:`register` and looked up with
+:func:`get_scheme`; :mod:`metachron.schemes` imports every scheme module explicitly.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from typing import ClassVar, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from metachron.errors import ParameterError
+from metachron.model import ArrayModel
+from metachron.schemes.kernels import cubic_of_second_derivative
+
+FloatArray = NDArray[np.float64]
+
+_REGISTRY: dict[str, type[Stepper]] = {}
+S = TypeVar("S", bound="type[Stepper]")
+
+
+def register(name: str) -> Callable[[S], S]:
+    """Class decorator registering a :class:`Stepper` subclass under ``name``."""
+
+    def decorate(cls: S) -> S:
+        if name in _REGISTRY:
+            raise RuntimeError(f"scheme {name!r} registered twice")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return decorate
+
+
+def scheme_names() -> tuple[str, ...]:
+    """Names of the registered schemes."""
+    return tuple(sorted(_REGISTRY))
+
+
+def get_scheme(name: str) -> type[Stepper]:
+    """The scheme class registered as ``name``.
+
+    Raises
+    ------
+    ParameterError
+        If no scheme of that name exists.
+    """
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        allowed = f"must be one of {', '.join(scheme_names())}"
+        raise ParameterError("scheme", name, allowed) from None
+
+
+class Stepper(abc.ABC):
+    """One time-stepping scheme for Eq. (1), advancing in the coupling's mode basis.
+
+    Parameters
+    ----------
+    model
+        The discretised model.
+    dt
+        Time step.
+    h0
+        Initial physical state, shape ``(..., N_c, n)``.
+    """
+
+    name: ClassVar[str] = ""
+    #: Order of accuracy in time.
+    order: ClassVar[int] = 1
+    #: Default time step on the paper's grid.
+    default_dt: ClassVar[float] = 1e-3
+    #: Citation of the scheme, for the docs and provenance.
+    reference: ClassVar[str] = ""
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        self.model = model
+        self.dt = float(dt)
+        self.check_dt(model, self.dt)
+        self._gains = model.gains[:, None]
+        self.u: FloatArray = model.basis.to_modes(np.asarray(h0, dtype=float))
+
+    # -- the scheme ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def step(self) -> None:
+        """Advance the state by one time step ``dt``."""
+
+    @classmethod
+    def stability_limit(cls, model: ArrayModel) -> float:
+        """Largest stable ``dt`` for ``model`` (``inf`` where the stiff part is implicit)."""
+        return float("inf")
+
+    @classmethod
+    def check_dt(cls, model: ArrayModel, dt: float) -> None:
+        """Refuse a ``dt`` that is not positive or above :meth:`stability_limit`."""
+        if not np.isfinite(dt) or dt <= 0:
+            raise ParameterError("dt", dt, "must be a finite number > 0")
+        limit = cls.stability_limit(model)
+        if dt > limit:
+            raise ParameterError(
+                "dt",
+                dt,
+                f"scheme {cls.name!r} is unstable above dt = {limit:.4g} for this grid and "
+                f"coupling (N_c = {model.params.n_flagella}, {model.params.bc}, "
+                f"eps = {model.params.eps}); allowed range (0, {limit:.4g}]",
+            )
+
+    # -- shared pieces ---------------------------------------------------------------------
+    def modal_nonlinear(self, u: FloatArray) -> FloatArray:
+        """Mode coefficients of the cubic term ``(h_xixi)^3`` for modal state ``u``."""
+        basis = self.model.basis
+        h = basis.from_modes(u)
+        h3 = np.ascontiguousarray(h.reshape(-1, *h.shape[-2:]))
+        cubic = np.empty_like(h3)
+        cubic_of_second_derivative(h3, 1.0 / self.model.grid.dx**2, cubic)
+        return basis.to_modes(cubic.reshape(h.shape))
+
+    @property
+    def h(self) -> FloatArray:
+        """Current physical state, shape ``(..., N_c, n)``."""
+        return self.model.basis.from_modes(self.u)
+
+    def get_state(self) -> dict[str, FloatArray]:
+        """Every array the scheme needs to continue bit-identically (for checkpoints)."""
+        return {"u": self.u.copy()}
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        """Restore a state saved by :meth:`get_state`."""
+        self.u = np.array(state["u"], dtype=float)
+
+    def is_finite(self) -> bool:
+        """Whether the state holds no NaN or infinity."""
+        return bool(np.isfinite(self.u).all())

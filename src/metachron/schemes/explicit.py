@@ -1,0 +1,42 @@
+"""The paper's scheme: explicit (forward) Euler with the coupling solved every step."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from metachron.model import ArrayModel
+from metachron.schemes.base import Stepper, register
+
+
+@register("paper")
+class ExplicitEuler(Stepper):
+    """Forward Euler for ``du_k/dt = g_k [L u_k + (h_xixi)^3_k]`` (Sec. III: dt = 1e-5).
+
+    Stable only while ``|1 + dt g_k mu| <= 1`` for every decaying eigenvalue ``mu`` of ``L``
+    and every gain ``g_k``; see :meth:`stability_limit`.
+    """
+
+    order: ClassVar[int] = 1
+    default_dt: ClassVar[float] = 1e-5
+    reference: ClassVar[str] = "Wakahara & Uchida, Sec. III (explicit Euler)"
+
+    def step(self) -> None:
+        u = self.u
+        rhs = u @ self.model.linear.T + self.modal_nonlinear(u)
+        self.u = u + self.dt * self._gains * rhs
+
+    @classmethod
+    def stability_limit(cls, model: ArrayModel) -> float:
+        """``min 2 |Re mu| / (g_max |mu|^2)`` over the decaying eigenvalues ``mu`` of ``L``.
+
+        The ghost-point closure at the free end makes ``L`` about ten times stiffer than the
+        interior estimate ``dx^4 / 8``; the coupling multiplies every rate by up to
+        ``g_max = 1 / (1 - eps lambda_max)``. The cubic term is not included (it only adds
+        dissipation of order ``3 (h_xixi)^2 |D2|``, small against ``|D4|`` on this grid).
+        """
+        mu = np.linalg.eigvals(model.linear)
+        mu = mu[mu.real < 0]
+        g_max = float(np.max(model.gains))
+        return float(np.min(2.0 * np.abs(mu.real) / np.abs(mu) ** 2) / g_max)

@@ -1,0 +1,134 @@
+"""Linearly implicit IMEX schemes: the stiff linear part implicit, the cubic term explicit.
+
+In the coupling's mode basis every mode ``k`` has its own gain ``g_k``, so each implicit solve
+is an ``n x n`` system ``(a I - b dt g_k L) u_k = r_k``; its inverse is computed once per
+distinct gain and applied as one batched matrix product per step.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from metachron.model import ArrayModel
+from metachron.schemes.base import Stepper, register
+from metachron.schemes.kernels import banded_lu, banded_solve
+
+FloatArray = NDArray[np.float64]
+
+
+class _ModalSolver:
+    """Banded LU factors of ``a I - b dt g_k L`` for every mode ``k`` (one per distinct gain)."""
+
+    def __init__(self, model: ArrayModel, a: float, b_dt: float) -> None:
+        gains = model.gains
+        unique, index = np.unique(np.round(gains, 14), return_inverse=True)
+        eye = np.eye(model.grid.n)
+        factors = np.stack([banded_lu(a * eye - b_dt * g * model.linear) for g in unique])
+        self.bands: FloatArray = np.ascontiguousarray(factors[index])  # (K, n, 5)
+
+    def apply(self, r: FloatArray) -> FloatArray:
+        """``u_k = M_k^{-1} r_k`` for ``r`` of shape ``(..., K, n)``."""
+        r3 = np.ascontiguousarray(r.reshape(-1, *r.shape[-2:]))
+        out = np.empty_like(r3)
+        banded_solve(self.bands, r3, out)
+        return out.reshape(r.shape)
+
+
+@register("imex-euler")
+class IMEXEuler(Stepper):
+    """First-order IMEX (SBDF1): ``(I - dt g L) u^{n+1} = u^n + dt g N^n``."""
+
+    order: ClassVar[int] = 1
+    default_dt: ClassVar[float] = 1e-3
+    reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        super().__init__(model, dt, h0)
+        self._solver = _ModalSolver(model, 1.0, self.dt)
+
+    def step(self) -> None:
+        n_hat = self.modal_nonlinear(self.u)
+        self.u = self._solver.apply(self.u + self.dt * self._gains * n_hat)
+
+
+class _TwoStep(Stepper):
+    """A two-step IMEX scheme started by one IMEX-Euler step."""
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        super().__init__(model, dt, h0)
+        self._start = _ModalSolver(model, 1.0, self.dt)
+        self.u_prev: FloatArray | None = None
+        self.n_prev: FloatArray | None = None
+
+    def step(self) -> None:
+        n_hat = self.modal_nonlinear(self.u)
+        if self.u_prev is None or self.n_prev is None:
+            new = self._start.apply(self.u + self.dt * self._gains * n_hat)
+        else:
+            new = self._two_step(n_hat, self.u_prev, self.n_prev)
+        self.u_prev, self.n_prev, self.u = self.u, n_hat, new
+
+    def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
+        raise NotImplementedError
+
+    def get_state(self) -> dict[str, FloatArray]:
+        state = super().get_state()
+        if self.u_prev is not None and self.n_prev is not None:
+            state["u_prev"] = self.u_prev.copy()
+            state["n_prev"] = self.n_prev.copy()
+        return state
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        super().set_state(state)
+        if "u_prev" in state:
+            self.u_prev = np.array(state["u_prev"], dtype=float)
+            self.n_prev = np.array(state["n_prev"], dtype=float)
+        else:
+            self.u_prev = self.n_prev = None
+
+
+@register("sbdf2")
+class SBDF2(_TwoStep):
+    """Second-order semi-implicit BDF (IMEX BDF2), the default scheme.
+
+    ``(3 u^{n+1} - 4 u^n + u^{n-1}) / (2 dt) = g L u^{n+1} + g (2 N^n - N^{n-1})``.
+    Its implicit part damps the stiff bending modes strongly (L-stable), so the step is limited
+    only by the explicit cubic term.
+    """
+
+    order: ClassVar[int] = 2
+    default_dt: ClassVar[float] = 2e-3
+    reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        super().__init__(model, dt, h0)
+        self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
+
+    def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
+        rhs = 4.0 * self.u - u_prev + (2.0 * self.dt) * self._gains * (2.0 * n_hat - n_prev)
+        return self._solver.apply(rhs)
+
+
+@register("cnab2")
+class CNAB2(_TwoStep):
+    """Crank-Nicolson for the linear part, second-order Adams-Bashforth for the cubic term.
+
+    ``(u^{n+1} - u^n)/dt = g L (u^{n+1} + u^n)/2 + g (3 N^n - N^{n-1})/2``. A-stable but not
+    L-stable: the stiffest modes are barely damped, which SBDF2 avoids.
+    """
+
+    order: ClassVar[int] = 2
+    default_dt: ClassVar[float] = 1e-3
+    reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        super().__init__(model, dt, h0)
+        self._solver = _ModalSolver(model, 1.0, 0.5 * self.dt)
+
+    def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
+        explicit = self.u + (0.5 * self.dt) * self._gains * (self.u @ self.model.linear.T)
+        rhs = explicit + (0.5 * self.dt) * self._gains * (3.0 * n_hat - n_prev)
+        return self._solver.apply(rhs)

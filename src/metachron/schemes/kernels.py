@@ -1,0 +1,101 @@
+"""Compiled kernels (numba) for the hot loop: banded LU solves of the implicit mode systems.
+
+Every implicit system ``M_k = a I - b dt g_k L`` is pentadiagonal (the bending stencil and
+its ghost-point closures reach two points either side), so it is factorised once per mode as
+``M_k = L_k U_k`` without pivoting and solved in ``O(n)`` per mode and step.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Half bandwidth of the pentadiagonal systems.
+BANDWIDTH = 2
+
+
+def banded_lu(matrix: FloatArray) -> FloatArray:
+    """LU factors (no pivoting) of a pentadiagonal matrix, packed as bands.
+
+    Returns
+    -------
+    ndarray, shape (n, 5)
+        Columns ``l2, l1, 1/d, u1, u2``: ``L[i, i-2], L[i, i-1]`` of the unit lower factor,
+        the reciprocal diagonal of ``U`` and ``U[i, i+1], U[i, i+2]``.
+
+    Raises
+    ------
+    ValueError
+        If the matrix is not pentadiagonal or a pivot vanishes.
+    """
+    A = np.array(matrix, dtype=float)
+    n = A.shape[0]
+    i, j = np.indices(A.shape)
+    if np.any(A[np.abs(i - j) > BANDWIDTH] != 0.0):
+        raise ValueError("matrix is not pentadiagonal")
+    bands = np.zeros((n, 5))
+    for k in range(n - 1):  # Doolittle elimination, restricted to the band
+        if A[k, k] == 0.0:
+            raise ValueError("zero pivot in banded LU")
+        for r in range(k + 1, min(k + BANDWIDTH + 1, n)):
+            factor = A[r, k] / A[k, k]
+            A[r, k : k + BANDWIDTH + 1] -= factor * A[k, k : k + BANDWIDTH + 1]
+            bands[r, 2 - (r - k)] = factor
+    for r in range(n):
+        bands[r, 2] = 1.0 / A[r, r]
+        if r + 1 < n:
+            bands[r, 3] = A[r, r + 1]
+        if r + 2 < n:
+            bands[r, 4] = A[r, r + 2]
+    return bands
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve_one(bands: FloatArray, r: FloatArray, out: FloatArray) -> None:
+    n = r.shape[0]
+    y1 = 0.0
+    y2 = 0.0
+    for i in range(n):  # forward substitution with the unit lower factor
+        yi = r[i] - bands[i, 1] * y1 - bands[i, 0] * y2
+        out[i] = yi
+        y2 = y1
+        y1 = yi
+    x1 = 0.0
+    x2 = 0.0
+    for i in range(n - 1, -1, -1):  # back substitution
+        xi = (out[i] - bands[i, 3] * x1 - bands[i, 4] * x2) * bands[i, 2]
+        out[i] = xi
+        x2 = x1
+        x1 = xi
+
+
+@numba.njit(cache=True, nogil=True)
+def banded_solve(bands: FloatArray, r: FloatArray, out: FloatArray) -> None:
+    """Solve ``M_k x = r`` for every batch member and mode; ``r, out``: ``(S, K, n)``.
+
+    ``bands`` has shape ``(K, n, 5)`` from :func:`banded_lu`, one factorisation per mode.
+    """
+    for s in range(r.shape[0]):
+        for k in range(r.shape[1]):
+            _solve_one(bands[k], r[s, k], out[s, k])
+
+
+@numba.njit(cache=True, nogil=True)
+def cubic_of_second_derivative(h: FloatArray, inv_dx2: float, out: FloatArray) -> None:
+    """``out = (h_xixi)^3`` with the hinged/free closures, ``h`` of shape ``(S, N, n)``.
+
+    Same stencil as :meth:`metachron.operators.FlagellumGrid.second_derivative`.
+    """
+    n = h.shape[2]
+    for s in range(h.shape[0]):
+        for j in range(h.shape[1]):
+            row = h[s, j]
+            d = (row[1] - 2.0 * row[0]) * inv_dx2
+            out[s, j, 0] = d * d * d
+            for i in range(1, n - 1):
+                d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
+                out[s, j, i] = d * d * d
+            out[s, j, n - 1] = 0.0

@@ -1,0 +1,308 @@
+"""Run a simulation of Eq. (1): the one time loop, and the result object.
+
+:func:`run_loop` owns time: it advances a :class:`~metachron.schemes.base.Stepper` and calls
+the observers (:mod:`metachron.observers`) at their intervals. :func:`simulate` is the
+user-facing function: it builds the model, the scheme, the standard observers (recorder,
+blow-up guard, checkpoints, progress) and returns a :class:`SimulationResult`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from numpy.typing import NDArray
+
+from metachron import __version__
+from metachron.errors import ParameterError, RunFileError
+from metachron.io import RUN_FORMAT, RUN_FORMAT_VERSION, read_checkpoint
+from metachron.model import ArrayModel
+from metachron.observers import (
+    Checkpointer,
+    FiniteGuard,
+    Observer,
+    ProgressBar,
+    Recorder,
+    RunContext,
+    steps_per_interval,
+)
+from metachron.params import ModelParams
+from metachron.schemes import DEFAULT_SCHEME, get_scheme
+from metachron.schemes.base import Stepper
+from metachron.seeding import initial_phases
+
+FloatArray = NDArray[np.float64]
+
+#: Largest number of time steps one run accepts (a guard against t_end / dt typos).
+MAX_STEPS = 10**10
+
+
+def total_steps(t_end: float, dt: float) -> int:
+    """Number of steps to reach ``t_end`` (rounded up to a whole step)."""
+    if not math.isfinite(t_end) or t_end <= 0:
+        raise ParameterError("t_end", t_end, "must be a finite number > 0")
+    steps = math.ceil(t_end / dt - 1e-9)
+    if steps > MAX_STEPS:
+        raise ParameterError("t_end", t_end, f"needs {steps} steps of dt = {dt:g}; max {MAX_STEPS}")
+    return steps
+
+
+def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True) -> RunContext:
+    """Advance ``run.stepper`` to ``run.total_steps``, calling observers at their intervals.
+
+    Parameters
+    ----------
+    run
+        The context (stepper, dt, current and total step count).
+    observers
+        Observers; each one's ``interval`` must be a whole number of steps.
+    fresh
+        Whether this is the start of a run (observers then also see step 0).
+    """
+    run.observers = tuple(observers)
+    strides = [
+        steps_per_interval(f"{type(o).__name__}.interval", o.interval, run.dt)
+        if o.interval is not None
+        else None
+        for o in observers
+    ]
+    for obs in observers:
+        obs.start(run)
+    if fresh and run.step == 0:
+        for obs, stride in zip(observers, strides, strict=True):
+            if stride is not None:
+                obs.observe(run)
+    step_once = run.stepper.step
+    while run.step < run.total_steps and run.stop_reason is None:
+        due = [run.step + s - run.step % s for s in strides if s is not None]
+        target = min([*due, run.total_steps])
+        for _ in range(target - run.step):
+            step_once()
+        run.step = target
+        for obs, stride in zip(observers, strides, strict=True):
+            if stride is not None and run.step % stride == 0:
+                obs.observe(run)
+    for obs in observers:
+        obs.finish(run)
+    return run
+
+
+@dataclasses.dataclass
+class SimulationResult:
+    """A finished run: recorded frames, parameters, scheme and diagnostics.
+
+    Attributes
+    ----------
+    params
+        Model parameters.
+    scheme
+        Name of the time-stepper.
+    dt
+        Time step.
+    times
+        Recording times, shape ``(T,)``.
+    h
+        Recorded states, shape ``(T, N_c, n)``.
+    xi
+        Grid positions of the unknowns, ``i dx`` for ``i = 1..n``.
+    theta0
+        Initial phases of Eq. (4), or None for a start from a given state.
+    record_every
+        Recording interval.
+    steps
+        Number of time steps taken in total.
+    diagnostics
+        Version, wall time, stop reason, resumption.
+    """
+
+    params: ModelParams
+    scheme: str
+    dt: float
+    times: FloatArray
+    h: FloatArray
+    xi: FloatArray
+    theta0: FloatArray | None
+    record_every: float
+    steps: int
+    diagnostics: dict[str, Any]
+
+    @property
+    def final_state(self) -> FloatArray:
+        """The last recorded state, shape ``(N_c, n)``."""
+        return self.h[-1]
+
+    def attrs(self) -> dict[str, Any]:
+        """Provenance attributes of the run file (no wall-clock values: files are repeatable)."""
+        return {
+            "format": RUN_FORMAT,
+            "format_version": RUN_FORMAT_VERSION,
+            "metachron_version": __version__,
+            **self.params.to_dict(),
+            "scheme": self.scheme,
+            "dt": self.dt,
+            "record_every": self.record_every,
+            "t_end": float(self.steps * self.dt),
+            "steps": self.steps,
+            "initial_condition": "eq4" if self.theta0 is not None else "given state",
+            "stop_reason": self.diagnostics.get("stop_reason") or "",
+        }
+
+    def to_dataset(self) -> xr.Dataset:
+        """The run as an :class:`xarray.Dataset` in the run-file format (:mod:`metachron.io`)."""
+        n_flag = self.params.n_flagella
+        coords = {
+            "time": ("time", self.times, {"long_name": "time t"}),
+            "flagellum": ("flagellum", np.arange(1, n_flag + 1), {"long_name": "index j"}),
+            "xi": ("xi", self.xi, {"long_name": "arclength xi"}),
+        }
+        data: dict[str, Any] = {
+            "h": (("time", "flagellum", "xi"), self.h, {"long_name": "displacement h_j(xi, t)"})
+        }
+        if self.theta0 is not None:
+            data["theta0"] = ("flagellum", self.theta0, {"long_name": "initial phase, Eq. (4)"})
+        return xr.Dataset(data, coords=coords, attrs=self.attrs())
+
+
+def _checkpoint_header(
+    params: ModelParams, scheme: str, dt: float, record_every: float
+) -> dict[str, Any]:
+    return {
+        "params": params.to_dict(),
+        "scheme": scheme,
+        "dt": dt,
+        "record_every": record_every,
+        "metachron_version": __version__,
+    }
+
+
+def _resume(
+    path: Path, header: dict[str, Any], stepper: Stepper, observers: Sequence[Observer]
+) -> int:
+    saved, arrays = read_checkpoint(path)
+    for key in ("params", "scheme", "dt", "record_every"):
+        if saved.get(key) != header[key]:
+            raise RunFileError(
+                f"checkpoint {str(path)!r} was written with {key} = {saved.get(key)!r}, "
+                f"not {header[key]!r}; remove it or run with the same settings"
+            )
+    stepper.set_state({k[8:]: v for k, v in arrays.items() if k.startswith("stepper.")})
+    for obs in observers:
+        if obs.state_key is not None:
+            prefix = obs.state_key + "."
+            obs.set_state({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)})
+    return int(saved["step"])
+
+
+def simulate(
+    params: ModelParams,
+    t_end: float,
+    *,
+    scheme: str = DEFAULT_SCHEME,
+    dt: float | None = None,
+    record_every: float = 0.05,
+    initial_state: FloatArray | None = None,
+    observers: Sequence[Observer] = (),
+    checkpoint: str | Path | None = None,
+    checkpoint_every: float | None = None,
+    resume: bool = False,
+    progress: bool | None = False,
+) -> SimulationResult:
+    """Simulate Eq. (1) from ``t = 0`` to ``t_end``.
+
+    Parameters
+    ----------
+    params
+        Model parameters.
+    t_end
+        Final time (rounded up to a whole number of steps).
+    scheme
+        Registered scheme name (:func:`metachron.schemes.scheme_names`); default ``sbdf2``.
+    dt
+        Time step; default the scheme's ``default_dt``. Explicit schemes refuse a ``dt`` above
+        their stability limit.
+    record_every
+        Recording interval, a whole multiple of ``dt``.
+    initial_state
+        Start from this state, shape ``(N_c, n)``, instead of Eq. (4) with ``params.seed``.
+    observers
+        Extra observers called by the loop.
+    checkpoint
+        Checkpoint file; written every ``checkpoint_every`` and when the run finishes.
+    checkpoint_every
+        Checkpoint interval (time units); required with ``checkpoint``.
+    resume
+        Continue from ``checkpoint`` if it exists (bit-identical to an uninterrupted run).
+    progress
+        Show a progress bar (None: only on a terminal).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    model = ArrayModel(params)
+    stepper_cls = get_scheme(scheme)
+    dt = float(stepper_cls.default_dt if dt is None else dt)
+    stepper_cls.check_dt(model, dt)
+    steps = total_steps(t_end, dt)
+    steps_per_interval("record_every", record_every, dt)
+    theta0: FloatArray | None = None
+    if initial_state is None:
+        theta0 = initial_phases(params.seed, params.n_flagella)
+        h0 = model.initial_condition(theta0)
+    else:
+        h0 = np.asarray(initial_state, dtype=float)
+        if h0.shape != model.shape or not np.isfinite(h0).all():
+            raise ParameterError("initial_state", h0.shape, f"must be finite, shape {model.shape}")
+    stepper = stepper_cls(model, dt, h0)
+    recorder = Recorder(record_every)
+    ckpt_path = Path(checkpoint) if checkpoint is not None else None
+    header = _checkpoint_header(params, scheme, dt, record_every)
+    loop_observers: list[Observer] = [recorder, *observers]
+    if ckpt_path is not None:
+        if checkpoint_every is None:
+            raise ParameterError("checkpoint_every", None, "is required with a checkpoint file")
+        steps_per_interval("checkpoint_every", checkpoint_every, dt)
+    guard_every = dt * max(1, round(min(record_every, 1.0) / dt))
+    loop_observers.append(FiniteGuard(guard_every, ckpt_path))
+    checkpointer = (
+        Checkpointer(ckpt_path, float(checkpoint_every), header)
+        if ckpt_path is not None and checkpoint_every is not None
+        else None
+    )
+    if checkpointer is not None:
+        loop_observers.append(checkpointer)
+    loop_observers.append(ProgressBar(dt * max(1, steps // 200), enabled=progress))
+    start_step = 0
+    if resume and ckpt_path is not None and ckpt_path.exists():
+        start_step = _resume(ckpt_path, header, stepper, loop_observers)
+    run = RunContext(stepper=stepper, dt=dt, total_steps=max(steps, start_step), step=start_step)
+    wall = time.perf_counter()
+    run_loop(run, loop_observers, fresh=start_step == 0)
+    wall = time.perf_counter() - wall
+    if checkpointer is not None:
+        checkpointer.write(run)
+    times, frames = recorder.as_arrays()
+    return SimulationResult(
+        params=params,
+        scheme=scheme,
+        dt=dt,
+        times=times,
+        h=frames,
+        xi=model.grid.xi,
+        theta0=theta0,
+        record_every=record_every,
+        steps=run.step,
+        diagnostics={
+            "metachron_version": __version__,
+            "wall_seconds": wall,
+            "resumed_from_step": start_step,
+            "stop_reason": run.stop_reason,
+            "steps_this_session": run.step - start_step,
+        },
+    )
