@@ -33,7 +33,7 @@ from metachron.errors import MetachronError, RunFileError
 RUN_FORMAT = "metachron-run"
 RUN_FORMAT_VERSION = 1
 CHECKPOINT_FORMAT = "metachron-checkpoint"
-NETCDF_ENGINE: Final = "h5netcdf"
+NETCDF_ENGINE: Final = "netcdf4"
 
 
 @contextlib.contextmanager
@@ -81,7 +81,7 @@ def _netcdf_attr(value: Any) -> Any:
 
 
 def write_dataset(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
-    """Write any dataset to netCDF atomically (``h5netcdf`` engine)."""
+    """Write any dataset to netCDF atomically (``netCDF4`` engine)."""
     ds = ds.copy()
     ds.attrs = {k: _netcdf_attr(v) for k, v in ds.attrs.items()}
     with atomic_path(path) as tmp:

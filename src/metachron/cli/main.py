@@ -55,6 +55,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MetachronError as exc:
         print(f"metachron {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        print(f"metachron {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"metachron {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -110,8 +110,8 @@ class Stepper(abc.ABC):
             raise ParameterError(
                 "dt",
                 dt,
-                f"scheme {cls.name!r} is unstable above dt = {limit:.4g} for this grid and "
-                f"coupling (N_c = {model.params.n_flagella}, {model.params.bc}, "
+                f"scheme {cls.name!r} is not stable or not accurate above dt = {limit:.4g} for "
+                f"this grid and coupling (N_c = {model.params.n_flagella}, {model.params.bc}, "
                 f"eps = {model.params.eps}); allowed range (0, {limit:.4g}]",
             )
 

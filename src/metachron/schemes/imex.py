@@ -19,6 +19,13 @@ from metachron.schemes.kernels import banded_lu, banded_solve
 FloatArray = NDArray[np.float64]
 
 
+#: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
+#: stable; the explicit cubic term is not. Measured: SBDF2 stays bounded through saturated
+#: beating (periodic N_c = 30, t = 100) up to dt = 0.024, but the amplitude is then off by
+#: 25 %; 0.01 keeps the synchronized beat (period about 1.1) resolved by > 100 steps.
+MAX_IMEX_DT = 0.01
+
+
 class _ModalSolver:
     """Banded LU factors of ``a I - b dt g_k L`` for every mode ``k`` (one per distinct gain)."""
 
@@ -37,8 +44,16 @@ class _ModalSolver:
         return out.reshape(r.shape)
 
 
+class _IMEXStepper(Stepper):
+    """Base of the IMEX schemes: linear part implicit, so only :data:`MAX_IMEX_DT` limits dt."""
+
+    @classmethod
+    def stability_limit(cls, model: ArrayModel) -> float:
+        return MAX_IMEX_DT
+
+
 @register("imex-euler")
-class IMEXEuler(Stepper):
+class IMEXEuler(_IMEXStepper):
     """First-order IMEX (SBDF1): ``(I - dt g L) u^{n+1} = u^n + dt g N^n``."""
 
     order: ClassVar[int] = 1
@@ -54,7 +69,7 @@ class IMEXEuler(Stepper):
         self.u = self._solver.apply(self.u + self.dt * self._gains * n_hat)
 
 
-class _TwoStep(Stepper):
+class _TwoStep(_IMEXStepper):
     """A two-step IMEX scheme started by one IMEX-Euler step."""
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:

@@ -1,0 +1,65 @@
+"""Argument helpers shared by the sub-commands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from metachron.params import ModelParams
+
+MODEL_DEFAULTS = ModelParams()
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The model options of Eq. (1); defaults None so that a config file can set them."""
+    d = MODEL_DEFAULTS
+    g = parser.add_argument_group("model (Eq. 1)")
+    g.add_argument(
+        "--n-flagella",
+        type=int,
+        metavar="N",
+        help=f"number of flagella N_c >= 1 (default {d.n_flagella})",
+    )
+    g.add_argument(
+        "--bc", choices=("periodic", "open"), help=f"array boundary along nu (default {d.bc})"
+    )
+    g.add_argument("--eps", type=float, help=f"coupling strength eps (default {d.eps})")
+    g.add_argument("--c", type=float, help=f"advection speed c (default {d.c})")
+    g.add_argument(
+        "--length",
+        type=float,
+        metavar="L",
+        help=f"flagellum length L, a multiple of dx (default {d.length})",
+    )
+    g.add_argument("--dx", type=float, help=f"grid spacing along xi (default {d.dx})")
+    g.add_argument(
+        "--amplitude",
+        type=float,
+        help=f"amplitude A of the initial condition Eq. (4) (default {d.amplitude:g})",
+    )
+    g.add_argument("--seed", type=int, help=f"seed of the initial phases (default {d.seed})")
+
+
+def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """Model fields given explicitly on the command line."""
+    names = ("n_flagella", "bc", "eps", "c", "length", "dx", "amplitude", "seed")
+    return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON object on stdout (NaN and infinity written as null)."""
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        return x
+
+    json.dump(clean(obj), sys.stdout, indent=2, sort_keys=True)
+    sys.stdout.write("\n")
