@@ -43,7 +43,7 @@ class RunSettings:
     dt
         Time step (None: the scheme's default).
     record_every
-        Recording interval (a multiple of dt).
+        Recording interval (a multiple of dt; None: about 0.05).
     checkpoint_every
         Checkpoint interval, or None for no checkpoints.
     """
@@ -51,13 +51,13 @@ class RunSettings:
     t_end: float = 40.0
     scheme: str = DEFAULT_SCHEME
     dt: float | None = None
-    record_every: float = 0.05
+    record_every: float | None = None
     checkpoint_every: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("t_end", "record_every", "checkpoint_every", "dt"):
             value = getattr(self, name)
-            if value is None and name in ("checkpoint_every", "dt"):
+            if value is None and name in ("checkpoint_every", "dt", "record_every"):
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParameterError(name, value, "must be a number")

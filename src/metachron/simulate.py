@@ -39,6 +39,9 @@ from metachron.seeding import initial_phases
 
 FloatArray = NDArray[np.float64]
 
+#: Default recording interval (rounded to a multiple of dt): 20 frames per isolated period.
+DEFAULT_RECORD_EVERY = 0.05
+
 #: Largest number of time steps one run accepts (a guard against t_end / dt typos).
 MAX_STEPS = 10**10
 
@@ -205,7 +208,7 @@ def simulate(
     *,
     scheme: str = DEFAULT_SCHEME,
     dt: float | None = None,
-    record_every: float = 0.05,
+    record_every: float | None = None,
     initial_state: FloatArray | None = None,
     observers: Sequence[Observer] = (),
     checkpoint: str | Path | None = None,
@@ -227,7 +230,8 @@ def simulate(
         Time step; default the scheme's ``default_dt``. Explicit schemes refuse a ``dt`` above
         their stability limit.
     record_every
-        Recording interval, a whole multiple of ``dt``.
+        Recording interval, a whole multiple of ``dt``; default the multiple of ``dt``
+        nearest to :data:`DEFAULT_RECORD_EVERY`.
     initial_state
         Start from this state, shape ``(N_c, n)``, instead of Eq. (4) with ``params.seed``.
     observers
@@ -250,6 +254,8 @@ def simulate(
     dt = float(stepper_cls.default_dt if dt is None else dt)
     stepper_cls.check_dt(model, dt)
     steps = total_steps(t_end, dt)
+    if record_every is None:
+        record_every = dt * max(1, round(DEFAULT_RECORD_EVERY / dt))
     steps_per_interval("record_every", record_every, dt)
     theta0: FloatArray | None = None
     if initial_state is None:

@@ -36,7 +36,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     r.add_argument(
         "--record-every",
         type=float,
-        help=f"recording interval in time units, a multiple of dt (default {d.record_every})",
+        help="recording interval in time units, a multiple of dt (default: nearest 0.05)",
     )
     r.add_argument(
         "--checkpoint-every",
