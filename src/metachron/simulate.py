@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from metachron import __version__
 from metachron.errors import ParameterError, RunFileError
@@ -44,6 +45,15 @@ DEFAULT_RECORD_EVERY = 0.05
 
 #: Largest number of time steps one run accepts (a guard against t_end / dt typos).
 MAX_STEPS = 10**10
+
+
+def single_threaded_blas() -> threadpool_limits:
+    """Limit BLAS to one thread: the loop's small products only lose from threading.
+
+    Measured on 2 cores: a ``100 x 100`` by ``100 x 80`` product slows ten-fold when OpenBLAS
+    threads compete with another process; parallelism comes from running samples side by side.
+    """
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def total_steps(t_end: float, dt: float) -> int:
@@ -289,7 +299,8 @@ def simulate(
         start_step = _resume(ckpt_path, header, stepper, loop_observers)
     run = RunContext(stepper=stepper, dt=dt, total_steps=max(steps, start_step), step=start_step)
     wall = time.perf_counter()
-    run_loop(run, loop_observers, fresh=start_step == 0)
+    with single_threaded_blas():
+        run_loop(run, loop_observers, fresh=start_step == 0)
     wall = time.perf_counter() - wall
     if checkpointer is not None:
         checkpointer.write(run)
