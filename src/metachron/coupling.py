@@ -86,7 +86,7 @@ class ModeBasis(abc.ABC):
 FFT_THRESHOLD = 256
 
 
-class _MatrixBasis(ModeBasis):
+class MatrixBasis(ModeBasis):
     """A basis applied as a dense orthonormal product ``Q^T x`` (``Q``: eigenvectors)."""
 
     @property
@@ -104,7 +104,7 @@ class _MatrixBasis(ModeBasis):
 
 
 @dataclasses.dataclass(frozen=True)
-class HartleyBasis(_MatrixBasis):
+class HartleyBasis(MatrixBasis):
     """Periodic ring: orthonormal discrete Hartley transform (real, self-inverse)."""
 
     n_flagella: int
@@ -132,7 +132,7 @@ class HartleyBasis(_MatrixBasis):
 
 
 @dataclasses.dataclass(frozen=True)
-class SineBasis(_MatrixBasis):
+class SineBasis(MatrixBasis):
     """Open chain: orthonormal DST-I (real, self-inverse)."""
 
     n_flagella: int
@@ -158,7 +158,7 @@ class SineBasis(_MatrixBasis):
         return self.to_modes(x)
 
 
-class DenseBasis(_MatrixBasis):
+class DenseBasis(MatrixBasis):
     """Any symmetric coupling matrix, through its dense eigendecomposition.
 
     Parameters

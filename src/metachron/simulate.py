@@ -91,12 +91,10 @@ def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True)
         for obs, stride in zip(observers, strides, strict=True):
             if stride is not None:
                 obs.observe(run)
-    step_once = run.stepper.step
     while run.step < run.total_steps and run.stop_reason is None:
         due = [run.step + s - run.step % s for s in strides if s is not None]
         target = min([*due, run.total_steps])
-        for _ in range(target - run.step):
-            step_once()
+        run.stepper.advance(target - run.step)
         run.step = target
         for obs, stride in zip(observers, strides, strict=True):
             if stride is not None and run.step % stride == 0:

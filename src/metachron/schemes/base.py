@@ -95,6 +95,11 @@ class Stepper(abc.ABC):
     def step(self) -> None:
         """Advance the state by one time step ``dt``."""
 
+    def advance(self, n_steps: int) -> None:
+        """Advance by ``n_steps`` steps (schemes may override with a fused kernel)."""
+        for _ in range(n_steps):
+            self.step()
+
     @classmethod
     def stability_limit(cls, model: ArrayModel) -> float:
         """Largest stable ``dt`` for ``model`` (``inf`` where the stiff part is implicit)."""

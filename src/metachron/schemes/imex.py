@@ -12,9 +12,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from metachron.coupling import FFT_THRESHOLD, MatrixBasis
 from metachron.model import ArrayModel
 from metachron.schemes.base import Stepper, register
-from metachron.schemes.kernels import banded_lu, banded_solve
+from metachron.schemes.kernels import banded_lu, banded_solve, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
 
@@ -125,6 +126,56 @@ class SBDF2(_TwoStep):
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
         rhs = 4.0 * self.u - u_prev + (2.0 * self.dt) * self._gains * (2.0 * n_hat - n_prev)
         return self._solver.apply(rhs)
+
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` steps with the fused compiled kernel (dense mode transforms).
+
+        Falls back to :meth:`step` for the first (start-up) step and for FFT-sized arrays.
+        """
+        basis = self.model.basis
+        if n_steps > 0 and self.u_prev is None:
+            self.step()
+            n_steps -= 1
+        if n_steps <= 0:
+            return
+        if not isinstance(basis, MatrixBasis) or basis.n_flagella > FFT_THRESHOLD:
+            super().advance(n_steps)
+            return
+        assert self.u_prev is not None
+        assert self.n_prev is not None
+        shape = self.u.shape
+        u = np.ascontiguousarray(self.u.reshape(-1, *shape[-2:]))
+        u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))
+        n_prev = np.ascontiguousarray(self.n_prev.reshape(u.shape))
+        sbdf2_advance(
+            u,
+            u_prev,
+            n_prev,
+            self._to_modes,
+            self._from_modes,
+            self._solver.bands,
+            self.model.gains,
+            self.dt,
+            1.0 / self.model.grid.dx**2,
+            n_steps,
+        )
+        self.u, self.u_prev, self.n_prev = (
+            u.reshape(shape),
+            u_prev.reshape(shape),
+            n_prev.reshape(shape),
+        )
+
+    @property
+    def _to_modes(self) -> FloatArray:
+        basis = self.model.basis
+        assert isinstance(basis, MatrixBasis)
+        return np.ascontiguousarray(basis.vectors.T)
+
+    @property
+    def _from_modes(self) -> FloatArray:
+        basis = self.model.basis
+        assert isinstance(basis, MatrixBasis)
+        return np.ascontiguousarray(basis.vectors)
 
 
 @register("cnab2")

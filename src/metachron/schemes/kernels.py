@@ -99,3 +99,54 @@ def cubic_of_second_derivative(h: FloatArray, inv_dx2: float, out: FloatArray) -
                 d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
                 out[s, j, i] = d * d * d
             out[s, j, n - 1] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def sbdf2_advance(
+    u: FloatArray,
+    u_prev: FloatArray,
+    n_prev: FloatArray,
+    to_modes: FloatArray,
+    from_modes: FloatArray,
+    bands: FloatArray,
+    gains: FloatArray,
+    dt: float,
+    inv_dx2: float,
+    n_steps: int,
+) -> None:
+    """Advance SBDF2 by ``n_steps`` steps in place, fused into one compiled loop.
+
+    Same arithmetic as :class:`metachron.schemes.imex.SBDF2` step by step:
+    ``(3 u^{n+1} - 4 u^n + u^{n-1}) = 2 dt g (L u^{n+1} + 2 N^n - N^{n-1})``. ``u, u_prev,
+    n_prev`` have shape ``(S, K, n)``; ``to_modes``/``from_modes`` are the ``K x K`` mode
+    transform matrices (``P`` and ``P^{-1}``); ``bands`` the LU factors of ``3 I - 2 dt g_k L``.
+    """
+    S, K, n = u.shape
+    cubic = np.empty((K, n))
+    rhs = np.empty(n)
+    new = np.empty(n)
+    for _ in range(n_steps):
+        for s in range(S):
+            h = np.dot(from_modes, u[s])
+            for j in range(K):
+                row = h[j]
+                d = (row[1] - 2.0 * row[0]) * inv_dx2
+                cubic[j, 0] = d * d * d
+                for i in range(1, n - 1):
+                    d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
+                    cubic[j, i] = d * d * d
+                cubic[j, n - 1] = 0.0
+            n_hat = np.dot(to_modes, cubic)
+            for k in range(K):
+                g2 = 2.0 * dt * gains[k]
+                for i in range(n):
+                    rhs[i] = (
+                        4.0 * u[s, k, i]
+                        - u_prev[s, k, i]
+                        + g2 * (2.0 * n_hat[k, i] - n_prev[s, k, i])
+                    )
+                _solve_one(bands[k], rhs, new)
+                for i in range(n):
+                    u_prev[s, k, i] = u[s, k, i]
+                    u[s, k, i] = new[i]
+                    n_prev[s, k, i] = n_hat[k, i]
