@@ -1,0 +1,145 @@
+"""``metachron stability``: linear stability of the twisted states of a ring (Sec. IV B).
+
+Evaluates Eq. (linear-growth-rate-a) (general ``Gamma``: ``Lambda(q) = eps omega [(g_+ +
+g_-)(1 - cos q) + i (g_+ - g_-) sin q]``) for every winding number ``n in (-N_c/2, N_c/2]``
+(``psi_0 = 2 pi n / N_c``). Exit status: 0 if some twisted state is linearly stable, 1 if none
+is (the analysis is still printed, with ``"stable_winding_numbers": []``), 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from metachron.errors import ParameterError
+from metachron.phase.coupling_function import CouplingFunction
+from metachron.phase.stability import StabilityAnalysis, twisted_state_stability
+
+DEFAULT_A = 1.0
+DEFAULT_ALPHA_OVER_PI = -0.3
+
+
+def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--gamma``, ``--A``, ``--alpha``/``--alpha-over-pi`` (shared by the phase commands)."""
+    parser.add_argument(
+        "--gamma", default="sinusoidal", metavar="sinusoidal|FILE.nc",
+        help="coupling function: 'sinusoidal' for -A sin(psi + alpha) (Eq. (sin-approx)) or "
+             "a netCDF file with variables gamma_cos, gamma_sin on dim harmonic "
+             "(default: sinusoidal)")
+    parser.add_argument("--A", type=float, default=None,
+                        help=f"coupling amplitude A > 0 (default {DEFAULT_A}; sinusoidal only)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--alpha", type=float, default=None,
+                       help="phase shift alpha in radians (default -0.3 pi; sinusoidal only)")
+    group.add_argument("--alpha-over-pi", type=float, default=None,
+                       help="phase shift alpha in units of pi (default -0.3)")
+
+
+def gamma_from_args(args: argparse.Namespace) -> CouplingFunction:
+    """The coupling function the ``--gamma``/``--A``/``--alpha`` options describe."""
+    alpha_given = args.alpha is not None or args.alpha_over_pi is not None
+    if args.gamma != "sinusoidal":
+        if args.A is not None or alpha_given:
+            raise ParameterError("--A/--alpha", "given with a Gamma file",
+                                 "only with --gamma sinusoidal")
+        return CouplingFunction.load(args.gamma)
+    alpha = math.pi * DEFAULT_ALPHA_OVER_PI
+    if args.alpha is not None:
+        alpha = args.alpha
+    elif args.alpha_over_pi is not None:
+        alpha = math.pi * args.alpha_over_pi
+    A = DEFAULT_A if args.A is None else args.A
+    if not math.isfinite(A) or A <= 0:
+        raise ParameterError("--A", A, "the coupling amplitude must be a finite number > 0")
+    if not math.isfinite(alpha):
+        raise ParameterError("--alpha", alpha, "must be finite (radians)")
+    return CouplingFunction.sinusoidal(A, alpha)
+
+
+def check_coupling_options(args: argparse.Namespace) -> None:
+    """Validate ``--eps``/``--omega`` with the CLI's spelling of the names."""
+    for flag, value in (("--eps", args.eps), ("--omega", args.omega)):
+        if not math.isfinite(value) or value <= 0:
+            raise ParameterError(flag, value, "must be a finite number > 0")
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``metachron stability``."""
+    p = subparsers.add_parser(
+        "stability", help="linear stability of twisted (metachronal-wave) states",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--n-flagella", type=int, required=True, metavar="N",
+                   help="number of flagella N_c >= 2 in the ring")
+    add_gamma_arguments(p)
+    p.add_argument("--bc", choices=("periodic",), default="periodic",
+                   help="array boundary (twisted states exist on a periodic ring only)")
+    p.add_argument("--eps", type=float, default=0.4, help="coupling strength (default 0.4)")
+    p.add_argument("--omega", type=float, default=1.1,
+                   help="intrinsic angular frequency, nondimensional (default 1.1)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (growth rates for k = 1 .. N_c/2)")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                   help="write Re Lambda(q) for every winding number to this image")
+    p.set_defaults(func=run)
+
+
+def _report(res: StabilityAnalysis, gamma: CouplingFunction, args: argparse.Namespace
+            ) -> dict[str, Any]:
+    out = res.to_dict(k_max=res.n_flagella // 2)
+    A, alpha = gamma.first_harmonic()
+    out["parameters"] = {
+        "n_flagella": res.n_flagella, "bc": args.bc, "eps": args.eps, "omega": args.omega,
+        "gamma": args.gamma, "gamma_cos": list(gamma.cos_coeffs),
+        "gamma_sin": list(gamma.sin_coeffs), "first_harmonic_A": A,
+        "first_harmonic_alpha": alpha}
+    out["has_stable_state"] = res.has_stable_state
+    return out
+
+
+def _table(res: StabilityAnalysis) -> str:
+    lines = [f"twisted states of a ring of N_c = {res.n_flagella} (eps = {res.eps:g}, "
+             f"omega = {res.omega:g})", f"{'n':>5} {'psi0/pi':>9} {'max Re Lambda':>15}  status"]
+    for s in res.states:
+        lines.append(f"{s.n:>5d} {s.psi0 / math.pi:>9.4f} {s.max_real:>15.6e}  {s.status}")
+    lines.append(f"stable: {res.stable}  ({res.n_stable} states)")
+    if res.marginal:
+        lines.append(f"marginal: {res.marginal}")
+    return "\n".join(lines)
+
+
+def _save_plot(res: StabilityAnalysis, path: Path) -> None:
+    from metachron.plotting.theory import plot_growth_rates
+
+    fig = plot_growth_rates(res)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ParameterError("--plot", str(path), f"cannot write: {exc.strerror}") from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the analysis; returns 0, or 1 if no twisted state is stable."""
+    if args.n_flagella < 2:
+        raise ParameterError("--n-flagella", args.n_flagella, "must be an integer >= 2")
+    check_coupling_options(args)
+    gamma = gamma_from_args(args)
+    res = twisted_state_stability(gamma, args.n_flagella, args.eps, args.omega)
+    if args.plot is not None:
+        _save_plot(res, args.plot)
+    if args.json:
+        print(json.dumps(_report(res, gamma, args)))
+    else:
+        print(_table(res))
+    if not res.has_stable_state:
+        print("metachron stability: no twisted state is linearly stable for this Gamma",
+              file=sys.stderr)
+        return 1
+    return 0
