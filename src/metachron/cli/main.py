@@ -17,7 +17,12 @@ from metachron.errors import MetachronError
 
 #: Sub-command modules, in the order ``metachron --help`` lists them.
 COMMANDS: tuple[str, ...] = (
+    "demo",
     "simulate",
+    "analyze",
+    "plot",
+    "stability",
+    "phase_model",
 )
 
 
