@@ -34,20 +34,25 @@ def rel(a: FloatArray, b: FloatArray) -> float:
 
 
 def study(name: str, params: ModelParams, h0: FloatArray, t: float, dts: list[float]) -> None:
+    """Errors of every scheme against a Richardson-extrapolated paper-scheme reference."""
     t0 = time.perf_counter()
-    ref = integrate(params, h0, "paper", 1e-5, t)
+    paper = integrate(params, h0, "paper", 1e-5, t)
+    paper_half = integrate(params, h0, "paper", 5e-6, t)
+    ref = 2.0 * paper_half - paper  # first-order Euler: the extrapolation is O(dt^2)
     print(
         f"\n### {name}: N_c = {params.n_flagella} {params.bc}, t = {t}, "
-        f"|h| = {np.abs(ref).max():.3g} (paper run {time.perf_counter() - t0:.0f} s)"
+        f"max|h| = {np.abs(ref).max():.3g} (paper runs {time.perf_counter() - t0:.0f} s)"
     )
-    print("| scheme | dt | rel. L2 error vs paper | observed order |")
-    print("|---|---:|---:|---:|")
-    for scheme in ("sbdf2", "cnab2", "imex-euler"):
+    print(f"paper (dt = 1e-5) against the extrapolated reference: {rel(paper, ref):.3e}")
+    print("| scheme | dt | rel. L2 error vs reference | observed order | vs paper dt=1e-5 |")
+    print("|---|---:|---:|---:|---:|")
+    for scheme in ("sbdf2", "sbdf3", "imex-euler"):
         prev = None
         for dt in dts:
-            err = rel(integrate(params, h0, scheme, dt, t), ref)
+            h = integrate(params, h0, scheme, dt, t)
+            err = rel(h, ref)
             order = "" if prev is None else f"{np.log2(prev / err):.2f}"
-            print(f"| {scheme} | {dt:g} | {err:.3e} | {order} |")
+            print(f"| {scheme} | {dt:g} | {err:.3e} | {order} | {rel(h, paper):.3e} |")
             prev = err
 
 

@@ -18,7 +18,7 @@ from metachron.params import ModelParams
 from metachron.schemes import get_scheme
 from metachron.simulate import single_threaded_blas
 
-CASES = (("paper", 1e-5), ("sbdf2", 2e-3), ("sbdf2", 4e-3), ("cnab2", 1e-3))
+CASES = (("paper", 1e-5), ("sbdf2", 2e-3), ("sbdf2", 4e-3), ("sbdf3", 2e-3))
 
 
 def seconds_per_step(params: ModelParams, scheme: str, dt: float, steps: int) -> float:

@@ -4,8 +4,8 @@
     Explicit Euler, the paper's scheme (dt = 1e-5).
 ``sbdf2`` (default)
     Second-order IMEX BDF: linear part implicit in the coupling's mode basis.
-``cnab2``
-    Crank-Nicolson / Adams-Bashforth 2, second order, for cross-checks.
+``sbdf3``
+    Third-order IMEX BDF, for cross-checks.
 ``imex-euler``
     First-order IMEX Euler.
 """

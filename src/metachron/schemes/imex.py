@@ -178,23 +178,72 @@ class SBDF2(_TwoStep):
         return np.ascontiguousarray(basis.vectors)
 
 
-@register("cnab2")
-class CNAB2(_TwoStep):
-    """Crank-Nicolson for the linear part, second-order Adams-Bashforth for the cubic term.
+@register("sbdf3")
+class SBDF3(_IMEXStepper):
+    """Third-order semi-implicit BDF, for cross-checks of SBDF2.
 
-    ``(u^{n+1} - u^n)/dt = g L (u^{n+1} + u^n)/2 + g (3 N^n - N^{n-1})/2``. A-stable but not
-    L-stable: the stiffest modes are barely damped, which SBDF2 avoids.
+    ``(11 u^{n+1} - 18 u^n + 9 u^{n-1} - 2 u^{n-2}) / (6 dt)
+    = g L u^{n+1} + g (3 N^n - 3 N^{n-1} + N^{n-2})``, started by one IMEX-Euler and one
+    SBDF2 step. (Crank-Nicolson/Adams-Bashforth was tried and rejected: CN barely damps the
+    stiff bending modes, and with the explicit cubic term it blows up in saturated beating at
+    every dt down to 5e-4.)
     """
 
-    order: ClassVar[int] = 2
-    default_dt: ClassVar[float] = 1e-3
+    order: ClassVar[int] = 3
+    default_dt: ClassVar[float] = 2e-3
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
+
+    #: SBDF2 sub-steps per step for the two start-up steps; their error, O((dt/m)^2 dt),
+    #: keeps the scheme third order (an IMEX-Euler start would cost it one order).
+    startup_substeps: ClassVar[int] = 8
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, 1.0, 0.5 * self.dt)
+        self._solver = _ModalSolver(model, 11.0, 6.0 * self.dt)
+        self.u_hist: list[FloatArray] = []  # u^{n-1}, u^{n-2}
+        self.n_hist: list[FloatArray] = []  # N^{n-1}, N^{n-2}
+        self._sub: SBDF2 | None = None
 
-    def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
-        explicit = self.u + (0.5 * self.dt) * self._gains * (self.u @ self.model.linear.T)
-        rhs = explicit + (0.5 * self.dt) * self._gains * (3.0 * n_hat - n_prev)
-        return self._solver.apply(rhs)
+    def _start_up_step(self) -> None:
+        """One of the first two steps: ``startup_substeps`` SBDF2 sub-steps."""
+        if self._sub is None:
+            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h)
+        self.u_hist = [self.u, *self.u_hist]
+        self.n_hist = [self.modal_nonlinear(self.u), *self.n_hist]
+        for _ in range(self.startup_substeps):
+            self._sub.step()
+        self.u = self._sub.u.copy()
+        if len(self.u_hist) == 2:
+            self._sub = None
+
+    def step(self) -> None:
+        if len(self.u_hist) < 2:
+            self._start_up_step()
+            return
+        g_dt = self.dt * self._gains
+        n_hat = self.modal_nonlinear(self.u)
+        u, uh, nh = self.u, self.u_hist, self.n_hist
+        rhs = 18.0 * u - 9.0 * uh[0] + 2.0 * uh[1]
+        rhs += 6.0 * g_dt * (3.0 * n_hat - 3.0 * nh[0] + nh[1])
+        self.u_hist = [u, uh[0]]
+        self.n_hist = [n_hat, nh[0]]
+        self.u = self._solver.apply(rhs)
+
+    def get_state(self) -> dict[str, FloatArray]:
+        state = super().get_state()
+        for i, (uh, nh) in enumerate(zip(self.u_hist, self.n_hist, strict=True)):
+            state[f"u_hist{i}"] = uh.copy()
+            state[f"n_hist{i}"] = nh.copy()
+        if self._sub is not None:
+            state.update({f"sub.{k}": v for k, v in self._sub.get_state().items()})
+        return state
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        super().set_state(state)
+        count = sum(1 for k in state if k.startswith("u_hist"))
+        self.u_hist = [np.array(state[f"u_hist{i}"], dtype=float) for i in range(count)]
+        self.n_hist = [np.array(state[f"n_hist{i}"], dtype=float) for i in range(count)]
+        self._sub = None
+        if "sub.u" in state:
+            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h)
+            self._sub.set_state({k[4:]: v for k, v in state.items() if k.startswith("sub.")})
