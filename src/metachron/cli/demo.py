@@ -35,7 +35,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help="simulated time; in-phase states settle by t ~ 10, metachronal waves "
         "by t ~ 80 (default 80)",
     )
-    p.add_argument("--seed", type=int, default=2, help="seed of the initial phases (default 2)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=4,
+        help="seed of the initial phases (default 4: a metachronal wave, n = 1)",
+    )
     p.add_argument("--dt", type=float, default=4e-3, help="sbdf2 time step (default 4e-3)")
     p.add_argument("--json", action="store_true", help="print the analysis as one JSON object")
     p.set_defaults(func=run)
