@@ -13,7 +13,9 @@ to grow, see REFERENCE.md):
   diagonalises every symmetric circulant (``lambda_k = 2 cos(2 pi k / N)``); via one FFT;
 * open chain: the orthonormal DST-I, ``sqrt(2/(N+1)) sin(pi (j+1)(k+1)/(N+1))``
   (``lambda_k = 2 cos(pi (k+1)/(N+1))``);
-* any other symmetric coupling (e.g. longer-range kernels): a dense eigenbasis from ``eigh``.
+* any other symmetric coupling (a chain with longer-range kernels): a dense eigenbasis.
+
+This module is a leaf: it imports nothing from metachron.
 
 All transforms act on axis ``-2`` (the flagellum axis) of arrays shaped ``(..., N_c, n)``.
 """
@@ -31,25 +33,63 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
-def adjacency(n_flagella: int, bc: str) -> FloatArray:
-    """Nearest-neighbour adjacency matrix ``A`` of Eq. (1).
+def kernel_weights(coupling_range: int, coupling_decay: float) -> FloatArray:
+    """Coupling weights ``w_r = r^(-p)`` for neighbour distances ``r = 1..R``.
 
-    For a periodic ring ``A[j, j +- 1 mod N] += 1`` (so ``N = 1`` gives ``A = [[2]]``, a
-    flagellum coupled to its two images, and ``N = 2`` gives ``[[0, 2], [2, 0]]``). For an open
-    chain the end flagella have one neighbour.
+    ``R = 1`` is the paper's nearest-neighbour coupling (``w_1 = 1``, so ``eps`` keeps its
+    meaning); ``R > 1`` extends it to longer range with a power-law decay of exponent ``p``
+    (the paper's first "future direction").
+    """
+    r = np.arange(1, coupling_range + 1, dtype=float)
+    result: FloatArray = r ** (-float(coupling_decay))
+    return result
+
+
+def adjacency(
+    n_flagella: int, bc: str, coupling_range: int = 1, coupling_decay: float = 1.0
+) -> FloatArray:
+    """Coupling matrix ``A`` of Eq. (1), nearest-neighbour by default.
+
+    For a periodic ring ``A[j, j +- r mod N] += w_r`` (so with ``R = 1``, ``N = 1`` gives
+    ``A = [[2]]``, a flagellum coupled to its two images, and ``N = 2`` gives
+    ``[[0, 2], [2, 0]]``). For an open chain the flagella near the ends have fewer neighbours.
     """
     n = n_flagella
     A = np.zeros((n, n))
     idx = np.arange(n)
-    if bc == "periodic":
-        np.add.at(A, (idx, (idx + 1) % n), 1.0)
-        np.add.at(A, (idx, (idx - 1) % n), 1.0)
-    elif bc == "open":
-        A[idx[:-1], idx[1:]] = 1.0
-        A[idx[1:], idx[:-1]] = 1.0
-    else:
-        raise ValueError(f"unknown array boundary {bc!r}")
+    for r, w in enumerate(kernel_weights(coupling_range, coupling_decay), start=1):
+        if bc == "periodic":
+            np.add.at(A, (idx, (idx + r) % n), w)
+            np.add.at(A, (idx, (idx - r) % n), w)
+        elif bc == "open":
+            if r < n:
+                A[idx[:-r], idx[r:]] += w
+                A[idx[r:], idx[:-r]] += w
+        else:
+            raise ValueError(f"unknown array boundary {bc!r}")
     return A
+
+
+def coupling_eigenvalues(
+    n_flagella: int, bc: str, coupling_range: int = 1, coupling_decay: float = 1.0
+) -> FloatArray:
+    """Eigenvalues of :func:`adjacency`, in the order of the fast basis's modes.
+
+    Ring: ``lambda_k = sum_r 2 w_r cos(2 pi k r / N)`` (a circulant); chain with ``R = 1``:
+    ``2 cos(pi k / (N + 1))``, ``k = 1..N``; otherwise from a dense symmetric eigensolver.
+    """
+    n = n_flagella
+    if bc == "periodic":
+        k = np.arange(n)[:, None]
+        r = np.arange(1, coupling_range + 1)[None, :]
+        w = kernel_weights(coupling_range, coupling_decay)[None, :]
+        result: FloatArray = (2.0 * w * np.cos(2.0 * np.pi * k * r / n)).sum(axis=1)
+        return result
+    if bc == "open" and coupling_range == 1:
+        chain: FloatArray = 2.0 * np.cos(np.pi * np.arange(1, n + 1) / (n + 1))
+        return chain
+    dense = np.asarray(np.linalg.eigvalsh(adjacency(n, bc, coupling_range, coupling_decay)), float)
+    return dense
 
 
 class ModeBasis(abc.ABC):
@@ -105,14 +145,20 @@ class MatrixBasis(ModeBasis):
 
 @dataclasses.dataclass(frozen=True)
 class HartleyBasis(MatrixBasis):
-    """Periodic ring: orthonormal discrete Hartley transform (real, self-inverse)."""
+    """Periodic ring: orthonormal discrete Hartley transform (real, self-inverse).
+
+    It diagonalises every symmetric circulant, so it serves any ring coupling kernel.
+    """
 
     n_flagella: int
+    coupling_range: int = 1
+    coupling_decay: float = 1.0
 
     @cached_property
     def eigenvalues(self) -> FloatArray:
-        k = np.arange(self.n_flagella)
-        return 2.0 * np.cos(2.0 * np.pi * k / self.n_flagella)
+        return coupling_eigenvalues(
+            self.n_flagella, "periodic", self.coupling_range, self.coupling_decay
+        )
 
     @cached_property
     def vectors(self) -> FloatArray:
@@ -191,10 +237,15 @@ class DenseBasis(MatrixBasis):
         return self._dense_from(x)
 
 
-def mode_basis(n_flagella: int, bc: str) -> ModeBasis:
-    """The fast real eigenbasis of the nearest-neighbour coupling for ``bc``."""
+def mode_basis(
+    n_flagella: int, bc: str, coupling_range: int = 1, coupling_decay: float = 1.0
+) -> ModeBasis:
+    """The fast real eigenbasis of the coupling: Hartley (ring), sine (chain, ``R = 1``), or
+    a dense eigenbasis (chain with longer-range coupling)."""
     if bc == "periodic":
-        return HartleyBasis(n_flagella)
-    if bc == "open":
+        return HartleyBasis(n_flagella, coupling_range, coupling_decay)
+    if bc == "open" and coupling_range == 1:
         return SineBasis(n_flagella)
+    if bc == "open":
+        return DenseBasis(adjacency(n_flagella, bc, coupling_range, coupling_decay))
     raise ValueError(f"unknown array boundary {bc!r}")

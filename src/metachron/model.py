@@ -32,14 +32,20 @@ class ArrayModel:
     params
         Model parameters (validated on construction of :class:`ModelParams`).
     basis
-        Eigenbasis of the coupling matrix; by default the nearest-neighbour one for
-        ``params.bc`` (Hartley modes for a ring, sine modes for a chain).
+        Eigenbasis of the coupling matrix; by default the one for ``params`` (Hartley modes
+        for a ring, sine modes for a nearest-neighbour chain, dense otherwise).
     """
 
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
         self.params = params
         self.grid = FlagellumGrid(params.length, params.dx)
-        self.basis = basis if basis is not None else mode_basis(params.n_flagella, params.bc)
+        self.basis = (
+            basis
+            if basis is not None
+            else mode_basis(
+                params.n_flagella, params.bc, params.coupling_range, params.coupling_decay
+            )
+        )
         if self.basis.n_flagella != params.n_flagella:
             raise ValueError("basis size does not match n_flagella")
 

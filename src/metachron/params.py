@@ -12,6 +12,9 @@ import math
 from collections.abc import Mapping
 from typing import Any, Literal
 
+import numpy as np
+
+from metachron.coupling import coupling_eigenvalues
 from metachron.errors import ParameterError
 
 ArrayBoundary = Literal["periodic", "open"]
@@ -41,7 +44,9 @@ def _integer(name: str, value: Any) -> int:
     return value
 
 
-def max_coupling(n_flagella: int, bc: str) -> float:
+def max_coupling(
+    n_flagella: int, bc: str, coupling_range: int = 1, coupling_decay: float = 1.0
+) -> float:
     """Largest coupling strength for which ``I - eps A`` is positive definite.
 
     Parameters
@@ -50,19 +55,18 @@ def max_coupling(n_flagella: int, bc: str) -> float:
         Number of flagella ``N_c``.
     bc
         Array boundary, ``"periodic"`` or ``"open"``.
+    coupling_range, coupling_decay
+        Range ``R`` and decay exponent ``p`` of the coupling kernel (``R = 1``: the paper).
 
     Returns
     -------
     float
-        ``1 / lambda_max(A)``: ``1/2`` for a periodic ring (``A`` has eigenvalues
+        ``1/lambda_max(A)``: ``1/2`` for a nearest-neighbour ring (``A`` has eigenvalues
         ``2 cos(2 pi k / N_c)``), ``1 / (2 cos(pi / (N_c + 1)))`` for an open chain, and
-        infinity for a single open flagellum (no neighbours).
+        infinity when ``A`` has no positive eigenvalue (a single open flagellum).
     """
-    if bc == "periodic":
-        return 0.5
-    if n_flagella == 1:
-        return math.inf
-    return 1.0 / (2.0 * math.cos(math.pi / (n_flagella + 1)))
+    lam = float(np.max(coupling_eigenvalues(n_flagella, bc, coupling_range, coupling_decay)))
+    return 1.0 / lam if lam > 1e-12 else math.inf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +93,11 @@ class ModelParams:
         Amplitude ``A`` of the initial condition Eq. (4) (paper: 1e-8).
     seed
         Seed of the initial phases ``theta_j^0`` (a non-negative integer).
+    coupling_range
+        Extension beyond the paper: each flagellum couples to neighbours up to ``R`` apart
+        with weights ``r^(-p)`` (``R = 1``, the default, is the paper's Eq. 1).
+    coupling_decay
+        Decay exponent ``p >= 0`` of the longer-range coupling.
     """
 
     n_flagella: int = 30
@@ -99,6 +108,8 @@ class ModelParams:
     dx: float = 0.15
     amplitude: float = 1e-8
     seed: int = 0
+    coupling_range: int = 1
+    coupling_decay: float = 1.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -130,14 +141,24 @@ class ModelParams:
             raise ParameterError(
                 "dx", dx, f"L/dx = {n_int} intervals; must be in [8, {MAX_INTERVALS}]"
             )
+        rng = _integer("coupling_range", self.coupling_range)
+        if not 1 <= rng <= max(1, n // 2):
+            raise ParameterError(
+                "coupling_range", self.coupling_range, f"must be in [1, max(1, N_c // 2) = {max(1, n // 2)}]"
+            )
+        set_(self, "coupling_range", rng)
+        decay = _finite_number("coupling_decay", self.coupling_decay)
+        if not 0 <= decay <= 10:
+            raise ParameterError("coupling_decay", self.coupling_decay, "must be in [0, 10]")
+        set_(self, "coupling_decay", decay)
         eps = _finite_number("eps", self.eps)
-        eps_max = max_coupling(n, self.bc)
+        eps_max = max_coupling(n, self.bc, rng, decay)
         if not 0 <= eps < eps_max:
             raise ParameterError(
                 "eps",
                 self.eps,
                 f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A is positive definite "
-                f"({self.bc} array, N_c = {n})",
+                f"({self.bc} array, N_c = {n}, coupling range {rng})",
             )
         set_(self, "eps", eps)
         amp = _finite_number("amplitude", self.amplitude)

@@ -41,11 +41,34 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"amplitude A of the initial condition Eq. (4) (default {d.amplitude:g})",
     )
     g.add_argument("--seed", type=int, help=f"seed of the initial phases (default {d.seed})")
+    g.add_argument(
+        "--coupling-range",
+        type=int,
+        metavar="R",
+        help="beyond the paper: couple flagella up to R apart (default 1, nearest neighbours)",
+    )
+    g.add_argument(
+        "--coupling-decay",
+        type=float,
+        metavar="P",
+        help="decay exponent p of the coupling weights r^-p for R > 1 (default 1.0)",
+    )
 
 
 def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """Model fields given explicitly on the command line."""
-    names = ("n_flagella", "bc", "eps", "c", "length", "dx", "amplitude", "seed")
+    names = (
+        "n_flagella",
+        "bc",
+        "eps",
+        "c",
+        "length",
+        "dx",
+        "amplitude",
+        "seed",
+        "coupling_range",
+        "coupling_decay",
+    )
     return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
 
 
