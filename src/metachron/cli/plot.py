@@ -1,0 +1,60 @@
+"""``metachron plot``: snapshot of the array and kymograph of tau_j(t) (Figs. 2 and 4)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from metachron.errors import ParameterError
+from metachron.io import atomic_path, check_writable, read_run
+from metachron.observables import analyze
+from metachron.observables.runfile import validate_run_dataset
+from metachron.plotting.array import DEFAULT_SPACING, array_figure
+
+FORMATS = (".png", ".pdf")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    """Register ``plot``."""
+    p = subparsers.add_parser(
+        "plot",
+        help="draw a snapshot of the waveforms and/or the kymograph of tau_j(t)",
+        description="Snapshot: every waveform h_j(xi) at the frame nearest T, drawn at "
+        "nu = j d + h_j (Figs. 2a,b, 4a). Kymograph: tau_j(t) of Eq. (5), time horizontal, "
+        "pair j vertical (Figs. 2c,d, 4b). Both options: two panels.",
+    )
+    p.add_argument("run", type=Path, metavar="RUN.nc", help="run file written by 'simulate'")
+    p.add_argument(
+        "--snapshot", type=float, metavar="T", help="time of the snapshot (nearest frame)"
+    )
+    p.add_argument("--kymograph", action="store_true", help="draw tau_j(t) as an image")
+    p.add_argument(
+        "--spacing",
+        type=float,
+        default=DEFAULT_SPACING,
+        metavar="D",
+        help=f"display spacing d between flagella along nu (default {DEFAULT_SPACING})",
+    )
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Draw the requested panels and save the figure atomically."""
+    suffix = args.output.suffix.lower()
+    if suffix not in FORMATS:
+        raise ParameterError("--output", str(args.output), "a file name ending in .png or .pdf")
+    if args.snapshot is None and not args.kymograph:
+        raise ParameterError("--snapshot/--kymograph", "neither", "give at least one of them")
+    if not args.spacing > 0:
+        raise ParameterError("--spacing", args.spacing, "positive")
+    check_writable(args.output)
+    ds = read_run(args.run)
+    validate_run_dataset(ds)
+    delays = analyze(ds).delays if args.kymograph else None
+    fig = array_figure(ds, snapshot=args.snapshot, delays=delays, spacing=args.spacing)
+    with atomic_path(args.output) as tmp:
+        fig.savefig(tmp, format=suffix[1:], dpi=150)
+    return 0

@@ -1,0 +1,118 @@
+"""Beat angular frequency ``omega`` of a (steady) run, from its Fourier transform.
+
+Sec. III A of the paper computes ``omega`` "via Fourier transform" of the steady beating. Here
+a Hann-windowed, zero-padded FFT of a few signals ``h_j(xi_k, t)`` (several flagella, several
+points along the flagellum) locates the spectral peak; the peak is then refined below the
+frequency resolution by a nonlinear least-squares fit: ``omega`` maximises the energy of the
+signals explained by a periodic model ``a_0 + sum_{m=1..K} [a_m cos(m omega t) + b_m sin(m
+omega t)]`` (one set of coefficients per signal, fitted jointly). For a signal that is exactly
+periodic with at most ``K`` harmonics the fit is exact, however few periods are recorded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+
+from metachron.errors import MetachronError, ParameterError
+
+FloatArray = NDArray[np.float64]
+
+#: Zero-padding factor of the coarse FFT.
+_PAD = 8
+#: Most flagella and points along each flagellum used as signals.
+_MAX_FLAGELLA = 8
+_XI_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+
+
+def _signals(h: FloatArray) -> FloatArray:
+    """A few columns ``h_j(xi_k, t)`` of a ``(time, flagellum, xi)`` array, mean removed."""
+    n_fl, n_xi = h.shape[1], h.shape[2]
+    flagella = np.unique(np.linspace(0, n_fl - 1, min(n_fl, _MAX_FLAGELLA)).round().astype(int))
+    points = np.unique([max(0, round(f * n_xi) - 1) for f in _XI_FRACTIONS])
+    x = h[:, flagella][:, :, points].reshape(h.shape[0], -1)
+    return x - x.mean(axis=0)
+
+
+def _unexplained(omega: float, t: FloatArray, x: FloatArray, n_harmonics: int) -> float:
+    """Energy of ``x`` left after its least-squares fit by harmonics of ``omega``."""
+    m = np.arange(1, n_harmonics + 1)
+    phase = np.outer(t, omega * m)
+    design = np.hstack([np.ones((t.size, 1)), np.cos(phase), np.sin(phase)])
+    q, _ = np.linalg.qr(design)
+    explained = q.T @ x
+    return float(np.sum(x * x) - np.sum(explained * explained))
+
+
+def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
+    """Angular frequency of the highest peak of the summed Hann-windowed power spectrum.
+
+    Parameters
+    ----------
+    x
+        Signals, shape ``(n_time,)`` or ``(n_time, n_signals)`` (mean removed or not).
+    record_interval
+        Sampling interval.
+
+    Returns
+    -------
+    float
+        The peak's angular frequency on a grid ``2 pi / (8 n_time dt)`` (zero-padding 8);
+        peaks below one cycle per record are ignored.
+    """
+    data = np.asarray(x, dtype=float)
+    data = data.reshape(data.shape[0], -1)
+    data = data - data.mean(axis=0)
+    n = data.shape[0]
+    spectrum = np.fft.rfft(data * np.hanning(n)[:, None], n=_PAD * n, axis=0)
+    power = np.sum(np.abs(spectrum) ** 2, axis=1)
+    power[: 2 * _PAD] = 0.0  # below two cycles per record: the mean and the drift
+    if not np.any(power > 0):
+        raise MetachronError("no beating: the signal has no spectral peak (is h constant?)")
+    k = int(np.argmax(power))
+    return 2.0 * np.pi * k / (_PAD * n * record_interval)
+
+
+def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3) -> float:
+    """Angular frequency ``omega`` of the beating in a steady stretch of a run.
+
+    Parameters
+    ----------
+    h
+        Waveforms of the steady stretch, shape ``(n_time, N_c, n_xi)`` (or ``(n_time,)`` /
+        ``(n_time, n_signals)`` for plain signals), sampled every ``record_interval``.
+    record_interval
+        Sampling interval.
+    n_harmonics
+        ``K``, the harmonics of the fitted periodic model (reduced to stay below Nyquist).
+
+    Returns
+    -------
+    float
+        ``omega``; the period is ``2 pi / omega``. Exact (to round-off) for exactly periodic
+        signals with at most ``K`` harmonics.
+
+    Raises
+    ------
+    MetachronError
+        If the signals have no spectral peak.
+    """
+    data = np.asarray(h, dtype=float)
+    if not record_interval > 0:
+        raise ParameterError("record_interval", record_interval, "positive")
+    x = _signals(data) if data.ndim == 3 else data.reshape(data.shape[0], -1)
+    x = x - x.mean(axis=0)
+    omega0 = coarse_frequency(x, record_interval)
+    t = record_interval * (np.arange(x.shape[0]) - 0.5 * (x.shape[0] - 1))
+    nyquist = np.pi / record_interval
+    harmonics = max(1, min(n_harmonics, int(0.95 * nyquist / omega0)))
+    bin_width = 2.0 * np.pi / (x.shape[0] * record_interval)
+    result = minimize_scalar(
+        _unexplained,
+        bounds=(max(omega0 - bin_width, 0.5 * omega0), omega0 + bin_width),
+        args=(t, x, harmonics),
+        method="bounded",
+        options={"xatol": 1e-12 * omega0},
+    )
+    return float(result.x)

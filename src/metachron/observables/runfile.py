@@ -1,0 +1,126 @@
+"""Validation of an :class:`xarray.Dataset` as a metachron run file.
+
+A run file holds the recorded waveforms ``h_j(xi, t)`` of one simulation of Eq. (1): the
+variable ``h`` with dims ``(time, flagellum, xi)``, coordinates ``time`` (uniform, increasing;
+spacing = record interval), ``flagellum`` (``1..N_c``) and ``xi`` (``i dx``, ``i = 1..n``; the
+hinged end ``xi = 0`` where ``h = 0`` is not stored), and the model parameters as attributes.
+
+This module depends only on numpy and xarray so that :func:`metachron.io.read_run` can reuse it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from metachron.errors import RunFileError
+
+#: Value of the ``format`` attribute of every run file.
+RUN_FORMAT = "metachron-run"
+#: Attributes a run file must carry (the model parameters the observables need).
+REQUIRED_ATTRS: tuple[str, ...] = (
+    "format",
+    "format_version",
+    "n_flagella",
+    "bc",
+    "c",
+    "eps",
+    "length",
+    "dx",
+    "record_every",
+)
+#: Fewest recorded frames accepted.
+MIN_FRAMES = 8
+
+
+def _number_attr(ds: xr.Dataset, name: str) -> float:
+    value: Any = ds.attrs[name]
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise RunFileError(f"attribute {name!r} = {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise RunFileError(f"attribute {name!r} = {value!r} is not finite")
+    return number
+
+
+def _check_attrs(ds: xr.Dataset) -> None:
+    missing = [name for name in REQUIRED_ATTRS if name not in ds.attrs]
+    if missing:
+        raise RunFileError(f"not a run file: missing attribute(s) {', '.join(missing)}")
+    if ds.attrs["format"] != RUN_FORMAT:
+        raise RunFileError(
+            f"not a run file: format = {ds.attrs['format']!r}, expected {RUN_FORMAT!r}"
+        )
+    if ds.attrs["bc"] not in ("periodic", "open"):
+        raise RunFileError(f"attribute 'bc' = {ds.attrs['bc']!r} is not 'periodic' or 'open'")
+    for name in ("n_flagella", "c", "eps", "length", "dx", "record_every"):
+        _number_attr(ds, name)
+    if _number_attr(ds, "dx") <= 0 or _number_attr(ds, "record_every") <= 0:
+        raise RunFileError("attributes 'dx' and 'record_every' must be positive")
+
+
+def _check_h(ds: xr.Dataset) -> None:
+    if "h" not in ds.variables:
+        raise RunFileError("not a run file: no variable 'h'")
+    h = ds["h"]
+    if h.dims != ("time", "flagellum", "xi"):
+        raise RunFileError(f"variable 'h' has dims {h.dims}, expected ('time', 'flagellum', 'xi')")
+    if not np.issubdtype(h.dtype, np.floating):
+        raise RunFileError(f"variable 'h' has dtype {h.dtype}, expected floating point")
+    for dim in h.dims:
+        if dim not in ds.coords:
+            raise RunFileError(f"not a run file: no coordinate {dim!r}")
+    n_flagella = round(_number_attr(ds, "n_flagella"))
+    if h.sizes["flagellum"] != n_flagella:
+        raise RunFileError(
+            f"variable 'h' has {h.sizes['flagellum']} flagella "
+            f"but attribute n_flagella = {n_flagella}"
+        )
+    if h.sizes["time"] < MIN_FRAMES:
+        raise RunFileError(f"run holds {h.sizes['time']} frames, at least {MIN_FRAMES} are needed")
+
+
+def _check_coords(ds: xr.Dataset) -> None:
+    time = np.asarray(ds["time"].values, dtype=float)
+    steps = np.diff(time)
+    if not np.all(np.isfinite(time)) or np.any(steps <= 0):
+        raise RunFileError("coordinate 'time' is not finite and strictly increasing")
+    if np.ptp(steps) > 1e-6 * steps.mean():
+        raise RunFileError("coordinate 'time' is not uniformly spaced")
+    xi = np.asarray(ds["xi"].values, dtype=float)
+    dx = _number_attr(ds, "dx")
+    expected = dx * np.arange(1, xi.size + 1)
+    if not np.allclose(xi, expected, rtol=1e-9, atol=1e-9 * dx):
+        raise RunFileError("coordinate 'xi' is not i*dx for i = 1..n (attribute 'dx')")
+    length = _number_attr(ds, "length")
+    if abs(xi[-1] - length) > 1e-6 * length:
+        raise RunFileError(f"coordinate 'xi' ends at {xi[-1]:g}, not at length = {length:g}")
+
+
+def validate_run_dataset(ds: xr.Dataset) -> None:
+    """Check that ``ds`` is a metachron run file; raise :class:`RunFileError` if not.
+
+    Parameters
+    ----------
+    ds
+        The dataset to check (its ``h`` values are not read, only its metadata and
+        coordinates).
+
+    Raises
+    ------
+    RunFileError
+        With a one-line message naming the first thing missing or wrong: an attribute of
+        :data:`REQUIRED_ATTRS`, the ``format`` tag, the variable ``h`` or its dims
+        ``(time, flagellum, xi)``, a coordinate, a non-uniform ``time`` or an ``xi`` that is
+        not ``i dx``, ``i = 1..L/dx``.
+    """
+    if not isinstance(ds, xr.Dataset):
+        raise RunFileError(f"not a run file: got {type(ds).__name__}, expected an xarray Dataset")
+    _check_attrs(ds)
+    _check_h(ds)
+    _check_coords(ds)
+

@@ -1,0 +1,256 @@
+"""Convergence of the delays ``tau_j(t)`` and classification of the synchronized state.
+
+Convergence criterion (the paper does not state one, REFERENCE.md asks for it): let
+``tau_bar_j(t)`` be ``tau_j`` averaged over one beat period, twice (two centred moving
+averages of ``round(T / dt)`` samples; this removes the oscillation of ``tau_j`` within a
+beat that inhomogeneous states show: up to ``+-0.03`` at the ends of an open chevron, left
+at ``~1e-5`` by the double average). The run is converged
+from ``t_c`` on if every ``tau_bar_j`` stays inside a band of width ``tol`` for all
+``t >= t_c``::
+
+    max_j [ max_{t >= t_c} tau_bar_j(t) - min_{t >= t_c} tau_bar_j(t) ] < tol ,
+
+``t_converged`` is the earliest such ``t_c``, and the run counts as converged only if that
+stationary stretch lasts at least ``window`` (``t_end - t_c >= window``).
+
+States (of the steady, time-averaged delays, with phases ``phi_j = omega tau_j``):
+
+* ``in-phase``: every ``|phi_j| < tol_phase``;
+* ``metachronal``: periodic ring with winding number ``n != 0`` (``sum_j phi_j = 2 pi n``,
+  Eq. 7) and every pair on that level, ``round(phi_j N_c / 2 pi) = n``, so that
+  ``tau_j ~ tau_s = 2 pi n / (omega N_c)``; for an open array, every pair of one sign
+  (one domain filling the array);
+* ``chevron``: open array whose delays form two domains of opposite sign (pairs with
+  ``|phi_j| < tol_phase`` near the interface are neutral): ``chevron_index`` is the first
+  pair ``j`` (1-based) of the second domain;
+* ``unsynchronized``: not converged, or anything else.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from metachron.errors import ParameterError
+from metachron.observables.delays import predicted_delay, winding_number
+
+FloatArray = NDArray[np.float64]
+
+STATES: tuple[str, ...] = ("in-phase", "metachronal", "chevron", "unsynchronized")
+#: Default phase tolerance ``tol_phase`` (rad) below which a pair counts as in phase.
+TOL_PHASE = 0.02
+#: Default convergence tolerance, as a fraction of the beat period.
+TOL_PERIOD_FRACTION = 2e-3
+#: Default stationary window, in beat periods.
+WINDOW_PERIODS = 10.0
+
+
+def _moving_average(data: FloatArray, frames: int) -> FloatArray:
+    """One centred moving average over ``frames`` samples; NaN where any sample is missing."""
+    valid = np.isfinite(data)
+    zero = np.zeros((1, *data.shape[1:]))
+    total = np.cumsum(np.concatenate([zero, np.where(valid, data, 0.0)]), axis=0)
+    count = np.cumsum(np.concatenate([zero, valid.astype(float)]), axis=0)
+    window_sum = total[frames:] - total[:-frames]
+    complete = (count[frames:] - count[:-frames]) == frames
+    out = np.full_like(data, np.nan)
+    lead = frames // 2
+    out[lead : lead + window_sum.shape[0]] = np.where(complete, window_sum / frames, np.nan)
+    return out
+
+
+def period_average(tau: ArrayLike, frames: int, passes: int = 1) -> FloatArray:
+    """Centred moving average of ``tau`` over ``frames`` samples along axis 0.
+
+    Parameters
+    ----------
+    tau
+        Delays, shape ``(n_time, ...)``.
+    frames
+        Averaging length (one beat period in samples); ``1`` returns ``tau`` unchanged.
+    passes
+        Number of successive averages. With a period of ``P`` samples not a whole number,
+        one pass leaves ``~|P - frames| / P`` of an oscillation at the beat frequency, two
+        passes the square of that.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_time, ...)``; NaN where a window is incomplete (about
+        ``passes * frames / 2`` samples at each end) or holds NaN.
+    """
+    data = np.asarray(tau, dtype=float)
+    if frames <= 1 or data.shape[0] < frames:
+        return data.copy() if frames <= 1 else np.full_like(data, np.nan)
+    for _ in range(passes):
+        data = _moving_average(data, frames)
+    return data
+
+
+@dataclasses.dataclass(frozen=True)
+class Convergence:
+    """Result of :func:`convergence`.
+
+    Attributes
+    ----------
+    converged
+        The delays are stationary (band ``tol``) over at least the last ``window``.
+    t_converged
+        Earliest time from which they stay in the band to the end; ``None`` if not converged.
+    spread
+        ``max_j`` (max - min) of the delays over the last ``window`` (NaN if the delays
+        span less than ``window``).
+    """
+
+    converged: bool
+    t_converged: float | None
+    spread: float
+
+
+def convergence(
+    times: ArrayLike,
+    tau: ArrayLike,
+    *,
+    window: float,
+    tol: float,
+    average_frames: int = 1,
+    average_passes: int = 1,
+) -> Convergence:
+    """Apply the convergence criterion of the module docstring to ``tau_j(t)``.
+
+    Parameters
+    ----------
+    times
+        Increasing sample times, shape ``(n_time,)``.
+    tau
+        Delays, shape ``(n_time, n_pairs)``; NaN samples are ignored.
+    window
+        Shortest stationary stretch that counts as converged.
+    tol
+        Width of the band every (period-averaged) ``tau_j`` must stay in.
+    average_frames, average_passes
+        Moving average applied first (:func:`period_average`); ``average_frames = 1`` for
+        none.
+
+    Returns
+    -------
+    Convergence
+    """
+    t = np.asarray(times, dtype=float)
+    if not window > 0 or not tol > 0:
+        raise ParameterError("window, tol", (window, tol), "both positive")
+    smooth = period_average(tau, average_frames, average_passes).reshape(t.size, -1)
+    suffix_max = np.fmax.accumulate(smooth[::-1], axis=0)[::-1]
+    suffix_min = np.fmin.accumulate(smooth[::-1], axis=0)[::-1]
+    with np.errstate(invalid="ignore"):
+        spread_from = np.max(suffix_max - suffix_min, axis=1)  # nonincreasing in t
+    valid = np.isfinite(smooth).any(axis=1)
+    last = t[valid][-1] if valid.any() else t[-1]
+    in_window = valid & (t >= last - window)
+    enough = valid.any() and t[valid][0] <= last - window
+    spread = float(spread_from[np.argmax(in_window)]) if enough else float("nan")
+    if not (enough and spread < tol):
+        return Convergence(False, None, spread)
+    first = int(np.argmax(valid & (spread_from < tol)))
+    return Convergence(True, float(t[first]), spread)
+
+
+@dataclasses.dataclass(frozen=True)
+class StateInfo:
+    """Result of :func:`classify_state`.
+
+    Attributes
+    ----------
+    state
+        One of :data:`STATES`.
+    winding_number
+        ``n`` of Eq. (7) (periodic arrays; ``None`` for open).
+    predicted_tau_s
+        ``2 pi n / (omega N_c)`` of Eq. (7) (periodic; ``None`` for open).
+    chevron_index
+        First pair (1-based) of the second domain of a chevron; ``None`` otherwise.
+    n_positive, n_negative, n_neutral
+        Numbers of pairs with ``omega tau_j`` above ``tol_phase``, below ``-tol_phase``,
+        and in between.
+    """
+
+    state: str
+    winding_number: int | None
+    predicted_tau_s: float | None
+    chevron_index: int | None
+    n_positive: int
+    n_negative: int
+    n_neutral: int
+
+
+def _sign_domains(signs: NDArray[np.int_]) -> tuple[int, int | None]:
+    """Number of sign changes of the nonzero signs and the first index of the 2nd domain."""
+    nonzero = np.flatnonzero(signs)
+    changes = np.flatnonzero(np.diff(signs[nonzero]) != 0)
+    if changes.size == 0:
+        return 0, None
+    return int(changes.size), int(nonzero[changes[0] + 1])
+
+
+def classify_state(
+    tau: ArrayLike,
+    omega: float,
+    bc: str,
+    *,
+    converged: bool = True,
+    tol_phase: float = TOL_PHASE,
+) -> StateInfo:
+    """Classify a steady state from its time-averaged delays (module docstring).
+
+    Parameters
+    ----------
+    tau
+        Steady delays ``tau_j``, one per pair (``N_c`` for periodic, ``N_c - 1`` for open).
+    omega
+        Beat angular frequency.
+    bc
+        ``"periodic"`` or ``"open"``.
+    converged
+        Whether the delays converged; if not, the state is ``unsynchronized``.
+    tol_phase
+        Phase (rad) below which ``|omega tau_j|`` counts as zero.
+
+    Returns
+    -------
+    StateInfo
+    """
+    phase = omega * np.asarray(tau, dtype=float)
+    if bc not in ("periodic", "open"):
+        raise ParameterError("bc", bc, "'periodic' or 'open'")
+    signs = np.where(phase > tol_phase, 1, np.where(phase < -tol_phase, -1, 0))
+    counts = (int(np.sum(signs > 0)), int(np.sum(signs < 0)), int(np.sum(signs == 0)))
+    in_phase = bool(np.all(np.abs(phase) < tol_phase))
+    if bc == "periodic":
+        n_flagella = phase.size
+        n = winding_number(tau, omega)
+        levels = np.round(phase * n_flagella / (2.0 * np.pi))
+        if not converged:
+            state = "unsynchronized"
+        elif in_phase:
+            state = "in-phase"
+        elif n != 0 and np.all(levels == n):
+            state = "metachronal"
+        else:
+            state = "unsynchronized"
+        return StateInfo(state, n, predicted_delay(n, omega, n_flagella), None, *counts)
+    n_changes, second = _sign_domains(signs)
+    chevron_index = None
+    if not converged:
+        state = "unsynchronized"
+    elif in_phase:
+        state = "in-phase"
+    elif n_changes == 0:
+        state = "metachronal"
+    elif n_changes == 1:
+        state = "chevron"
+        chevron_index = None if second is None else second + 1
+    else:
+        state = "unsynchronized"
+    return StateInfo(state, None, None, chevron_index, *counts)
