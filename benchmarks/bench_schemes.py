@@ -22,17 +22,15 @@ CASES = (("paper", 1e-5), ("sbdf2", 2e-3), ("sbdf2", 4e-3), ("sbdf3", 2e-3))
 
 
 def seconds_per_step(params: ModelParams, scheme: str, dt: float, steps: int) -> float:
-    """Best of three timings of ``steps`` steps (after a warm-up step that compiles kernels)."""
+    """Best of three timings of ``advance(steps)`` (after warm-up steps that compile kernels)."""
     model = ArrayModel(params)
     stepper = get_scheme(scheme)(model, dt, model.initial_condition())
-    stepper.step()
-    stepper.step()
+    stepper.advance(3)
     best = np.inf
     with single_threaded_blas():
         for _ in range(3):
             t0 = time.perf_counter()
-            for _ in range(steps):
-                stepper.step()
+            stepper.advance(steps)
             best = min(best, (time.perf_counter() - t0) / steps)
     return best
 
