@@ -1,0 +1,116 @@
+"""``metachron ensemble``: run (or resume) an ensemble of random initial conditions."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from metachron.cli._common import MODEL_DEFAULTS, print_json
+from metachron.ensemble import (
+    AnalysisSettings,
+    EnsembleSpec,
+    parse_bc_list,
+    parse_int_list,
+    run_ensemble,
+)
+from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT
+from metachron.errors import ParameterError
+from metachron.schemes import scheme_names
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    """Register ``ensemble``."""
+    d, a = MODEL_DEFAULTS, AnalysisSettings()
+    p = subparsers.add_parser(
+        "ensemble",
+        help="run an ensemble of random initial conditions (Figs. 3, 5); resumable",
+        description="Run SAMPLES simulations of Eq. (1) from random initial phases (Eq. 4) for "
+        "every N_c and boundary, each until its time delays converge or t = T_MAX, and write "
+        "DIR/samples/*.nc and DIR/summary.csv. Rerunning the same command resumes: finished "
+        "samples are skipped. Sample k's seed derives from the master seed, so results do not "
+        "depend on the number of workers.",
+    )
+    p.add_argument("--n-flagella", required=True, metavar="LIST",
+                   help="comma-separated numbers of flagella N_c >= 2, e.g. 10,30,50,70,100")
+    p.add_argument("--samples", type=int, required=True,
+                   help="samples per (N_c, bc) (the paper: 100)")
+    p.add_argument("--bc", default="periodic",
+                   help="array boundary: periodic, open, or periodic,open (default periodic)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--out", "-o", type=Path, required=True, metavar="DIR",
+                   help="ensemble folder (created; an existing one is resumed if its "
+                   "parameters match, refused otherwise)")
+    g = p.add_argument_group("model (Eq. 1)")
+    g.add_argument("--eps", type=float, default=d.eps, help=f"coupling strength (default {d.eps})")
+    g.add_argument("--c", type=float, default=d.c, help=f"advection speed (default {d.c})")
+    g.add_argument("--length", type=float, default=d.length,
+                   help=f"flagellum length L (default {d.length})")
+    g.add_argument("--dx", type=float, default=d.dx, help=f"grid spacing (default {d.dx})")
+    g.add_argument("--amplitude", type=float, default=d.amplitude,
+                   help=f"initial amplitude A of Eq. (4) (default {d.amplitude:g})")
+    r = p.add_argument_group("run")
+    r.add_argument("--t-max", type=float, default=200.0,
+                   help="final time of a sample that has not converged (time units; default 200)")
+    r.add_argument("--scheme", choices=scheme_names(), default="sbdf2",
+                   help="time-stepper (default sbdf2)")
+    r.add_argument("--dt", type=float, default=4e-3, help="time step (default 4e-3)")
+    r.add_argument("--record-every", type=float, default=a.record_every,
+                   help=f"frame interval of the online analysis (time units, multiple of dt; "
+                   f"default {a.record_every})")
+    r.add_argument("--window-periods", type=float, default=a.window_periods,
+                   help=f"convergence: stationary window in beat periods "
+                   f"(default {a.window_periods:g})")
+    r.add_argument("--tol-period-fraction", type=float, default=a.tol_period_fraction,
+                   help=f"convergence: band width of tau_j as a fraction of the beat period "
+                   f"(default {a.tol_period_fraction:g})")
+    r.add_argument("--no-stop", action="store_true",
+                   help="run every sample to --t-max even once converged")
+    x = p.add_argument_group("execution")
+    x.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: all cores; 1 = in this process)")
+    x.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run on the Dask distributed scheduler at ADDRESS (tcp://HOST:PORT)")
+    x.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                   help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
+    x.add_argument("--retry-failed", action="store_true",
+                   help="recompute samples recorded as failed")
+    x.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar over samples (default: on a terminal)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary of the call")
+    p.set_defaults(func=run)
+
+
+def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
+    """The :class:`EnsembleSpec` of the command-line options (validated)."""
+    ns = parse_int_list("--n-flagella", args.n_flagella)
+    if args.samples is None or args.samples < 1:
+        raise ParameterError("--samples", args.samples, "a positive integer")
+    model = MODEL_DEFAULTS.replace(eps=args.eps, c=args.c, length=args.length, dx=args.dx,
+                                   amplitude=args.amplitude)
+    analysis = AnalysisSettings(record_every=args.record_every,
+                                window_periods=args.window_periods,
+                                tol_period_fraction=args.tol_period_fraction,
+                                stop_on_convergence=not args.no_stop)
+    return EnsembleSpec(n_flagella=ns, bcs=parse_bc_list(args.bc), samples=args.samples,
+                        master_seed=args.seed, model=model, t_max=args.t_max,
+                        scheme=args.scheme, dt=args.dt, analysis=analysis)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``metachron ensemble``."""
+    spec = spec_from_args(args)
+    if args.connect_timeout is None or not args.connect_timeout > 0:
+        raise ParameterError("--connect-timeout", args.connect_timeout, "a positive number")
+    result = run_ensemble(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                          connect_timeout=args.connect_timeout, progress=args.progress,
+                          retry_failed=args.retry_failed)
+    counts = result.summary["state"].value_counts().to_dict() if len(result.summary) else {}
+    if args.json:
+        print_json({"out": str(result.out_dir), "computed": result.computed,
+                    "skipped": result.skipped, "failed": result.failed,
+                    "recomputed": result.recomputed, "states": counts,
+                    "wall_seconds": result.wall_seconds})
+    else:
+        print(f"{result.out_dir}: {result.computed} computed, {result.skipped} already done, "
+              f"{result.failed} failed; states {counts}; {result.wall_seconds:.1f} s")
+    return 0

@@ -1,0 +1,212 @@
+"""Ensembles of runs from random initial conditions (the statistics of Figs. 3 and 5).
+
+:func:`run_ensemble` runs every sample of an :class:`EnsembleSpec` that has no valid sample
+file yet, on a local process pool or a Dask cluster, writes each finished sample atomically
+to ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` and the table ``DIR/summary.csv``. Rerunning the same
+ensemble into the same folder resumes it: finished samples are skipped, damaged sample files
+are recomputed; another ensemble's folder is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT, connect, execute
+from metachron.ensemble.runner import (
+    SAMPLE_FORMAT,
+    OnlineAnalysis,
+    SampleOutcome,
+    compute_sample,
+    compute_samples,
+    read_sample,
+    run_sample,
+    simulate_sample,
+    write_sample,
+)
+from metachron.ensemble.spec import (
+    MANIFEST_NAME,
+    AnalysisSettings,
+    EnsembleSpec,
+    SampleSpec,
+    parse_bc_list,
+    parse_int_list,
+    prepare_directory,
+    read_manifest,
+)
+from metachron.ensemble.summary import (
+    COLUMNS,
+    SUMMARY_NAME,
+    read_summary,
+    summary_dataset,
+    summary_frame,
+    summary_row,
+    write_summary,
+)
+from metachron.errors import RunFileError
+
+__all__ = [
+    "COLUMNS",
+    "MANIFEST_NAME",
+    "SAMPLE_FORMAT",
+    "SUMMARY_NAME",
+    "AnalysisSettings",
+    "EnsembleResult",
+    "EnsembleSpec",
+    "OnlineAnalysis",
+    "SampleOutcome",
+    "SampleSpec",
+    "collect_summary",
+    "compute_sample",
+    "compute_samples",
+    "parse_bc_list",
+    "parse_int_list",
+    "prepare_directory",
+    "read_manifest",
+    "read_sample",
+    "read_summary",
+    "run_ensemble",
+    "run_sample",
+    "simulate_sample",
+    "summary_dataset",
+    "write_sample",
+]
+
+
+@dataclasses.dataclass
+class EnsembleResult:
+    """What :func:`run_ensemble` did.
+
+    Attributes
+    ----------
+    out_dir
+        The ensemble folder.
+    summary
+        The summary table (one row per sample with a file).
+    computed, skipped, failed, recomputed
+        Samples computed in this call, skipped because finished, failed (in this call or
+        before), and recomputed because their file was damaged.
+    wall_seconds
+        Wall time of this call.
+    """
+
+    out_dir: Path
+    summary: pd.DataFrame
+    computed: int
+    skipped: int
+    failed: int
+    recomputed: int
+    wall_seconds: float
+
+
+def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[SampleSpec],
+                                                                          int, int]:
+    todo: list[SampleSpec] = []
+    skipped = damaged = 0
+    for s in spec.sample_specs():
+        path = s.path(out)
+        if not path.exists():
+            todo.append(s)
+            continue
+        try:
+            ds = read_sample(path, s)
+        except RunFileError:
+            damaged += 1
+            todo.append(s)
+            continue
+        if retry_failed and ds.attrs.get("status") == "failed":
+            todo.append(s)
+            continue
+        skipped += 1
+    return todo, skipped, damaged
+
+
+def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd.DataFrame:
+    """Build the summary table from the valid sample files of an ensemble folder."""
+    out = Path(out_dir)
+    spec = read_manifest(out) if spec is None else spec
+    rows = []
+    for s in spec.sample_specs():
+        path = s.path(out)
+        if path.exists():
+            try:
+                rows.append(summary_row(read_sample(path, s).attrs))
+            except RunFileError:
+                continue
+    return summary_frame(rows)
+
+
+def run_ensemble(
+    spec: EnsembleSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    progress: bool | None = None,
+    retry_failed: bool = False,
+) -> EnsembleResult:
+    """Run (or resume) an ensemble into ``out_dir``.
+
+    Parameters
+    ----------
+    spec
+        The ensemble.
+    out_dir
+        Its folder: ``ensemble.json``, ``samples/``, ``summary.csv``.
+    workers
+        Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
+    scheduler
+        Address of a Dask distributed scheduler (``tcp://HOST:PORT``); overrides ``workers``.
+    connect_timeout
+        Seconds to wait for the scheduler.
+    progress
+        Show a progress bar over samples (None: only on a terminal).
+    retry_failed
+        Recompute samples recorded as failed (default: keep them).
+
+    Returns
+    -------
+    EnsembleResult
+
+    Raises
+    ------
+    MetachronError
+        If ``out_dir`` holds another ensemble, or the scheduler cannot be reached; nothing is
+        written then.
+    """
+    start = time.perf_counter()
+    out = Path(out_dir)
+    if scheduler:  # refuse an unreachable scheduler before touching the folder
+        connect(scheduler, connect_timeout).close()
+    prepare_directory(spec, out)
+    todo, skipped, damaged = _pending(spec, out, retry_failed)
+    total = len(todo) + skipped
+    from tqdm.auto import tqdm
+
+    enabled = sys.stderr.isatty() if progress is None else progress
+    failed_now = 0
+    with tqdm(total=total, initial=skipped, unit="sample", desc="ensemble",
+              disable=not enabled) as bar:
+        bar.set_postfix(done=skipped, failed=0)
+        done = skipped
+        tasks = [[s] for s in todo]
+        for task, datasets in execute(tasks, workers=workers, scheduler=scheduler,
+                                      timeout=connect_timeout):
+            for s, ds in zip(task, datasets, strict=True):
+                write_sample(ds, s.path(out))
+                if ds.attrs.get("status") == "failed":
+                    failed_now += 1
+                else:
+                    done += 1
+                bar.update(1)
+                bar.set_postfix(done=done, failed=failed_now)
+    summary = collect_summary(out, spec)
+    write_summary(summary, out / SUMMARY_NAME)
+    failed_total = int((summary["status"] == "failed").sum()) if len(summary) else 0
+    return EnsembleResult(out, summary, len(todo), skipped, failed_total, damaged,
+                          time.perf_counter() - start)

@@ -1,0 +1,136 @@
+"""Executors of ensemble tasks: a local process pool (default) or a Dask distributed cluster.
+
+A *task* is a list of :class:`~metachron.ensemble.spec.SampleSpec` (today one sample per task;
+batching samples of one ``(N_c, bc)`` into one array can change the task size without
+changing this module). Every executor runs the same pure function
+:func:`~metachron.ensemble.runner.compute_samples` and yields ``(task, datasets)`` as tasks
+finish; the caller writes the sample files, so workers need no shared file system. A sample
+that fails inside the function comes back as a ``failed`` dataset; a task whose worker dies
+is reported by :class:`TaskFailure` for each of its samples.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import xarray as xr
+
+from metachron.ensemble.runner import compute_samples, failed_dataset
+from metachron.ensemble.spec import SampleSpec
+from metachron.errors import MetachronError, ParameterError
+
+Task = list[SampleSpec]
+#: Seconds to wait for a Dask scheduler before giving up.
+DEFAULT_CONNECT_TIMEOUT = 10.0
+#: Environment variables pinning numerical libraries to one thread per worker process.
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS")
+
+
+def _failed_task(task: Task, exc: BaseException) -> list[xr.Dataset]:
+    text = f"worker failure: {type(exc).__name__}: {exc}"
+    return [failed_dataset(spec, text) for spec in task]
+
+
+def default_workers() -> int:
+    """All cores: ``os.cpu_count()``."""
+    return os.cpu_count() or 1
+
+
+def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tuple[Task,
+                                                                                  list[xr.Dataset]]]:
+    """Run tasks on a local process pool of ``workers`` processes (default all cores).
+
+    ``workers = 1`` runs them in this process, one after the other. Worker processes are
+    started with ``spawn`` and one thread per numerical library, so that results do not
+    depend on the number of workers.
+    """
+    n = default_workers() if workers is None else workers
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError("--workers", workers, "a positive integer (default: all cores)")
+    if n == 1 or len(tasks) <= 1:
+        for task in tasks:
+            yield task, compute_samples(task)
+        return
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=min(n, len(tasks)), mp_context=ctx) as pool:
+            futures = {pool.submit(compute_samples, task): task for task in tasks}
+            try:
+                for fut in cf.as_completed(futures):
+                    task = futures[fut]
+                    try:
+                        yield task, fut.result()
+                    except Exception as exc:  # a dead worker (BrokenProcessPool) or pickling
+                        yield task, _failed_task(task, exc)
+            finally:
+                for fut in futures:
+                    fut.cancel()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def connect(address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``, or a clear MetachronError."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - distributed is a dependency
+        raise MetachronError("--scheduler needs the 'distributed' package") from exc
+    try:
+        return Client(address, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise MetachronError(
+            f"cannot reach the Dask scheduler at {address!r} within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}); is it running, and is the address "
+            "tcp://HOST:PORT?"
+        ) from exc
+
+
+def run_dask(tasks: Sequence[Task], address: str,
+             timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[Task, list[xr.Dataset]]]:
+    """Run tasks on the Dask distributed cluster whose scheduler is at ``address``.
+
+    The workers must be able to import ``metachron`` (same version); they return the sample
+    datasets to this process, which writes them.
+    """
+    from distributed import as_completed
+
+    client = connect(address, timeout)
+    try:
+        with client.as_current():
+            futures = {client.submit(compute_samples, task, pure=False): i
+                       for i, task in enumerate(tasks)}
+            try:
+                for fut in as_completed(list(futures)):
+                    task = tasks[futures[fut]]
+                    try:
+                        yield task, fut.result()
+                    except Exception as exc:  # worker lost, serialization...
+                        yield task, _failed_task(task, exc)
+            finally:
+                with contextlib.suppress(Exception):
+                    client.cancel(list(futures))
+    finally:
+        with contextlib.suppress(Exception):
+            client.close()
+
+
+def execute(tasks: Sequence[Task], *, workers: int | None = None,
+            scheduler: str | None = None,
+            timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[Task, list[xr.Dataset]]]:
+    """Run tasks locally (default) or on the Dask scheduler at ``scheduler``."""
+    if scheduler:
+        return run_dask(tasks, scheduler, timeout)
+    return run_local(tasks, workers)

@@ -1,0 +1,405 @@
+"""Ensemble specification: the parameters of an ensemble, its samples and its manifest.
+
+An ensemble is the set of runs of Eq. (1) from random initial conditions (Eq. 4) that the
+paper's statistics (Figs. 3 and 5) are made of: ``samples`` runs for every number of flagella
+``N_c`` in ``n_flagella`` and every array boundary in ``bcs``. Sample ``k`` of ``(N_c, bc)``
+draws its initial phases from the seed ``derive_seed(master_seed, N_c, bc, k)``
+(:func:`metachron.seeding.derive_seed`), a pure function of its identity, so a sample gives the
+same result on any number of workers and in any order.
+
+Manifest ``DIR/ensemble.json`` (``format = "metachron-ensemble"``, ``format_version = 1``):
+a JSON object holding ``model`` (the :class:`~metachron.params.ModelParams` fields except
+``n_flagella``, ``bc`` and ``seed``), ``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
+``samples``, ``t_max``, ``scheme``, ``dt``, ``analysis`` (the online-analysis and convergence
+settings of :class:`AnalysisSettings`), ``metachron_version`` and ``manifest_hash`` (the first
+16 hex digits of the SHA-256 of the canonical JSON of everything except the version). A rerun
+into the same folder must have the same parameters (same hash): it then resumes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from metachron import __version__
+from metachron.errors import MetachronError, ParameterError
+from metachron.io import atomic_path
+from metachron.params import ARRAY_BOUNDARIES, ModelParams
+from metachron.schemes import scheme_names
+from metachron.seeding import derive_seed
+
+MANIFEST_NAME = "ensemble.json"
+MANIFEST_FORMAT = "metachron-ensemble"
+MANIFEST_FORMAT_VERSION = 1
+SAMPLES_DIRNAME = "samples"
+#: Largest number of samples per (N_c, bc) accepted (a guard against typos).
+MAX_SAMPLES = 1_000_000
+#: Model fields shared by all samples (``n_flagella``, ``bc`` and ``seed`` vary per sample).
+SHARED_MODEL_FIELDS: tuple[str, ...] = ("c", "eps", "length", "dx", "amplitude")
+
+
+def _is_multiple(name: str, value: float, unit: float, unit_name: str) -> None:
+    ratio = value / unit
+    if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ParameterError(
+            name, value, f"must be a positive whole multiple of {unit_name} = {unit:g}"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class AnalysisSettings:
+    """Online analysis of a sample and its convergence criterion.
+
+    Parameters
+    ----------
+    record_every
+        Interval (time units) at which the online analysis buffers frames; a multiple of
+        ``dt``. ``tau_j`` (Eq. 5) is interpolated below it by the observables.
+    tau_every
+        Cadence of the ``tau_j(t)`` history the convergence criterion uses; a multiple of
+        ``record_every`` (fine, so that the period average removes the within-beat
+        oscillation of ``tau_j``, large near the ends of an open array).
+    store_every
+        Cadence of the ``tau_j(t)`` history stored in the sample file (float32, compressed);
+        a multiple of ``tau_every``.
+    analysis_every
+        How often (time units) the buffered frames are analysed and the convergence criterion
+        is checked; a multiple of ``tau_every``.
+    buffer_time
+        Length (time units) of the ring buffer of recent frames; must exceed ``analysis_every``
+        by at least one beat period (default 6: ``analysis_every`` + 4).
+    window_periods
+        Stationary window of the convergence criterion, in beat periods
+        (:func:`metachron.observables.convergence`).
+    tol_period_fraction
+        Band width of the convergence criterion, as a fraction of the beat period.
+    tol_phase
+        Phase (rad) below which ``|omega tau_j|`` counts as zero
+        (:func:`metachron.observables.classify_state`).
+    stop_on_convergence
+        Stop a sample as soon as it has converged (else run to ``t_max``).
+    """
+
+    record_every: float = 0.02
+    tau_every: float = 0.02
+    store_every: float = 0.1
+    analysis_every: float = 2.0
+    buffer_time: float = 6.0
+    window_periods: float = 10.0
+    tol_period_fraction: float = 2e-3
+    tol_phase: float = 0.02
+    stop_on_convergence: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("record_every", "tau_every", "store_every", "analysis_every", "buffer_time",
+                     "window_periods", "tol_period_fraction", "tol_phase"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(name, value, "must be a real number")
+            if not math.isfinite(value) or value <= 0:
+                raise ParameterError(name, value, "must be a finite number > 0")
+            object.__setattr__(self, name, float(value))
+        _is_multiple("tau_every", self.tau_every, self.record_every, "record_every")
+        _is_multiple("store_every", self.store_every, self.tau_every, "tau_every")
+        _is_multiple("analysis_every", self.analysis_every, self.store_every, "store_every")
+        if self.buffer_time < self.analysis_every + 1.0:
+            raise ParameterError(
+                "buffer_time", self.buffer_time,
+                f"must be >= analysis_every + 1 = {self.analysis_every + 1.0:g} (time units)",
+            )
+        if not isinstance(self.stop_on_convergence, bool):
+            raise ParameterError("stop_on_convergence", self.stop_on_convergence, "True or False")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (JSON, netCDF attributes)."""
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleSpec:
+    """Everything one sample needs; picklable, so it can travel to any worker.
+
+    Attributes
+    ----------
+    n_flagella, bc, sample, seed
+        The sample's identity ``(N_c, bc, k)`` and its derived seed.
+    master_seed
+        The ensemble's master seed.
+    model
+        The shared model fields (:data:`SHARED_MODEL_FIELDS`).
+    t_max, scheme, dt
+        Final time (unless converged earlier), time-stepper and time step.
+    analysis
+        Online-analysis settings.
+    manifest_hash
+        Hash of the ensemble's manifest; stored in the sample file.
+    """
+
+    n_flagella: int
+    bc: str
+    sample: int
+    seed: int
+    master_seed: int
+    model: tuple[tuple[str, float], ...]
+    t_max: float
+    scheme: str
+    dt: float
+    analysis: AnalysisSettings
+    manifest_hash: str
+
+    @property
+    def params(self) -> ModelParams:
+        """The model parameters of this sample (its own ``N_c``, ``bc`` and seed)."""
+        fields: dict[str, Any] = dict(self.model)
+        return ModelParams(n_flagella=self.n_flagella, bc=self.bc,  # type: ignore[arg-type]
+                           seed=self.seed, **fields)
+
+    @property
+    def key(self) -> str:
+        """File stem ``N{N_c}_{bc}_{k:04d}``."""
+        return sample_key(self.n_flagella, self.bc, self.sample)
+
+    def path(self, out_dir: str | Path) -> Path:
+        """The sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc``."""
+        return Path(out_dir) / SAMPLES_DIRNAME / f"{self.key}.nc"
+
+
+def sample_key(n_flagella: int, bc: str, sample: int) -> str:
+    """File stem of a sample: ``N{N_c}_{bc}_{k:04d}``."""
+    return f"N{n_flagella}_{bc}_{sample:04d}"
+
+
+def _int_field(name: str, value: Any, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(name, value, "must be an integer")
+    if not low <= value <= high:
+        raise ParameterError(name, value, f"must be in [{low}, {high}]")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class EnsembleSpec:
+    """Parameters of an ensemble (module docstring); validated on construction.
+
+    Parameters
+    ----------
+    n_flagella
+        Numbers of flagella ``N_c >= 2`` (distinct), e.g. ``(10, 30, 50, 70, 100)``.
+    bcs
+        Array boundaries, a subset of ``("periodic", "open")``.
+    samples
+        Samples per ``(N_c, bc)`` (the paper: 100).
+    master_seed
+        Master seed of the sample seeds.
+    model
+        The model fields shared by all samples (default: the paper's, ``ModelParams()``).
+    t_max
+        Final time of a sample that does not converge earlier (default 200).
+    scheme, dt
+        Time-stepper and time step (default ``sbdf2`` with ``dt = 4e-3``).
+    analysis
+        Online-analysis and convergence settings.
+    """
+
+    n_flagella: tuple[int, ...]
+    bcs: tuple[str, ...] = ("periodic",)
+    samples: int = 100
+    master_seed: int = 0
+    model: ModelParams = dataclasses.field(default_factory=ModelParams)
+    t_max: float = 200.0
+    scheme: str = "sbdf2"
+    dt: float = 4e-3
+    analysis: AnalysisSettings = dataclasses.field(default_factory=AnalysisSettings)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        ns = tuple(self.n_flagella)
+        if not ns:
+            raise ParameterError("n_flagella", list(ns), "at least one number of flagella")
+        for n in ns:
+            _int_field("n_flagella", n, 2, 100_000)
+        if len(set(ns)) != len(ns):
+            raise ParameterError("n_flagella", list(ns), "must not repeat a value")
+        set_(self, "n_flagella", ns)
+        bcs = (self.bcs,) if isinstance(self.bcs, str) else tuple(self.bcs)
+        if not bcs or any(b not in ARRAY_BOUNDARIES for b in bcs) or len(set(bcs)) != len(bcs):
+            raise ParameterError("bc", ",".join(map(str, bcs)),
+                                 "one or both of 'periodic', 'open' (no repeats)")
+        set_(self, "bcs", bcs)
+        _int_field("samples", self.samples, 1, MAX_SAMPLES)
+        _int_field("master_seed", self.master_seed, 0, 2**63 - 1)
+        if self.scheme not in scheme_names():
+            raise ParameterError("scheme", self.scheme, f"one of {', '.join(scheme_names())}")
+        for name in ("t_max", "dt"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                math.isfinite(value) and value > 0
+            ):
+                raise ParameterError(name, value, "must be a finite number > 0 (time units)")
+            set_(self, name, float(value))
+        _is_multiple("record_every", self.analysis.record_every, self.dt, "dt")
+        if self.t_max < self.analysis.analysis_every:
+            raise ParameterError("t_max", self.t_max,
+                                 f"must be >= analysis_every = {self.analysis.analysis_every:g}")
+        for n in ns:  # validates eps against every (N_c, bc)
+            for bc in bcs:
+                self.model.replace(n_flagella=n, bc=bc, seed=0)
+
+    # -- samples ------------------------------------------------------------------------
+
+    def sample_specs(self) -> list[SampleSpec]:
+        """All samples, ordered by ``bc``, then ``N_c``, then ``k``."""
+        model = tuple((k, float(getattr(self.model, k))) for k in SHARED_MODEL_FIELDS)
+        digest = self.manifest_hash()
+        return [
+            SampleSpec(
+                n_flagella=n, bc=bc, sample=k, seed=derive_seed(self.master_seed, n, bc, k),
+                master_seed=self.master_seed, model=model, t_max=self.t_max,
+                scheme=self.scheme, dt=self.dt, analysis=self.analysis, manifest_hash=digest,
+            )
+            for bc in self.bcs
+            for n in self.n_flagella
+            for k in range(self.samples)
+        ]
+
+    # -- manifest -----------------------------------------------------------------------
+
+    def parameters(self) -> dict[str, Any]:
+        """The manifest's parameters (everything that determines the results)."""
+        return {
+            "model": {k: getattr(self.model, k) for k in SHARED_MODEL_FIELDS},
+            "master_seed": self.master_seed,
+            "n_flagella": list(self.n_flagella),
+            "bcs": list(self.bcs),
+            "samples": self.samples,
+            "t_max": self.t_max,
+            "scheme": self.scheme,
+            "dt": self.dt,
+            "analysis": self.analysis.to_dict(),
+        }
+
+    def manifest_hash(self) -> str:
+        """First 16 hex digits of the SHA-256 of the canonical JSON of :meth:`parameters`."""
+        text = json.dumps(self.parameters(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def manifest(self) -> dict[str, Any]:
+        """The manifest object written to ``DIR/ensemble.json``."""
+        return {
+            "format": MANIFEST_FORMAT,
+            "format_version": MANIFEST_FORMAT_VERSION,
+            **self.parameters(),
+            "manifest_hash": self.manifest_hash(),
+            "metachron_version": __version__,
+        }
+
+    @classmethod
+    def from_manifest(cls, data: Mapping[str, Any]) -> EnsembleSpec:
+        """Rebuild a spec from a manifest object (raises :class:`MetachronError` if foreign)."""
+        if data.get("format") != MANIFEST_FORMAT:
+            raise MetachronError(
+                f"not a metachron ensemble manifest (format != {MANIFEST_FORMAT!r})"
+            )
+        try:
+            return cls(
+                n_flagella=tuple(data["n_flagella"]), bcs=tuple(data["bcs"]),
+                samples=data["samples"], master_seed=data["master_seed"],
+                model=ModelParams(**data["model"]), t_max=data["t_max"],
+                scheme=data["scheme"], dt=data["dt"], analysis=AnalysisSettings(**data["analysis"]),
+            )
+        except (KeyError, TypeError) as exc:
+            raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc
+
+
+def read_manifest(out_dir: str | Path) -> EnsembleSpec:
+    """The spec of the ensemble in ``out_dir`` (from ``DIR/ensemble.json``)."""
+    path = Path(out_dir) / MANIFEST_NAME
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise MetachronError(
+            f"{str(out_dir)!r} holds no ensemble ({MANIFEST_NAME} missing)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise MetachronError(f"cannot read {str(path)!r}: {exc}") from exc
+    return EnsembleSpec.from_manifest(data)
+
+
+def _differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list[str]:
+    out: list[str] = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} there, {b!r} now")
+    return out
+
+
+def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
+    """Create ``out_dir`` with the manifest, or check that it holds the same ensemble.
+
+    Raises
+    ------
+    MetachronError
+        If ``out_dir`` holds an ensemble with other parameters, an unreadable manifest, or
+        sample files without a manifest. Nothing is written in that case.
+    """
+    out = Path(out_dir)
+    manifest_path = out / MANIFEST_NAME
+    if out.exists() and not out.is_dir():
+        raise MetachronError(f"--out {str(out)!r} exists and is not a directory")
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise MetachronError(f"cannot read the manifest {str(manifest_path)!r}: {exc}; "
+                                 "choose another --out") from exc
+        if not isinstance(old, dict) or old.get("format") != MANIFEST_FORMAT:
+            raise MetachronError(f"{str(manifest_path)!r} is not a metachron ensemble manifest")
+        skip = ("metachron_version", "manifest_hash")
+        diff = _differences({k: v for k, v in old.items() if k not in skip},
+                            {k: v for k, v in spec.manifest().items() if k not in skip})
+        if diff:
+            raise MetachronError(
+                f"{str(out)!r} holds an ensemble with other parameters ("
+                + "; ".join(diff[:6]) + "); nothing was changed: choose another --out, or "
+                "rerun with that ensemble's parameters to resume it"
+            )
+        return
+    if (out / SAMPLES_DIRNAME).exists() and any((out / SAMPLES_DIRNAME).iterdir()):
+        raise MetachronError(f"{str(out)!r} holds sample files but no {MANIFEST_NAME}; "
+                             "choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(manifest_path) as tmp:
+        tmp.write_text(json.dumps(spec.manifest(), indent=2, sort_keys=True) + "\n")
+
+
+def parse_int_list(name: str, text: str | Iterable[int]) -> tuple[int, ...]:
+    """Parse ``"10,30,50"`` into ``(10, 30, 50)``; a malformed list raises ParameterError."""
+    if not isinstance(text, str):
+        return tuple(int(v) for v in text)
+    items = [s.strip() for s in text.split(",")]
+    if not text.strip() or any(not s for s in items):
+        raise ParameterError(name, text, "a comma-separated list of integers, e.g. 10,30,50")
+    out: list[int] = []
+    for s in items:
+        try:
+            out.append(int(s))
+        except ValueError:
+            raise ParameterError(name, text,
+                                 f"a comma-separated list of integers ({s!r} is not one)") from None
+    return tuple(out)
+
+
+def parse_bc_list(text: str | Sequence[str]) -> tuple[str, ...]:
+    """Parse ``"periodic"``, ``"open"`` or ``"periodic,open"``."""
+    items = [s.strip() for s in text.split(",")] if isinstance(text, str) else list(text)
+    if not items or any(s not in ARRAY_BOUNDARIES for s in items) or len(set(items)) != len(items):
+        raise ParameterError("--bc", text, "periodic, open, or periodic,open")
+    return tuple(items)

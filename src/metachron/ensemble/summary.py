@@ -1,0 +1,105 @@
+"""The ensemble summary: one row per sample, as ``DIR/summary.csv`` and as an xarray Dataset.
+
+Columns (:data:`COLUMNS`): the identity ``n_flagella, bc, sample, seed``; ``status``
+(``done``/``failed``); the results ``state, omega, tau_s, tau_std, winding_number,
+predicted_tau_s, chevron_index, converged, t_converged, spread, t_end, steps, stop_reason``;
+``wall_seconds``; ``error`` (empty unless failed). Undefined numbers are empty cells (NaN);
+``winding_number`` is empty for open arrays and ``chevron_index`` unless the state is a
+chevron. As a Dataset (:func:`summary_dataset`) the dims are ``(bc, n_flagella, sample)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from metachron.errors import RunFileError
+from metachron.io import atomic_path
+
+SUMMARY_NAME = "summary.csv"
+COLUMNS: tuple[str, ...] = (
+    "n_flagella", "bc", "sample", "seed", "status", "state", "omega", "tau_s", "tau_std",
+    "winding_number", "predicted_tau_s", "chevron_index", "converged", "t_converged", "spread",
+    "t_end", "steps", "stop_reason", "wall_seconds", "error",
+)
+_INT_COLUMNS = ("n_flagella", "sample", "seed", "winding_number", "chevron_index", "steps")
+
+
+def _value(attrs: Mapping[str, Any], key: str) -> Any:
+    value = attrs.get(key, math.nan)
+    if isinstance(value, np.generic):
+        value = value.item()
+    if key in ("winding_number", "chevron_index") and value == -1:
+        return math.nan
+    if key == "winding_number" and attrs.get("bc") == "open":
+        return math.nan
+    if key == "converged" and not isinstance(value, float):
+        return bool(value)
+    return value
+
+
+def summary_row(attrs: Mapping[str, Any]) -> dict[str, Any]:
+    """One summary row from a sample file's attributes."""
+    row = {key: _value(attrs, key) for key in COLUMNS}
+    if attrs.get("status") == "failed":
+        for key in ("state", "stop_reason"):
+            row[key] = "failed" if key == "state" else ""
+    return row
+
+
+def summary_frame(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+    """Rows as a DataFrame with :data:`COLUMNS`, sorted by ``bc, n_flagella, sample``."""
+    frame = pd.DataFrame(list(rows), columns=list(COLUMNS))
+    for col in _INT_COLUMNS:
+        frame[col] = frame[col].astype("Int64")
+    frame["converged"] = frame["converged"].astype("boolean")
+    return frame.sort_values(["bc", "n_flagella", "sample"], ignore_index=True)
+
+
+def write_summary(frame: pd.DataFrame, path: str | Path) -> Path:
+    """Write the summary CSV atomically (full float precision)."""
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.17g")
+    return Path(path)
+
+
+def read_summary(path: str | Path) -> pd.DataFrame:
+    """Read ``summary.csv`` (a directory is taken as ``DIR/summary.csv``)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / SUMMARY_NAME
+    try:
+        frame = pd.read_csv(p, keep_default_na=False, na_values=[""])
+    except (OSError, ValueError) as exc:
+        raise RunFileError(f"cannot read the summary {str(p)!r}: {exc}") from exc
+    missing = [c for c in COLUMNS if c not in frame.columns]
+    if missing:
+        raise RunFileError(f"{str(p)!r} is not an ensemble summary (missing {missing})")
+    for col in ("state", "stop_reason", "error", "bc", "status"):
+        frame[col] = frame[col].astype(object).where(frame[col].notna(), "").astype(str)
+    return summary_frame(frame.to_dict("records"))
+
+
+def summary_dataset(summary: pd.DataFrame | str | Path) -> xr.Dataset:
+    """The summary as an :class:`xarray.Dataset` with dims ``(bc, n_flagella, sample)``.
+
+    Parameters
+    ----------
+    summary
+        A summary DataFrame, or the path of ``summary.csv`` / its directory.
+    """
+    frame = summary if isinstance(summary, pd.DataFrame) else read_summary(summary)
+    frame = frame.copy()
+    for col in _INT_COLUMNS[3:]:
+        frame[col] = frame[col].astype(float)
+    frame["converged"] = frame["converged"].astype(float)
+    ds = xr.Dataset.from_dataframe(frame.set_index(["bc", "n_flagella", "sample"]))
+    ds["converged"] = ds["converged"] == 1.0
+    ds.attrs["description"] = "metachron ensemble summary (one entry per sample)"
+    return ds

@@ -1,0 +1,261 @@
+"""Ensemble runner: end to end, determinism, resume, damaged files, failures, refusals."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import pandas as pd
+import pytest
+
+import metachron.ensemble.runner as runner
+from metachron.cli.main import main
+from metachron.ensemble import (
+    COLUMNS,
+    AnalysisSettings,
+    EnsembleSpec,
+    parse_bc_list,
+    parse_int_list,
+    read_sample,
+    read_summary,
+    run_ensemble,
+    simulate_sample,
+    summary_dataset,
+)
+from metachron.errors import MetachronError, ParameterError, SimulationBlowUp
+from metachron.observables import analyze
+from metachron.seeding import derive_seed
+
+TINY = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=3, master_seed=7, t_max=30.0)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "ens"
+    run_ensemble(TINY, out, workers=1, progress=False)
+    return out
+
+
+def _frame(out: Path) -> pd.DataFrame:
+    return read_summary(out).drop(columns=["wall_seconds"])
+
+
+def test_tiny_ensemble_end_to_end(tiny: Path) -> None:
+    summary = read_summary(tiny)
+    assert list(summary.columns) == list(COLUMNS)
+    assert len(summary) == 3
+    assert sorted(p.name for p in (tiny / "samples").iterdir()) == [
+        f"N6_periodic_{k:04d}.nc" for k in range(3)
+    ]
+    for k, row in summary.iterrows():
+        assert row["seed"] == derive_seed(7, 6, "periodic", k)
+        # a ring of 6 cannot hold a stable twisted state (|n| < N_c/4): all end in phase
+        assert row["state"] == "in-phase"
+        assert row["winding_number"] == 0
+        assert abs(row["tau_s"]) < 1e-4
+        assert row["converged"]
+        assert row["stop_reason"] == "converged"
+        assert 0.0 < row["t_converged"] < 10.0
+        # stopped at the first analysis (every 2) that sees t_c + 10 periods of averaged
+        # delays; those lag the simulation by about one period (search window + average)
+        period = 2 * math.pi / row["omega"]
+        stop = row["t_end"] + 0.02
+        assert row["t_converged"] + 10 * period <= stop <= row["t_converged"] + 11 * period + 2.2
+    # the in-phase state obeys Eq. (8), the same for every initial condition
+    assert np.ptp(summary["omega"].to_numpy()) < 1e-3 * summary["omega"].iloc[0]
+    manifest = json.loads((tiny / "ensemble.json").read_text())
+    assert manifest["format"] == "metachron-ensemble"
+    assert manifest["samples"] == 3
+    assert manifest["n_flagella"] == [6]
+    assert manifest["master_seed"] == 7
+    assert "seed" not in manifest["model"]
+
+
+def test_summary_dataset_matches_csv(tiny: Path) -> None:
+    ds = summary_dataset(tiny)
+    assert dict(ds.sizes) == {"bc": 1, "n_flagella": 1, "sample": 3}
+    frame = read_summary(tiny)
+    np.testing.assert_array_equal(ds["omega"].sel(bc="periodic", n_flagella=6).values,
+                                  frame["omega"].to_numpy())
+    assert list(ds["state"].values.ravel()) == ["in-phase"] * 3
+
+
+def test_sample_file_contents(tiny: Path) -> None:
+    spec = TINY.sample_specs()[1]
+    ds = read_sample(spec.path(tiny), spec)
+    assert ds["h_final"].shape == (6, 80)
+    assert ds["tau"].dims == ("time", "pair")
+    assert ds.sizes["pair"] == 6
+    np.testing.assert_allclose(np.diff(ds["time"].values), 0.1, atol=1e-9)
+    assert ds.attrs["status"] == "done"
+    assert ds.attrs["seed"] == spec.seed
+    assert ds["theta0"].shape == (6,)
+
+
+def test_online_analysis_agrees_with_offline_analyze() -> None:
+    spec = EnsembleSpec(n_flagella=(8,), bcs=("periodic",), samples=1, t_max=24.0).sample_specs()[0]
+    outcome = simulate_sample(spec, frame_every=0.02, stop_on_convergence=False)
+    online = outcome.dataset.attrs
+    assert outcome.result is not None
+    offline = analyze(outcome.result.to_dataset())
+    assert online["state"] == offline.state
+    assert abs(online["omega"] - offline.omega) < 1e-3 * offline.omega
+    assert abs(online["tau_s"] - offline.tau_s) < 1e-4
+    assert bool(online["converged"]) == offline.converged
+    assert offline.t_converged is not None
+    # the early delays differ (online: each chunk's own omega sets the search window)
+    assert abs(online["t_converged"] - offline.t_converged) < 2.0
+
+
+def test_results_do_not_depend_on_worker_count(tmp_path: Path) -> None:
+    spec = EnsembleSpec(n_flagella=(6, 4), bcs=("periodic", "open"), samples=2, master_seed=3,
+                        t_max=16.0)
+    one = run_ensemble(spec, tmp_path / "one", workers=1, progress=False)
+    two = run_ensemble(spec, tmp_path / "two", workers=2, progress=False)
+    assert one.computed == two.computed == 8
+    pd.testing.assert_frame_equal(_frame(tmp_path / "one"), _frame(tmp_path / "two"))
+
+
+def test_resume_skips_finished_and_recomputes_damaged(tmp_path: Path, tiny: Path) -> None:
+    out = tmp_path / "ens"
+    shutil.copytree(tiny, out)
+    again = run_ensemble(TINY, out, workers=1, progress=False)
+    assert (again.computed, again.skipped, again.recomputed) == (0, 3, 0)
+    before = _frame(out)
+    files = sorted((out / "samples").iterdir())
+    files[0].unlink()  # a sample lost (killed before it finished)
+    data = files[1].read_bytes()
+    files[1].write_bytes(data[: len(data) // 2])  # a truncated file
+    with netCDF4.Dataset(files[2], "a") as nc:  # an edited result
+        nc.setncattr("state", "metachronal")
+    with pytest.raises(MetachronError, match="checksum"):
+        read_sample(files[2])
+    resumed = run_ensemble(TINY, out, workers=1, progress=False)
+    assert (resumed.computed, resumed.skipped, resumed.recomputed) == (3, 0, 2)
+    pd.testing.assert_frame_equal(_frame(out), before)
+
+
+def test_other_parameters_are_refused_and_nothing_changes(tmp_path: Path, tiny: Path) -> None:
+    out = tmp_path / "ens"
+    shutil.copytree(tiny, out)
+    stamp = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    other = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=4, master_seed=7,
+                         t_max=30.0)
+    with pytest.raises(MetachronError, match=r"other parameters \(samples: 3 there, 4 now"):
+        run_ensemble(other, out, workers=1, progress=False)
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == stamp
+
+
+def test_failing_sample_is_recorded_and_others_go_on(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    real = runner.simulate_sample
+
+    def flaky(spec: runner.SampleSpec, **kw: object) -> runner.SampleOutcome:
+        if spec.sample == 1:
+            raise SimulationBlowUp("the solution became non-finite by t = 3")
+        return real(spec, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(runner, "simulate_sample", flaky)
+    result = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False)
+    summary = result.summary
+    assert result.failed == 1
+    assert list(summary["status"]) == ["done", "failed", "done"]
+    assert summary.loc[1, "error"] == "SimulationBlowUp: the solution became non-finite by t = 3"
+    assert summary.loc[1, "state"] == "failed"
+    monkeypatch.setattr(runner, "simulate_sample", real)
+    kept = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False)
+    assert (kept.computed, kept.failed) == (0, 1)  # failures are kept unless retried
+    retried = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False, retry_failed=True)
+    assert (retried.computed, retried.failed) == (1, 0)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("10,30,50", (10, 30, 50)), (" 10, 30 ", (10, 30)), ("7", (7,))],
+)
+def test_parse_int_list(text: str, expected: tuple[int, ...]) -> None:
+    assert parse_int_list("--n-flagella", text) == expected
+
+
+@pytest.mark.parametrize("text", ["", "10,,30", "10,a", "10;30", "1.5"])
+def test_parse_int_list_refuses_malformed(text: str) -> None:
+    with pytest.raises(ParameterError, match="--n-flagella"):
+        parse_int_list("--n-flagella", text)
+
+
+def test_parse_bc_list() -> None:
+    assert parse_bc_list("periodic,open") == ("periodic", "open")
+    with pytest.raises(ParameterError, match="--bc"):
+        parse_bc_list("ring")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"n_flagella": (10, 10)}, "n_flagella"),
+        ({"n_flagella": (1,)}, "n_flagella"),
+        ({"n_flagella": (10,), "samples": 0}, "samples"),
+        ({"n_flagella": (10,), "bcs": ("ring",)}, "bc"),
+        ({"n_flagella": (10,), "dt": 3e-3}, "record_every"),
+        ({"n_flagella": (10,), "t_max": -1.0}, "t_max"),
+    ],
+)
+def test_spec_validation(kwargs: dict[str, object], name: str) -> None:
+    with pytest.raises(ParameterError, match=name):
+        EnsembleSpec(**kwargs)  # type: ignore[arg-type]
+
+
+def test_analysis_settings_validation() -> None:
+    with pytest.raises(ParameterError, match="store_every"):
+        AnalysisSettings(store_every=0.03)
+    with pytest.raises(ParameterError, match="buffer_time"):
+        AnalysisSettings(buffer_time=2.5)
+
+
+def test_seed_is_a_function_of_identity_only() -> None:
+    a = EnsembleSpec(n_flagella=(10, 30), bcs=("periodic", "open"), samples=5, master_seed=1)
+    b = EnsembleSpec(n_flagella=(30,), bcs=("open",), samples=3, master_seed=1)
+    seeds_a = {(s.n_flagella, s.bc, s.sample): s.seed for s in a.sample_specs()}
+    for s in b.sample_specs():
+        assert seeds_a[(s.n_flagella, s.bc, s.sample)] == s.seed
+    assert len(set(seeds_a.values())) == 20
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--n-flagella", "10,,30", "--samples", "2"], "--n-flagella = '10,,30'"),
+        (["--n-flagella", "x", "--samples", "2"], "--n-flagella = 'x'"),
+        (["--n-flagella", "10", "--samples", "0"], "--samples = 0"),
+        (["--n-flagella", "10", "--samples", "2", "--bc", "ring"], "--bc = 'ring'"),
+        (["--n-flagella", "10", "--samples", "2", "--scheduler", "tcp://127.0.0.1:1",
+          "--connect-timeout", "1"], "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'"),
+    ],
+)
+def test_cli_refuses_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                               argv: list[str], message: str) -> None:
+    out = tmp_path / "ens"
+    assert main(["ensemble", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_cli_runs_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["ensemble", "--n-flagella", "6", "--samples", "2", "--t-max", "20", "--seed", "5",
+            "--out", str(tmp_path / "e"), "--workers", "1", "--json", "--no-progress"]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert (first["computed"], first["skipped"], first["failed"]) == (2, 0, 0)
+    assert main(argv) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert (second["computed"], second["skipped"]) == (0, 2)
+    assert main([*argv[:4], "3", *argv[5:]]) == 2
+    assert "other parameters" in capsys.readouterr().err
+    assert os.path.exists(tmp_path / "e" / "summary.csv")
