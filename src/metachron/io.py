@@ -29,9 +29,8 @@ import xarray as xr
 from numpy.typing import NDArray
 
 from metachron.errors import MetachronError, RunFileError
+from metachron.runfile import validate_run_dataset
 
-RUN_FORMAT = "metachron-run"
-RUN_FORMAT_VERSION = 1
 CHECKPOINT_FORMAT = "metachron-checkpoint"
 NETCDF_ENGINE: Final = "netcdf4"
 
@@ -108,14 +107,13 @@ def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset
 
 
 def validate_run(ds: xr.Dataset) -> None:
-    """Check that ``ds`` follows the run-file format; raise :class:`RunFileError` if not."""
-    if ds.attrs.get("format") != RUN_FORMAT:
-        raise RunFileError(f"not a metachron run file (attribute format != {RUN_FORMAT!r})")
-    if "h" not in ds:
-        raise RunFileError("run file lacks the variable 'h'")
-    if ds["h"].dims != ("time", "flagellum", "xi"):
-        raise RunFileError(f"variable 'h' has dims {ds['h'].dims}, expected (time, flagellum, xi)")
-    for key in ("n_flagella", "bc", "c", "eps", "length", "dx", "scheme", "dt"):
+    """Check that ``ds`` follows the run-file format; raise :class:`RunFileError` if not.
+
+    The structure is checked by :func:`metachron.runfile.validate_run_dataset`; a run file
+    written by metachron must also name its scheme and time step.
+    """
+    validate_run_dataset(ds)
+    for key in ("scheme", "dt"):
         if key not in ds.attrs:
             raise RunFileError(f"run file lacks the attribute {key!r}")
 

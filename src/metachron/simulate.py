@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 from metachron import __version__
 from metachron.errors import ParameterError, RunFileError
-from metachron.io import RUN_FORMAT, RUN_FORMAT_VERSION, read_checkpoint
+from metachron.io import read_checkpoint
 from metachron.model import ArrayModel
 from metachron.observers import (
     Checkpointer,
@@ -34,6 +34,7 @@ from metachron.observers import (
     steps_per_interval,
 )
 from metachron.params import ModelParams
+from metachron.runfile import RUN_FORMAT, RUN_FORMAT_VERSION
 from metachron.schemes import DEFAULT_SCHEME, get_scheme
 from metachron.schemes.base import Stepper
 from metachron.seeding import initial_phases

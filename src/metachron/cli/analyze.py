@@ -8,8 +8,8 @@ from pathlib import Path
 from metachron.cli._common import print_json
 from metachron.io import check_writable, read_run, write_dataset
 from metachron.observables import Analysis, analyze
-from metachron.observables.runfile import validate_run_dataset
 from metachron.observables.states import TOL_PERIOD_FRACTION, TOL_PHASE, WINDOW_PERIODS
+from metachron.runfile import validate_run_dataset
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]

@@ -8,8 +8,8 @@ from pathlib import Path
 from metachron.errors import ParameterError
 from metachron.io import atomic_path, check_writable, read_run
 from metachron.observables import analyze
-from metachron.observables.runfile import validate_run_dataset
 from metachron.plotting.array import DEFAULT_SPACING, array_figure
+from metachron.runfile import validate_run_dataset
 
 FORMATS = (".png", ".pdf")
 

@@ -11,11 +11,6 @@ from metachron.observables.delays import (
     winding_number,
 )
 from metachron.observables.frequency import beat_frequency, coarse_frequency
-from metachron.observables.runfile import (
-    REQUIRED_ATTRS,
-    RUN_FORMAT,
-    validate_run_dataset,
-)
 from metachron.observables.states import (
     STATES,
     Convergence,
@@ -23,6 +18,11 @@ from metachron.observables.states import (
     classify_state,
     convergence,
     period_average,
+)
+from metachron.runfile import (
+    REQUIRED_ATTRS,
+    RUN_FORMAT,
+    validate_run_dataset,
 )
 
 __all__ = [

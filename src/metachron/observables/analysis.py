@@ -28,7 +28,6 @@ import xarray as xr
 from metachron.errors import ParameterError, RunFileError
 from metachron.observables.delays import delays_dataarray
 from metachron.observables.frequency import beat_frequency
-from metachron.observables.runfile import validate_run_dataset
 from metachron.observables.states import (
     TOL_PERIOD_FRACTION,
     TOL_PHASE,
@@ -36,6 +35,7 @@ from metachron.observables.states import (
     classify_state,
     convergence,
 )
+from metachron.runfile import validate_run_dataset
 
 #: Fewest beat periods a run must hold.
 MIN_PERIODS = 3.0
@@ -148,7 +148,7 @@ def analyze(
     ----------
     ds
         A run-file dataset (validated with
-        :func:`~metachron.observables.runfile.validate_run_dataset`).
+        :func:`~metachron.runfile.validate_run_dataset`).
     window
         Stationary window of the convergence criterion; default ``10 T``.
     tol

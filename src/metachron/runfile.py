@@ -5,7 +5,8 @@ variable ``h`` with dims ``(time, flagellum, xi)``, coordinates ``time`` (unifor
 spacing = record interval), ``flagellum`` (``1..N_c``) and ``xi`` (``i dx``, ``i = 1..n``; the
 hinged end ``xi = 0`` where ``h = 0`` is not stored), and the model parameters as attributes.
 
-This module depends only on numpy and xarray so that :func:`metachron.io.read_run` can reuse it.
+A leaf module (numpy and xarray only): :mod:`metachron.io` validates with it on reading and
+writing, and the observables on analysis.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from metachron.errors import RunFileError
 
 #: Value of the ``format`` attribute of every run file.
 RUN_FORMAT = "metachron-run"
+#: Version of the format described in docs/run-file.md.
+RUN_FORMAT_VERSION = 1
 #: Attributes a run file must carry (the model parameters the observables need).
 REQUIRED_ATTRS: tuple[str, ...] = (
     "format",
