@@ -131,6 +131,10 @@ class FiniteGuard(Observer):
             f"dt = {run.dt:g}, {run.stepper.model.params}){kept}; try a smaller dt"
         )
 
+    def finish(self, run: RunContext) -> None:
+        """Check once more at the end: the last steps may fall between two checks."""
+        self.observe(run)
+
 
 class Checkpointer(Observer):
     """Write the full state of the run (scheme and observers) atomically every ``interval``."""
@@ -141,7 +145,7 @@ class Checkpointer(Observer):
         self.header = header
 
     def observe(self, run: RunContext) -> None:
-        if run.step == 0:
+        if run.step == 0 or not run.stepper.is_finite():  # never overwrite a good one with NaN
             return
         self.write(run)
 

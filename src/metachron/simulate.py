@@ -298,7 +298,8 @@ def simulate(
         start_step = _resume(ckpt_path, header, stepper, loop_observers)
     run = RunContext(stepper=stepper, dt=dt, total_steps=max(steps, start_step), step=start_step)
     wall = time.perf_counter()
-    with single_threaded_blas():
+    # overflow/NaN is reported once, by FiniteGuard (SimulationBlowUp), not as numpy warnings
+    with single_threaded_blas(), np.errstate(over="ignore", invalid="ignore"):
         run_loop(run, loop_observers, fresh=start_step == 0)
     wall = time.perf_counter() - wall
     if checkpointer is not None:
