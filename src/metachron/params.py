@@ -144,7 +144,9 @@ class ModelParams:
         rng = _integer("coupling_range", self.coupling_range)
         if not 1 <= rng <= max(1, n // 2):
             raise ParameterError(
-                "coupling_range", self.coupling_range, f"must be in [1, max(1, N_c // 2) = {max(1, n // 2)}]"
+                "coupling_range",
+                self.coupling_range,
+                f"must be in [1, max(1, N_c // 2) = {max(1, n // 2)}]",
             )
         set_(self, "coupling_range", rng)
         decay = _finite_number("coupling_decay", self.coupling_decay)

@@ -23,6 +23,9 @@ COMMANDS: tuple[str, ...] = (
     "plot",
     "stability",
     "phase_model",
+    "phase_reduce",
+    "ensemble",
+    "reproduce",
 )
 
 
