@@ -305,7 +305,8 @@ def run_ensemble(
     uniform_tol
         Twisted-state test ``max_j |wrap(psi_j - psi_0)| < uniform_tol`` (ring) and the
         zero threshold of :func:`classify_chain` (chain), in rad.
-    Other parameters are those of :func:`integrate_phase_model`.
+    bc, eps, omega, seed, t_max, tol, dt
+        As in :func:`integrate_phase_model` (``seed``: the master seed of the samples).
 
     Returns
     -------
