@@ -35,6 +35,7 @@ from metachron.errors import MetachronError, ParameterError, RunFileError
 from metachron.io import atomic_path, open_dataset, read_run, write_dataset, write_run
 from metachron.observables import beat_frequency
 from metachron.params import ModelParams
+from metachron.phase.reduction import phase_reduce
 from metachron.plotting.array import plot_kymograph, plot_snapshot
 from metachron.plotting.ensemble import plot_metachronal_share, plot_tau_histogram
 from metachron.simulate import simulate
@@ -313,18 +314,21 @@ def movies(out: Path, preset: Preset, runs: dict[str, FigureRun]) -> list[Path]:
 
 
 def isolated_omega(out: Path, preset: Preset) -> dict[str, float]:
-    """``omega`` of an isolated flagellum (``N_c = 1``, open), cached in ``runs/isolated.json``."""
+    """The isolated flagellum (``N_c = 1``, open): ``omega`` of a simulation and the phase
+    reduction's ``omega``, ``A`` and ``alpha`` (Sec. IV A), cached in ``runs/isolated.json``."""
     path = out / "runs" / "isolated.json"
     try:
         data = json.loads(path.read_text())
-        if data.get("t_end") == preset.isolated_t:
+        if data.get("t_end") == preset.isolated_t and "alpha" in data:
             return {k: float(v) for k, v in data.items()}
     except (OSError, ValueError):
         pass
     result = simulate(ModelParams(n_flagella=1, bc="open"), preset.isolated_t, dt=4e-3,
                       record_every=0.02)
     tail = result.h[result.h.shape[0] * 3 // 4:]
-    data = {"omega": beat_frequency(tail, 0.02), "t_end": preset.isolated_t}
+    reduction = phase_reduce()
+    data = {"omega": beat_frequency(tail, 0.02), "t_end": preset.isolated_t,
+            "omega_reduction": reduction.omega, "A": reduction.A, "alpha": reduction.alpha}
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data))

@@ -238,8 +238,18 @@ class _Rows:
         row.verdict = _verdict(bool(abs(np.median(idx) - centre) <= n / 10))
 
     def alpha(self, row: Row) -> None:
-        row.value = "not computed by reproduce (phase reduction: metachron.phase)"
-        row.rule = "-"
+        alpha = self.isolated.get("alpha", math.nan)
+        if not math.isfinite(alpha):
+            row.value = "phase reduction not run"
+            return
+        amp = self.isolated.get("A", math.nan)
+        row.value = (f"alpha = {alpha / math.pi:.4f} pi, A = {amp:.4f} "
+                     "(numerical phase reduction of the isolated flagellum, Gamma ~ -A sin(psi + "
+                     "alpha))")
+        row.samples = "1 limit cycle (Newton shooting, 256 steps per period)"
+        row.uncertainty = "discretisation error of alpha < 1e-6 pi"
+        row.rule = "agree if within 0.05 pi of -0.3 pi (the paper reads it off a plot)"
+        row.verdict = _verdict(bool(abs(alpha / math.pi + 0.3) <= 0.05))
 
     def pair_row(self, row: Row) -> None:
         sel = self.pair[self.pair["status"] == "done"]
