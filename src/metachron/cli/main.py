@@ -54,10 +54,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # let the sub-command report it, so the message points to its own --help
+        sub = _subparsers(parser)[args.command]
+        sub.error(f"unrecognized arguments: {' '.join(extras)}")
     try:
         status: int = args.func(args)
     except MetachronError as exc:

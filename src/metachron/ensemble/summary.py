@@ -99,6 +99,8 @@ def summary_dataset(summary: pd.DataFrame | str | Path) -> xr.Dataset:
     for col in _INT_COLUMNS[3:]:
         frame[col] = frame[col].astype(float)
     frame["converged"] = frame["converged"].astype(float)
+    for col in ("n_flagella", "sample"):  # plain integers, so that the Dataset saves to netCDF
+        frame[col] = frame[col].astype(np.int64)
     ds = xr.Dataset.from_dataframe(frame.set_index(["bc", "n_flagella", "sample"]))
     ds["converged"] = ds["converged"] == 1.0
     ds.attrs["description"] = "metachron ensemble summary (one entry per sample)"
