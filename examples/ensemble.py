@@ -36,10 +36,6 @@ def main() -> None:
     summary = summary_dataset(frame)  # xarray.Dataset, dims (bc, n_flagella, sample)
     share = (summary["state"] == "metachronal").mean("sample")
     print("share of metachronal waves per N_c:", share.sel(bc="periodic").values)
-    # summary_dataset currently returns pandas "Int64" index coordinates, which netCDF cannot
-    # store; plain integers save everywhere
-    summary = summary.assign_coords(n_flagella=summary["n_flagella"].values.astype(int),
-                                    sample=summary["sample"].values.astype(int))
     summary.to_netcdf(out / "summary.nc")
 
     again = run_ensemble(spec, out / "ens", workers=2, progress=False)  # resumes
