@@ -1,0 +1,127 @@
+"""Performance targets of issue 7: one long run, scaling with N_c and grid size, Dask speed-up.
+
+    python benchmarks/bench_performance.py [--out docs/figures] [--skip-dask]
+
+1. One periodic N_c = 100 run to t = 200 on the paper's grid (sbdf2, dt = 4e-3), wall time.
+2. Wall time per step against N_c (grid fixed) and against the number of grid points
+   (N_c fixed), with log-log slopes; a log-log plot ``scaling.png``.
+3. The same small ensemble on a Dask LocalCluster with 1 and with 2 worker processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from metachron.model import ArrayModel
+from metachron.params import ModelParams
+from metachron.schemes import get_scheme
+from metachron.simulate import simulate, single_threaded_blas
+
+
+def per_step(params: ModelParams, dt: float = 4e-3, steps: int = 500) -> float:
+    """Best-of-three seconds per sbdf2 step."""
+    model = ArrayModel(params)
+    stepper = get_scheme("sbdf2")(model, dt, model.initial_condition())
+    stepper.advance(3)
+    best = np.inf
+    with single_threaded_blas():
+        for _ in range(3):
+            t0 = time.perf_counter()
+            stepper.advance(steps)
+            best = min(best, (time.perf_counter() - t0) / steps)
+    return float(best)
+
+
+def long_run() -> None:
+    params = ModelParams(n_flagella=100, bc="periodic", seed=1)
+    t0 = time.perf_counter()
+    result = simulate(params, 200.0, dt=4e-3, record_every=0.5)
+    wall = time.perf_counter() - t0
+    print(
+        f"1. periodic N_c = 100, t = 0..200, sbdf2 dt = 4e-3: {result.steps} steps, "
+        f"{wall:.1f} s wall (loop {result.diagnostics['wall_seconds']:.1f} s); target 20 s"
+    )
+
+
+def scaling(out: Path) -> None:
+    ns = [10, 20, 50, 100, 200]
+    t_n = [per_step(ModelParams(n_flagella=n)) for n in ns]
+    dxs = [0.3, 0.15, 0.1, 0.075]
+    points = [round(12.0 / dx) for dx in dxs]
+    t_x = [
+        per_step(ModelParams(n_flagella=30, dx=dx), dt=min(4e-3, 4e-3 * (dx / 0.15) ** 2))
+        for dx in dxs
+    ]
+    print("\n2. scaling (sbdf2, us per step)")
+    print("| N_c (80 points) | us/step |\n|---:|---:|")
+    for n, t in zip(ns, t_n, strict=True):
+        print(f"| {n} | {t * 1e6:.1f} |")
+    print("\n| grid points (N_c = 30) | us/step |\n|---:|---:|")
+    for p, t in zip(points, t_x, strict=True):
+        print(f"| {p} | {t * 1e6:.1f} |")
+    slope_n = np.polyfit(np.log(ns[1:]), np.log(t_n[1:]), 1)[0]
+    slope_x = np.polyfit(np.log(points), np.log(t_x), 1)[0]
+    print(f"\nlog-log slopes: {slope_n:.2f} in N_c (20..200), {slope_x:.2f} in grid points")
+    fig = Figure(figsize=(8, 3.5), layout="constrained")
+    a, b = fig.subplots(1, 2)
+    a.loglog(ns, np.array(t_n) * 1e6, "o-", label="sbdf2")
+    a.loglog(ns, t_n[0] * 1e6 * np.array(ns) / ns[0], "k--", lw=0.8, label="linear")
+    a.set(xlabel="N_c (80 grid points)", ylabel="us per step")
+    a.legend()
+    b.loglog(points, np.array(t_x) * 1e6, "s-", label="sbdf2 (N_c = 30)")
+    b.loglog(points, t_x[0] * 1e6 * np.array(points) / points[0], "k--", lw=0.8, label="linear")
+    b.set(xlabel="grid points per flagellum", ylabel="us per step")
+    b.legend()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "scaling.png", dpi=110)
+
+
+def dask_speedup() -> None:
+    from distributed import Client, LocalCluster
+
+    from metachron.ensemble import EnsembleSpec, run_ensemble
+
+    spec = EnsembleSpec(n_flagella=(30,), samples=8, master_seed=3, t_max=40.0)
+    walls = {}
+    for n_workers in (1, 2):
+        with (
+            LocalCluster(
+                n_workers=n_workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+            ) as cluster,
+            Client(cluster),
+            tempfile.TemporaryDirectory() as tmp,
+        ):
+            t0 = time.perf_counter()
+            run_ensemble(
+                spec, Path(tmp) / "ens", scheduler=cluster.scheduler_address, progress=False
+            )
+            walls[n_workers] = time.perf_counter() - t0
+    print(
+        f"\n3. Dask LocalCluster, 8 samples N_c = 30 to convergence: 1 worker "
+        f"{walls[1]:.1f} s, 2 workers {walls[2]:.1f} s, speed-up {walls[1] / walls[2]:.2f}"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"))
+    parser.add_argument("--skip-dask", action="store_true")
+    args = parser.parse_args()
+    long_run()
+    scaling(args.out)
+    if not args.skip_dask:
+        dask_speedup()
+
+
+if __name__ == "__main__":
+    main()
