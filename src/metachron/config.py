@@ -101,6 +101,8 @@ def load_config(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
         raise ParameterError(
             "--config", str(p), f"unknown table [{unknown[0]}]; use [model], [run]"
         )
+    if not all(isinstance(data.get(table, {}), dict) for table in ("model", "run")):
+        raise ParameterError("--config", str(p), "[model] and [run] must be TOML tables")
     model = dict(data.get("model", {}))
     run = dict(data.get("run", {}))
     _check_keys("model", model, ModelParams)

@@ -55,6 +55,8 @@ def steps_per_interval(name: str, interval: float, dt: float) -> int:
     if not math.isfinite(interval) or interval <= 0:
         raise ParameterError(name, interval, "must be a finite number > 0")
     ratio = interval / dt
+    if not math.isfinite(ratio):
+        raise ParameterError(name, interval, f"must be a whole multiple of dt = {dt:g} (ratio inf)")
     stride = round(ratio)
     if stride < 1 or abs(ratio - stride) > 1e-6 * max(1.0, ratio):
         raise ParameterError(

@@ -24,6 +24,8 @@ ARRAY_BOUNDARIES: tuple[str, ...] = ("periodic", "open")
 MAX_FLAGELLA = 100_000
 #: Largest number of grid intervals along one flagellum.
 MAX_INTERVALS = 20_000
+#: Largest advection speed accepted (larger ones overflow the operators; the paper: 1.5).
+MAX_SPEED = 1e3
 
 
 def _finite_number(name: str, value: Any) -> float:
@@ -120,8 +122,10 @@ class ModelParams:
         if self.bc not in ARRAY_BOUNDARIES:
             raise ParameterError("bc", self.bc, f"must be one of {', '.join(ARRAY_BOUNDARIES)}")
         c = _finite_number("c", self.c)
-        if c <= 0:
-            raise ParameterError("c", self.c, "must be > 0 (upwind advection towards +xi)")
+        if not 0 < c <= MAX_SPEED:
+            raise ParameterError(
+                "c", self.c, f"must be in (0, {MAX_SPEED:g}] (upwind advection towards +xi)"
+            )
         set_(self, "c", c)
         length = _finite_number("length", self.length)
         if length <= 0:
@@ -132,6 +136,10 @@ class ModelParams:
             raise ParameterError("dx", self.dx, "must be > 0")
         set_(self, "dx", dx)
         ratio = length / dx
+        if not ratio <= 2 * MAX_INTERVALS:  # also an overflow to infinity
+            raise ParameterError(
+                "length", length, f"L/dx = {ratio:.6g} intervals; must be in [8, {MAX_INTERVALS}]"
+            )
         n_int = round(ratio)
         if abs(ratio - n_int) > 1e-9 * max(1.0, ratio):
             raise ParameterError(

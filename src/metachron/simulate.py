@@ -61,10 +61,12 @@ def total_steps(t_end: float, dt: float) -> int:
     """Number of steps to reach ``t_end`` (rounded up to a whole step)."""
     if not math.isfinite(t_end) or t_end <= 0:
         raise ParameterError("t_end", t_end, "must be a finite number > 0")
-    steps = math.ceil(t_end / dt - 1e-9)
-    if steps > MAX_STEPS:
-        raise ParameterError("t_end", t_end, f"needs {steps} steps of dt = {dt:g}; max {MAX_STEPS}")
-    return steps
+    ratio = t_end / dt
+    if not ratio <= MAX_STEPS:  # before rounding: the ratio may overflow to infinity
+        raise ParameterError(
+            "t_end", t_end, f"needs {ratio:.3g} steps of dt = {dt:g}; max {MAX_STEPS}"
+        )
+    return math.ceil(ratio - 1e-9)
 
 
 def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True) -> RunContext:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from metachron.cli._common import MODEL_DEFAULTS, print_json
@@ -99,8 +100,8 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
 def run(args: argparse.Namespace) -> int:
     """Run ``metachron ensemble``."""
     spec = spec_from_args(args)
-    if args.connect_timeout is None or not args.connect_timeout > 0:
-        raise ParameterError("--connect-timeout", args.connect_timeout, "a positive number")
+    if args.connect_timeout is None or not 0 < args.connect_timeout < math.inf:
+        raise ParameterError("--connect-timeout", args.connect_timeout, "a finite number > 0 (s)")
     result = run_ensemble(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           connect_timeout=args.connect_timeout, progress=args.progress,
                           retry_failed=args.retry_failed)

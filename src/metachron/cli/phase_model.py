@@ -21,7 +21,10 @@ import numpy as np
 import xarray as xr
 
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
+from metachron.ensemble.spec import MAX_SAMPLES
 from metachron.errors import ParameterError
+from metachron.io import check_writable
+from metachron.params import MAX_FLAGELLA
 from metachron.phase.phase_model import run_ensemble
 from metachron.phase.twisted import winding_statistics
 
@@ -53,11 +56,11 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
-    bad = [n for n in args.n_flagella if n < 2]
+    bad = [n for n in args.n_flagella if not 2 <= n <= MAX_FLAGELLA]
     if bad:
-        raise ParameterError("--n-flagella", bad[0], "every N_c must be an integer >= 2")
-    if args.samples < 1:
-        raise ParameterError("--samples", args.samples, "must be an integer >= 1")
+        raise ParameterError("--n-flagella", bad[0], f"every N_c must be in [2, {MAX_FLAGELLA}]")
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise ParameterError("--samples", args.samples, f"must be in [1, {MAX_SAMPLES}]")
     if args.seed < 0:
         raise ParameterError("--seed", args.seed, "must be an integer >= 0")
     if not (math.isfinite(args.t_max) and args.t_max > 0):
@@ -65,6 +68,8 @@ def _check(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.tol) and args.tol > 0):
         raise ParameterError("--tol", args.tol, "must be a finite number > 0")
     check_coupling_options(args)
+    if args.out is not None:
+        check_writable(args.out)
 
 
 def _combined(ensembles: dict[int, xr.Dataset], bc: str) -> xr.Dataset:

@@ -105,6 +105,8 @@ def run(args: argparse.Namespace) -> int:
     _check(args)
     if args.out is not None:
         check_writable(args.out)
+    if args.plot is not None:
+        check_writable(args.plot / "gamma.png")
     t0 = time.perf_counter()
     red = phase_reduce(
         (args.length, args.c, args.dx),

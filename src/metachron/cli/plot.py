@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from metachron.errors import ParameterError
@@ -48,8 +49,10 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--output", str(args.output), "a file name ending in .png or .pdf")
     if args.snapshot is None and not args.kymograph:
         raise ParameterError("--snapshot/--kymograph", "neither", "give at least one of them")
-    if not args.spacing > 0:
-        raise ParameterError("--spacing", args.spacing, "positive")
+    if args.snapshot is not None and not math.isfinite(args.snapshot):
+        raise ParameterError("--snapshot", args.snapshot, "a finite time (nearest frame drawn)")
+    if not 0 < args.spacing <= 1e6:
+        raise ParameterError("--spacing", args.spacing, "positive, at most 1e6")
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)

@@ -17,11 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from metachron.errors import ParameterError
+from metachron.io import check_writable
+from metachron.params import MAX_FLAGELLA
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.phase.stability import StabilityAnalysis, twisted_state_stability
 
 DEFAULT_A = 1.0
 DEFAULT_ALPHA_OVER_PI = -0.3
+#: Largest --eps, --omega and --A accepted (their product must not overflow).
+MAX_SCALE = 1e6
 
 
 def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,10 +56,12 @@ def gamma_from_args(args: argparse.Namespace) -> CouplingFunction:
     if args.alpha is not None:
         alpha = args.alpha
     elif args.alpha_over_pi is not None:
+        if not math.isfinite(math.pi * args.alpha_over_pi):
+            raise ParameterError("--alpha-over-pi", args.alpha_over_pi, "must be finite")
         alpha = math.pi * args.alpha_over_pi
     A = DEFAULT_A if args.A is None else args.A
-    if not math.isfinite(A) or A <= 0:
-        raise ParameterError("--A", A, "the coupling amplitude must be a finite number > 0")
+    if not 0 < A <= MAX_SCALE:
+        raise ParameterError("--A", A, f"the coupling amplitude must be in (0, {MAX_SCALE:g}]")
     if not math.isfinite(alpha):
         raise ParameterError("--alpha", alpha, "must be finite (radians)")
     return CouplingFunction.sinusoidal(A, alpha)
@@ -64,8 +70,8 @@ def gamma_from_args(args: argparse.Namespace) -> CouplingFunction:
 def check_coupling_options(args: argparse.Namespace) -> None:
     """Validate ``--eps``/``--omega`` with the CLI's spelling of the names."""
     for flag, value in (("--eps", args.eps), ("--omega", args.omega)):
-        if not math.isfinite(value) or value <= 0:
-            raise ParameterError(flag, value, "must be a finite number > 0")
+        if not 0 < value <= MAX_SCALE:
+            raise ParameterError(flag, value, f"must be a number in (0, {MAX_SCALE:g}]")
 
 
 def add_parser(subparsers: Any) -> None:
@@ -127,9 +133,11 @@ def _save_plot(res: StabilityAnalysis, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the analysis; returns 0, or 1 if no twisted state is stable."""
-    if args.n_flagella < 2:
-        raise ParameterError("--n-flagella", args.n_flagella, "must be an integer >= 2")
+    if not 2 <= args.n_flagella <= MAX_FLAGELLA:
+        raise ParameterError("--n-flagella", args.n_flagella, f"must be in [2, {MAX_FLAGELLA}]")
     check_coupling_options(args)
+    if args.plot is not None:
+        check_writable(args.plot)
     gamma = gamma_from_args(args)
     res = twisted_state_stability(gamma, args.n_flagella, args.eps, args.omega)
     if args.plot is not None:

@@ -16,7 +16,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT, connect, execute
+from metachron.ensemble.executors import (
+    DEFAULT_CONNECT_TIMEOUT,
+    check_workers,
+    connect,
+    execute,
+)
 from metachron.ensemble.runner import (
     SAMPLE_FORMAT,
     OnlineAnalysis,
@@ -183,6 +188,8 @@ def run_ensemble(
     out = Path(out_dir)
     if scheduler:  # refuse an unreachable scheduler before touching the folder
         connect(scheduler, connect_timeout).close()
+    else:
+        check_workers(workers)
     prepare_directory(spec, out)
     todo, skipped, damaged = _pending(spec, out, retry_failed)
     total = len(todo) + skipped

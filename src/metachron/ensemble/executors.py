@@ -42,6 +42,14 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
+def check_workers(workers: int | None) -> int:
+    """Number of local workers (``None``: all cores); refuses anything but an integer >= 1."""
+    n = default_workers() if workers is None else workers
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError("--workers", workers, "a positive integer (default: all cores)")
+    return n
+
+
 def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tuple[Task,
                                                                                   list[xr.Dataset]]]:
     """Run tasks on a local process pool of ``workers`` processes (default all cores).
@@ -50,9 +58,7 @@ def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tup
     started with ``spawn`` and one thread per numerical library, so that results do not
     depend on the number of workers.
     """
-    n = default_workers() if workers is None else workers
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ParameterError("--workers", workers, "a positive integer (default: all cores)")
+    n = check_workers(workers)
     if n == 1 or len(tasks) <= 1:
         for task in tasks:
             yield task, compute_samples(task)

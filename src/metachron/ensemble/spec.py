@@ -32,6 +32,7 @@ from metachron.io import atomic_path
 from metachron.params import ARRAY_BOUNDARIES, ModelParams
 from metachron.schemes import scheme_names
 from metachron.seeding import derive_seed
+from metachron.simulate import total_steps
 
 MANIFEST_NAME = "ensemble.json"
 MANIFEST_FORMAT = "metachron-ensemble"
@@ -243,6 +244,7 @@ class EnsembleSpec:
                 raise ParameterError(name, value, "must be a finite number > 0 (time units)")
             set_(self, name, float(value))
         _is_multiple("record_every", self.analysis.record_every, self.dt, "dt")
+        total_steps(self.t_max, self.dt)  # refuses a t_max / dt beyond MAX_STEPS up front
         if self.t_max < self.analysis.analysis_every:
             raise ParameterError("t_max", self.t_max,
                                  f"must be >= analysis_every = {self.analysis.analysis_every:g}")

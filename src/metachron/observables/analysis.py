@@ -177,21 +177,23 @@ def analyze(
     validate_run_dataset(ds)
     if not 0 < tail_fraction <= 1:
         raise ParameterError("tail_fraction", tail_fraction, "in (0, 1]")
-    if not tol_phase > 0:
-        raise ParameterError("tol_phase", tol_phase, "positive (radians)")
+    if not 0 < tol_phase < math.inf:
+        raise ParameterError("tol_phase", tol_phase, "positive and finite (radians)")
     time = np.asarray(ds["time"].values, dtype=float)
     record_interval = float(np.mean(np.diff(time)))
     if omega is None:
         omega = _omega_of_tail(ds, record_interval, tail_fraction)
-    elif not omega > 0:
-        raise ParameterError("omega", omega, "positive")
+    elif not 0 < omega < math.pi / record_interval:
+        raise ParameterError(
+            "omega", omega, f"in (0, {math.pi / record_interval:.6g}) (below the Nyquist limit)"
+        )
     period = 2.0 * math.pi / omega
     window = WINDOW_PERIODS * period if window is None else window
     tol = TOL_PERIOD_FRACTION * period if tol is None else tol
-    if not window > 0:
-        raise ParameterError("window", window, "positive (time units)")
-    if not tol > 0:
-        raise ParameterError("tol", tol, "positive (time units)")
+    if not 0 < window < math.inf:
+        raise ParameterError("window", window, "positive and finite (time units)")
+    if not 0 < tol < math.inf:
+        raise ParameterError("tol", tol, "positive and finite (time units)")
     delays = delays_dataarray(ds, period, stride=stride)
     t_delay = np.asarray(delays["time"].values)
     tau = delays.values

@@ -57,7 +57,7 @@ def get_scheme(name: str) -> type[Stepper]:
     """
     try:
         return _REGISTRY[name]
-    except KeyError:
+    except (KeyError, TypeError):  # TypeError: an unhashable name, e.g. a TOML list
         allowed = f"must be one of {', '.join(scheme_names())}"
         raise ParameterError("scheme", name, allowed) from None
 
