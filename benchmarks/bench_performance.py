@@ -54,10 +54,7 @@ def scaling(out: Path) -> None:
     t_n = [per_step(ModelParams(n_flagella=n)) for n in ns]
     dxs = [0.3, 0.15, 0.1, 0.075]
     points = [round(12.0 / dx) for dx in dxs]
-    t_x = [
-        per_step(ModelParams(n_flagella=30, dx=dx), dt=min(4e-3, 4e-3 * (dx / 0.15) ** 2))
-        for dx in dxs
-    ]
+    t_x = [per_step(ModelParams(n_flagella=30, dx=dx)) for dx in dxs]
     print("\n2. scaling (sbdf2, us per step)")
     print("| N_c (80 points) | us/step |\n|---:|---:|")
     for n, t in zip(ns, t_n, strict=True):
