@@ -177,7 +177,7 @@ def test_bad_arguments_refused_before_any_work(kwargs: dict[str, object], name: 
             args["checkpoint_every"] = None  # a checkpoint file without an interval
     obs = Counting(0.1)
     with pytest.raises(ParameterError) as info:
-        simulate(PAIR, t_end, observers=[obs], **args)  # type: ignore[arg-type]
+        simulate(PAIR, t_end, observers=[obs], **args)
     assert info.value.name == name
     assert obs.starts == 0  # no work done
     assert list(tmp_path.iterdir()) == []
@@ -244,13 +244,17 @@ def inject_nan(monkeypatch: pytest.MonkeyPatch, scheme: str, at_step: int) -> No
     counter = {"n": 0}
 
     def step(self: object) -> None:
-        original(self)  # type: ignore[arg-type]
+        original(self)
         counter["n"] += 1
         if counter["n"] >= at_step:
             self.u[0, 3] = np.nan  # type: ignore[attr-defined]
 
+    def advance(self: object, n_steps: int) -> None:
+        for _ in range(n_steps):
+            step(self)
+
     monkeypatch.setattr(cls, "step", step)
-    monkeypatch.setattr(cls, "advance", lambda self, n: [step(self) for _ in range(n)])
+    monkeypatch.setattr(cls, "advance", advance)
 
 
 def test_injected_nan_stops_the_run_and_keeps_the_checkpoint(

@@ -1,0 +1,221 @@
+"""Checkpoints and resumption: bit-identical continuation, atomic files, refused checkpoints."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metachron.errors import RunFileError
+from metachron.io import checkpoint_path_for, read_checkpoint, read_run, write_checkpoint
+from metachron.observers import Observer, RunContext
+from metachron.params import ModelParams
+from metachron.schemes import get_scheme, scheme_names
+from metachron.simulate import simulate
+
+CHAIN = ModelParams(n_flagella=3, bc="open")
+
+
+class Interrupt(Observer):
+    """Raise KeyboardInterrupt once ``at_step`` steps are done (a Ctrl-C in the middle)."""
+
+    def __init__(self, dt: float, at_step: int) -> None:
+        self.interval = dt
+        self.at_step = at_step
+
+    def observe(self, run: RunContext) -> None:
+        if run.step >= self.at_step:
+            raise KeyboardInterrupt
+
+
+def settings(scheme: str) -> dict[str, float]:
+    """t_end, dt, record and checkpoint intervals giving ~1000 steps for ``scheme``."""
+    dt = get_scheme(scheme).default_dt
+    return {"t_end": 1000 * dt, "dt": dt, "record_every": 25 * dt, "checkpoint_every": 200 * dt}
+
+
+@pytest.mark.parametrize("scheme", scheme_names())
+def test_interrupted_and_resumed_run_is_bit_identical(scheme: str, tmp_path: Path) -> None:
+    s = settings(scheme)
+    ckpt = tmp_path / "run.checkpoint.npz"
+    whole = simulate(CHAIN, s["t_end"], scheme=scheme, dt=s["dt"],
+                     record_every=s["record_every"])
+    with pytest.raises(KeyboardInterrupt):
+        simulate(CHAIN, s["t_end"], scheme=scheme, dt=s["dt"], record_every=s["record_every"],
+                 checkpoint=ckpt, checkpoint_every=s["checkpoint_every"],
+                 observers=[Interrupt(s["dt"], at_step=517)])
+    header, _ = read_checkpoint(ckpt)
+    assert header["step"] == 400  # the last checkpoint before step 517
+    resumed = simulate(CHAIN, s["t_end"], scheme=scheme, dt=s["dt"],
+                       record_every=s["record_every"], checkpoint=ckpt,
+                       checkpoint_every=s["checkpoint_every"], resume=True)
+    assert resumed.diagnostics["resumed_from_step"] == 400
+    assert resumed.diagnostics["steps_this_session"] == 600
+    assert resumed.steps == whole.steps == 1000
+    np.testing.assert_array_equal(resumed.times, whole.times)
+    assert np.array_equal(resumed.h, whole.h)
+
+
+def test_run_to_t1_then_resume_to_t_end(tmp_path: Path) -> None:
+    ckpt = tmp_path / "run.checkpoint.npz"
+    whole = simulate(CHAIN, 2.0, dt=2e-3)
+    first = simulate(CHAIN, 1.0, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.5)
+    assert read_checkpoint(ckpt)[0]["step"] == 500  # written at the end of the run
+    second = simulate(CHAIN, 2.0, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.5, resume=True)
+    np.testing.assert_array_equal(first.h, whole.h[: len(first.times)])
+    assert np.array_equal(second.h, whole.h)
+    np.testing.assert_array_equal(second.times, whole.times)
+
+
+def test_resume_without_a_checkpoint_starts_afresh(tmp_path: Path) -> None:
+    ckpt = tmp_path / "none.checkpoint.npz"
+    a = simulate(CHAIN, 0.2, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.1, resume=True)
+    b = simulate(CHAIN, 0.2, dt=2e-3)
+    assert a.diagnostics["resumed_from_step"] == 0
+    assert np.array_equal(a.h, b.h)
+
+
+def test_checkpoint_contents_and_no_temporary_files(tmp_path: Path) -> None:
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(CHAIN, 0.3, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.1)
+    header, arrays = read_checkpoint(ckpt)
+    assert header["format"] == "metachron-checkpoint"
+    assert header["step"] == 150
+    assert header["scheme"] == "sbdf2"
+    assert header["dt"] == 2e-3
+    assert header["params"] == CHAIN.to_dict()
+    assert {"stepper.u", "recorder.times", "recorder.frames"} <= set(arrays)
+    assert arrays["recorder.frames"].shape == (7, 3, 80)
+    assert [p.name for p in tmp_path.iterdir()] == ["run.checkpoint.npz"]
+
+
+def test_checkpoint_path_is_beside_the_output() -> None:
+    path = checkpoint_path_for(Path("out") / "run-7.nc")
+    assert path == Path("out") / "run-7.checkpoint.npz"
+    assert "checkpoint" in path.name
+
+
+@pytest.mark.parametrize(("change", "key"), [
+    ({"params": CHAIN.replace(eps=0.3)}, "params"),
+    ({"params": CHAIN.replace(seed=1)}, "params"),
+    ({"dt": 1e-3}, "dt"),
+    ({"scheme": "imex-euler"}, "scheme"),
+    ({"record_every": 0.1}, "record_every"),
+])
+def test_checkpoint_from_other_settings_refused(change: dict[str, object], key: str,
+                                               tmp_path: Path) -> None:
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(CHAIN, 0.2, dt=2e-3, record_every=0.05, checkpoint=ckpt, checkpoint_every=0.1)
+    args: dict[str, object] = {"params": CHAIN, "dt": 2e-3, "record_every": 0.05, **change}
+    params = args.pop("params")
+    with pytest.raises(RunFileError, match=f"written with {key} ="):
+        simulate(params, 0.4, checkpoint=ckpt, checkpoint_every=0.1,
+                 resume=True, **args)
+
+
+def corrupt(path: Path, how: str) -> None:
+    data = path.read_bytes()
+    if how == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "garbage":
+        path.write_bytes(b"not a checkpoint at all" * 10)
+    elif how == "empty":
+        path.write_bytes(b"")
+    elif how == "no-header":
+        with open(path, "wb") as fh:
+            np.savez(fh, a_x=np.zeros(3))
+    elif how == "foreign-header":
+        with open(path, "wb") as fh:
+            np.savez(fh, header=np.array(json.dumps({"format": "something-else"})))
+    elif how == "bad-json":
+        with open(path, "wb") as fh:
+            np.savez(fh, header=np.array("{not json"))
+
+
+@pytest.mark.parametrize("how", ["truncated", "garbage", "empty", "no-header", "foreign-header",
+                                 "bad-json"])
+def test_corrupted_checkpoint_refused(how: str, tmp_path: Path) -> None:
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(CHAIN, 0.2, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.1)
+    corrupt(ckpt, how)
+    with pytest.raises(RunFileError, match="checkpoint"):
+        read_checkpoint(ckpt)
+    with pytest.raises(RunFileError):
+        simulate(CHAIN, 0.2, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.1, resume=True)
+
+
+def test_checkpoint_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    ckpt = tmp_path / "c.npz"
+    write_checkpoint(ckpt, {"step": 1}, {"x": np.arange(3.0)})
+
+    def fail(*args: object, **kwargs: object) -> None:
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", fail)
+    with pytest.raises(OSError, match="disk full"):
+        write_checkpoint(ckpt, {"step": 2}, {"x": np.arange(4.0)})
+    header, arrays = read_checkpoint(ckpt)  # the old one is intact
+    assert header["step"] == 1
+    np.testing.assert_array_equal(arrays["x"], np.arange(3.0))
+    assert [p.name for p in tmp_path.iterdir()] == ["c.npz"]
+
+
+# -- through the command line: SIGKILL at a random moment, then --resume ---------------------
+
+CLI_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "60",
+            "--checkpoint-every", "0.25", "--record-every", "0.05", "--no-progress"]
+
+
+def cli(args: list[str], cwd: Path) -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    return subprocess.Popen([sys.executable, "-m", "metachron.cli.main", *args], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_cli_killed_at_a_random_moment_resumes_bit_identically(tmp_path: Path) -> None:
+    out = tmp_path / "run.nc"
+    ckpt = checkpoint_path_for(out)
+    proc = cli([*CLI_ARGS, "--out", str(out)], tmp_path)
+    try:
+        deadline = time.monotonic() + 120
+        while not ckpt.exists():
+            assert proc.poll() is None, proc.communicate()
+            assert not out.exists()  # the final file only appears when the run is complete
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        # somewhere in the run (possibly in the middle of writing a checkpoint)
+        delay = random.Random(os.getpid()).uniform(0.0, 0.4)
+        end = time.monotonic() + delay
+        while time.monotonic() < end:
+            assert not out.exists()
+            time.sleep(0.002)
+        assert proc.poll() is None, "the run finished before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    assert not out.exists()
+    killed_at = read_checkpoint(ckpt)[0]["step"]  # the checkpoint is whole (atomic writes)
+    print(f"killed {delay:.3f} s after the first checkpoint, resuming from step {killed_at}")
+    assert 0 < killed_at < 30000
+    resumed = cli([*CLI_ARGS, "--out", str(out), "--resume", "--json"], tmp_path)
+    stdout, stderr = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, stderr.decode()
+    report = json.loads(stdout)
+    assert report["resumed_from_step"] == killed_at
+    assert not ckpt.exists()  # removed once the run file is written
+    whole = simulate(CHAIN, 60.0, dt=2e-3, record_every=0.05)
+    ds = read_run(out)
+    assert np.array_equal(ds["h"].values, whole.h)
+    np.testing.assert_array_equal(ds["time"].values, whole.times)
