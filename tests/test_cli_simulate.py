@@ -230,9 +230,6 @@ def test_missing_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "none.toml" in err
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: write_run requires >= 8 frames "
-                   "(metachron.runfile.MIN_FRAMES); a short run is computed, then refused "
-                   "with 'run holds 3 frames' naming no option")
 def test_short_run_is_written_or_refused_up_front(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture[str],
                                                   monkeypatch: pytest.MonkeyPatch) -> None:

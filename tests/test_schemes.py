@@ -28,13 +28,9 @@ from metachron.schemes.kernels import banded_lu, banded_solve
 from metachron.simulate import simulate
 
 SCHEMES = scheme_names()
-#: sbdf3's start-up (two steps of 8 sbdf2 sub-steps, each sub-stepper started by IMEX Euler)
-#: leaves an O((dt/8)^2) error: the scheme is second order below dt ~ 2e-3 (measured orders
-#: 3.3, 3.0, 2.0, 1.8 on halving 8e-3 -> 5e-4, linear regime, exact reference). With 64 or
-#: more sub-steps the order is 3.0 throughout.
-SBDF3_START_UP = pytest.mark.xfail(
-    strict=True, reason="BUG: sbdf3 start-up error O((dt/8)^2) reduces it to second order")
-ORDER_SCHEMES = [pytest.param(s, marks=SBDF3_START_UP) if s == "sbdf3" else s for s in SCHEMES]
+#: sbdf3's start-up once used a fixed 8 sbdf2 sub-steps, whose IMEX-Euler start left an
+#: O((dt/8)^2) error (measured orders 3.3, 3.0, 2.0, 1.8): now m = max(8, ceil(dt^-1/2)).
+ORDER_SCHEMES = list(SCHEMES)
 ORDER_TOL = 0.2
 CHAIN = ModelParams(n_flagella=3, bc="open")  # gains 1/(1 -+ 0.4 sqrt 2) and 1
 LINEAR = CHAIN.replace(amplitude=1e-12)

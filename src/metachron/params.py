@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Mapping
 from typing import Any, Literal
 
@@ -29,7 +30,7 @@ MAX_SPEED = 1e3
 
 
 def _finite_number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
         raise ParameterError(name, value, "must be a real number")
     if not math.isfinite(value):
         raise ParameterError(name, value, "must be finite")
@@ -37,13 +38,15 @@ def _finite_number(name: str, value: Any) -> float:
 
 
 def _integer(name: str, value: Any) -> int:
-    if isinstance(value, bool):
+    if isinstance(value, bool | np.bool_):
         raise ParameterError(name, value, "must be an integer")
-    if isinstance(value, float) and value.is_integer():
+    if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral):
+        if not (math.isfinite(value) and float(value).is_integer()):
+            raise ParameterError(name, value, "must be an integer")
         value = int(value)
-    if not isinstance(value, int):
+    if not isinstance(value, numbers.Integral):
         raise ParameterError(name, value, "must be an integer")
-    return value
+    return int(value)
 
 
 def max_coupling(

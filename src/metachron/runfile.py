@@ -35,8 +35,8 @@ REQUIRED_ATTRS: tuple[str, ...] = (
     "dx",
     "record_every",
 )
-#: Fewest recorded frames accepted.
-MIN_FRAMES = 8
+#: Fewest recorded frames a run file holds (the analysis asks for three beat periods more).
+MIN_FRAMES = 1
 
 
 def _number_attr(ds: xr.Dataset, name: str) -> float:

@@ -9,7 +9,7 @@ from pathlib import Path
 from metachron.errors import ParameterError
 from metachron.io import atomic_path, check_writable, read_run
 from metachron.observables import analyze
-from metachron.plotting.array import DEFAULT_SPACING, array_figure
+from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
 
 FORMATS = (".png", ".pdf")
@@ -57,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     ds = read_run(args.run)
     validate_run_dataset(ds)
     delays = analyze(ds).delays if args.kymograph else None
+    from metachron.plotting.array import array_figure
+
     fig = array_figure(ds, snapshot=args.snapshot, delays=delays, spacing=args.spacing)
     with atomic_path(args.output) as tmp:
         fig.savefig(tmp, format=suffix[1:], dpi=150)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from metachron.cli._common import print_json
-from metachron.reproduce import TARGETS, reproduce
+from metachron.reproduce.targets import TARGETS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -41,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
     def log(message: str) -> None:
         if not args.json:
             print(f"reproduce: {message}", file=sys.stderr)
+
+    from metachron.reproduce.figures import reproduce
 
     result = reproduce(args.target, args.out, quick=args.quick, workers=args.workers,
                        scheduler=args.scheduler, progress=args.progress, log=log)

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import binomtest
 
 from metachron.errors import ParameterError
 
@@ -43,6 +42,8 @@ def sign_balance_p(positive: int, negative: int) -> float:
     n = positive + negative
     if n == 0:
         return math.nan
+    from scipy.stats import binomtest  # imported here: scipy.stats costs seconds to load
+
     return float(binomtest(positive, n, 0.5).pvalue)
 
 

@@ -17,9 +17,7 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 
 from metachron.errors import ParameterError
-
-#: Default display spacing ``d`` between neighbouring flagella along ``nu``.
-DEFAULT_SPACING = 2.8
+from metachron.plotting import DEFAULT_SPACING
 
 
 def plot_snapshot(ax: Axes, ds: xr.Dataset, t: float, *, spacing: float = DEFAULT_SPACING) -> float:

@@ -38,9 +38,8 @@ from metachron.params import ModelParams
 from metachron.phase.reduction import phase_reduce
 from metachron.plotting.array import plot_kymograph, plot_snapshot
 from metachron.plotting.ensemble import plot_metachronal_share, plot_tau_histogram
+from metachron.reproduce.targets import TARGETS
 from metachron.simulate import simulate
-
-TARGETS: tuple[str, ...] = ("fig2", "fig3", "fig4", "fig5", "movies", "all")
 
 
 @dataclasses.dataclass(frozen=True)

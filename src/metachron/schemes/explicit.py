@@ -31,10 +31,12 @@ class ExplicitEuler(Stepper):
     def stability_limit(cls, model: ArrayModel) -> float:
         """``min 2 |Re mu| / (g_max |mu|^2)`` over the decaying eigenvalues ``mu`` of ``L``.
 
-        The ghost-point closure at the free end makes ``L`` about ten times stiffer than the
-        interior estimate ``dx^4 / 8``; the coupling multiplies every rate by up to
-        ``g_max = 1 / (1 - eps lambda_max)``. The cubic term is not included (it only adds
-        dissipation of order ``3 (h_xixi)^2 |D2|``, small against ``|D4|`` on this grid).
+        On the paper's grid the stiffest eigenvalue, ``|mu| = 3.1e4``, is the interior one,
+        ``16/dx^4 - 8/dx^2`` (the ghost-point closures add no stiffer mode, contrary to the
+        warning in REFERENCE.md); the coupling multiplies every rate by up to
+        ``g_max = 1 / (1 - eps lambda_max)``, five for a ring at eps = 0.4. The cubic term is
+        not included (it only adds dissipation of order ``3 (h_xixi)^2 |D2|``, small against
+        ``|D4|`` on this grid).
         """
         mu = np.linalg.eigvals(model.linear)
         mu = mu[mu.real < 0]

@@ -7,6 +7,7 @@ distinct gain and applied as one batched matrix product per step.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -193,9 +194,18 @@ class SBDF3(_IMEXStepper):
     default_dt: ClassVar[float] = 2e-3
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
 
-    #: SBDF2 sub-steps per step for the two start-up steps; their error, O((dt/m)^2 dt),
-    #: keeps the scheme third order (an IMEX-Euler start would cost it one order).
-    startup_substeps: ClassVar[int] = 8
+    #: Fewest SBDF2 sub-steps per start-up step.
+    min_startup_substeps: ClassVar[int] = 8
+
+    @property
+    def startup_substeps(self) -> int:
+        """SBDF2 sub-steps for each of the two start-up steps: ``max(8, ceil(dt^-1/2))``.
+
+        The sub-stepper starts with one IMEX-Euler step whose error, ``O((dt/m)^2)``, stays
+        below the scheme's ``O(dt^3)`` only if ``m >= dt^(-1/2)`` (found by a test: a fixed
+        ``m = 8`` made the scheme second order below dt ~ 2e-3).
+        """
+        return max(self.min_startup_substeps, math.ceil(self.dt**-0.5))
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         super().__init__(model, dt, h0)
