@@ -41,9 +41,10 @@ def _integer(name: str, value: Any) -> int:
     if isinstance(value, bool | np.bool_):
         raise ParameterError(name, value, "must be an integer")
     if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral):
-        if not (math.isfinite(value) and float(value).is_integer()):
+        as_float = float(value)
+        if not (math.isfinite(as_float) and as_float.is_integer()):
             raise ParameterError(name, value, "must be an integer")
-        value = int(value)
+        value = int(as_float)
     if not isinstance(value, numbers.Integral):
         raise ParameterError(name, value, "must be an integer")
     return int(value)
