@@ -6,6 +6,7 @@
 2. Wall time per step against N_c (grid fixed) and against the number of grid points
    (N_c fixed), with log-log slopes; a log-log plot ``scaling.png``.
 3. The same small ensemble on a Dask LocalCluster with 1 and with 2 worker processes.
+4. Samples batched into one state array against one sample at a time.
 """
 
 from __future__ import annotations
@@ -36,6 +37,32 @@ def per_step(params: ModelParams, dt: float = 4e-3, steps: int = 500) -> float:
             stepper.advance(steps)
             best = min(best, (time.perf_counter() - t0) / steps)
     return float(best)
+
+
+def per_sample_step_batched(n: int, batch: int, steps: int = 300) -> float:
+    """Seconds per sample and step when ``batch`` samples share one state array."""
+    params = ModelParams(n_flagella=n)
+    model = ArrayModel(params)
+    rng = np.random.default_rng(0)
+    h0 = np.stack([model.initial_condition(rng.uniform(0, 2 * np.pi, n)) for _ in range(batch)])
+    stepper = get_scheme("sbdf2")(model, 4e-3, h0)
+    stepper.advance(3)
+    best = np.inf
+    with single_threaded_blas():
+        for _ in range(3):
+            t0 = time.perf_counter()
+            stepper.advance(steps)
+            best = min(best, (time.perf_counter() - t0) / steps / batch)
+    return float(best)
+
+
+def batching() -> None:
+    print("\n4. batching samples into one array (sbdf2, us per sample-step)")
+    print("| N_c | 1 sample | 8 samples batched | ratio |\n|---:|---:|---:|---:|")
+    for n in (10, 30, 100):
+        one = per_sample_step_batched(n, 1)
+        many = per_sample_step_batched(n, 8)
+        print(f"| {n} | {one * 1e6:.1f} | {many * 1e6:.1f} | {one / many:.2f} |")
 
 
 def long_run() -> None:
@@ -116,6 +143,7 @@ def main() -> None:
     args = parser.parse_args()
     long_run()
     scaling(args.out)
+    batching()
     if not args.skip_dask:
         dask_speedup()
 
