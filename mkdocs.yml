@@ -77,6 +77,8 @@ nav:
       - Phase-model tools: guide/phase-model.md
       - Reproducing the figures: guide/figures.md
       - Command line: guide/cli.md
+      - Theory against simulation: theory.md
+      - Theory report (generated tables): theory_report.md
       - Benchmarks: benchmarks.md
   - API reference:
       - Parameters and configuration: api/params.md

@@ -259,3 +259,18 @@ def test_cli_runs_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert main([*argv[:4], "3", *argv[5:]]) == 2
     assert "other parameters" in capsys.readouterr().err
     assert os.path.exists(tmp_path / "e" / "summary.csv")
+
+
+def test_summary_keeps_winding_number_minus_one() -> None:
+    # -1 is the sample file's "undefined" marker only for open arrays (no winding number) and
+    # for chevron indices (which start at 1); on a ring n = -1 is a metachronal wave.
+    from metachron.ensemble.summary import summary_row
+
+    ring = {"bc": "periodic", "status": "done", "state": "metachronal",
+            "winding_number": np.int64(-1), "chevron_index": np.int64(-1)}
+    chain = {"bc": "open", "status": "done", "state": "chevron",
+             "winding_number": np.int64(-1), "chevron_index": np.int64(7)}
+    assert summary_row(ring)["winding_number"] == -1
+    assert math.isnan(summary_row(ring)["chevron_index"])
+    assert math.isnan(summary_row(chain)["winding_number"])
+    assert summary_row(chain)["chevron_index"] == 7

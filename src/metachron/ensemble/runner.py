@@ -26,7 +26,8 @@ Sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (netCDF4, ``format = "metachr
 * attributes: ``status`` (``"done"``/``"failed"``), ``error``, the identity ``n_flagella``,
   ``bc``, ``sample``, ``seed``, ``master_seed``, ``manifest_hash``, the model fields,
   ``scheme``, ``dt``, ``t_max``, results ``state``, ``omega``, ``period``, ``tau_s``,
-  ``tau_std``, ``winding_number``, ``predicted_tau_s``, ``chevron_index`` (``-1``/NaN when not
+  ``tau_std``, ``winding_number`` (``-1`` for open arrays, which have none),
+  ``predicted_tau_s``, ``chevron_index`` (``-1``/NaN when not
   defined), ``converged``, ``t_converged`` (NaN if not), ``spread``, ``t_end``, ``steps``,
   ``stop_reason``, ``wall_seconds``, and ``checksum`` (SHA-256 of the data and of every other
   attribute, so that a damaged or edited file is detected and recomputed).

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from metachron.ensemble.spec import MANIFEST_NAME, read_manifest
 from metachron.errors import RunFileError
 from metachron.io import atomic_path
 
@@ -35,10 +36,10 @@ def _value(attrs: Mapping[str, Any], key: str) -> Any:
     value = attrs.get(key, math.nan)
     if isinstance(value, np.generic):
         value = value.item()
-    if key in ("winding_number", "chevron_index") and value == -1:
+    if key == "chevron_index" and value == -1:  # -1: no chevron (indices start at 1)
         return math.nan
     if key == "winding_number" and attrs.get("bc") == "open":
-        return math.nan
+        return math.nan  # only rings have a winding number; on a ring -1 is a real one
     if key == "converged" and not isinstance(value, float):
         return bool(value)
     return value
@@ -70,20 +71,41 @@ def write_summary(frame: pd.DataFrame, path: str | Path) -> Path:
 
 
 def read_summary(path: str | Path) -> pd.DataFrame:
-    """Read ``summary.csv`` (a directory is taken as ``DIR/summary.csv``)."""
+    """Read ``summary.csv`` (a directory is taken as ``DIR/summary.csv``).
+
+    A damaged table raises :class:`RunFileError`: a truncated file (no final newline), a row
+    without identity or status, a non-integer count, or, beside ``ensemble.json``, rows that are
+    not exactly the ensemble's samples (rerunning ``metachron ensemble`` rebuilds the table).
+    """
     p = Path(path)
     if p.is_dir():
         p = p / SUMMARY_NAME
     try:
+        if not p.read_bytes().endswith(b"\n"):
+            raise ValueError("truncated: no final newline")
         frame = pd.read_csv(p, keep_default_na=False, na_values=[""])
     except (OSError, ValueError) as exc:
         raise RunFileError(f"cannot read the summary {str(p)!r}: {exc}") from exc
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise RunFileError(f"{str(p)!r} is not an ensemble summary (missing {missing})")
+    bad = ~frame["status"].isin(["done", "failed"]) | frame[list(COLUMNS[:4])].isna().any(axis=1)
+    if bad.any():
+        raise RunFileError(f"summary {str(p)!r} is damaged (row {int(bad.argmax()) + 2})")
     for col in ("state", "stop_reason", "error", "bc", "status"):
         frame[col] = frame[col].astype(object).where(frame[col].notna(), "").astype(str)
-    return summary_frame(frame.to_dict("records"))
+    try:
+        result = summary_frame(frame.to_dict("records"))
+    except (TypeError, ValueError) as exc:
+        raise RunFileError(f"summary {str(p)!r} is damaged: {exc}") from exc
+    if (p.parent / MANIFEST_NAME).is_file():
+        specs = read_manifest(p.parent).sample_specs()
+        expected = sorted((s.bc, s.n_flagella, s.sample) for s in specs)
+        got = sorted(zip(result["bc"], result["n_flagella"], result["sample"], strict=True))
+        if got != expected:
+            raise RunFileError(f"summary {str(p)!r} holds {len(got)} rows, not the ensemble's "
+                               f"{len(expected)} samples; rerun the ensemble to rebuild it")
+    return result
 
 
 def summary_dataset(summary: pd.DataFrame | str | Path) -> xr.Dataset:
