@@ -140,3 +140,17 @@ def test_period_average_two_passes_with_fractional_period() -> None:
     assert np.nanmax(np.abs(twice)) == pytest.approx(gain**2, rel=1e-2)
     assert np.isnan(twice[:3 + 24]).all()
     assert np.isfinite(twice[3 + 24 + 12 : -30]).all()
+
+
+def test_slowly_relaxing_ring_is_in_phase() -> None:
+    # a large ring whose n = 0 state still carries |omega tau_j| ~ 0.027 (above tol_phase)
+    # when its delays have become stationary: still the n = 0 twisted state, i.e. in phase,
+    # as long as every |omega tau_j| < pi/N_c (here pi/100 = 0.0314)
+    n_fl = 100
+    phase = 0.027 * np.sin(2 * np.pi * np.arange(n_fl) / n_fl)
+    info = classify_state(phase / OMEGA, OMEGA, "periodic")
+    assert info.state == "in-phase"
+    assert info.winding_number == 0
+    # past the half-step it is no longer the n = 0 state
+    phase[3] = 0.035
+    assert classify_state(phase / OMEGA, OMEGA, "periodic").state == "unsynchronized"

@@ -10,11 +10,14 @@ are recomputed; another ensemble's folder is refused.
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
+import xarray as xr
 
 from metachron.ensemble.executors import (
     DEFAULT_CONNECT_TIMEOUT,
@@ -53,6 +56,7 @@ from metachron.ensemble.summary import (
     write_summary,
 )
 from metachron.errors import RunFileError
+from metachron.observables import classify_state
 
 __all__ = [
     "COLUMNS",
@@ -66,6 +70,7 @@ __all__ = [
     "SampleOutcome",
     "SampleSpec",
     "collect_summary",
+    "current_state",
     "compute_sample",
     "compute_samples",
     "parse_bc_list",
@@ -130,8 +135,31 @@ def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[Sa
     return todo, skipped, damaged
 
 
+def current_state(ds: xr.Dataset, tol_phase: float) -> dict[str, Any]:
+    """State of a finished sample by the current classifier, from its stored steady delays.
+
+    The summary uses this instead of the state written when the sample ran, so that a change
+    of the classification rule (:func:`metachron.observables.classify_state`) needs no new
+    simulation. Failed samples and files without ``steady_tau`` keep their attributes.
+    """
+    attrs = ds.attrs
+    if attrs.get("status") != "done" or "steady_tau" not in ds:
+        return {}
+    info = classify_state(ds["steady_tau"].values, float(attrs["omega"]), str(attrs["bc"]),
+                          converged=bool(attrs["converged"]), tol_phase=tol_phase)
+    return {
+        "state": info.state,
+        "winding_number": -1 if info.winding_number is None else info.winding_number,
+        "predicted_tau_s": math.nan if info.predicted_tau_s is None else info.predicted_tau_s,
+        "chevron_index": -1 if info.chevron_index is None else info.chevron_index,
+    }
+
+
 def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd.DataFrame:
-    """Build the summary table from the valid sample files of an ensemble folder."""
+    """Build the summary table from the valid sample files of an ensemble folder.
+
+    States are reclassified from the stored steady delays (:func:`current_state`).
+    """
     out = Path(out_dir)
     spec = read_manifest(out) if spec is None else spec
     rows = []
@@ -139,9 +167,10 @@ def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd
         path = s.path(out)
         if path.exists():
             try:
-                rows.append(summary_row(read_sample(path, s).attrs))
+                ds = read_sample(path, s)
             except RunFileError:
                 continue
+            rows.append(summary_row({**ds.attrs, **current_state(ds, spec.analysis.tol_phase)}))
     return summary_frame(rows)
 
 

@@ -233,7 +233,11 @@ def classify_state(
         levels = np.round(phase * n_flagella / (2.0 * np.pi))
         if not converged:
             state = "unsynchronized"
-        elif in_phase:
+        elif n == 0 and np.all(levels == 0):
+            # the n = 0 twisted state: every |omega tau_j| below pi/N_c, the half-step to the
+            # next twisted state; on a large ring its slowest modes relax for a long time
+            # after the delays have become stationary (N_c = 100: |omega tau_j| ~ 0.03 at
+            # t ~ 50), so the absolute tol_phase would wrongly call it unsynchronized
             state = "in-phase"
         elif n != 0 and np.all(levels == n):
             state = "metachronal"
