@@ -274,3 +274,15 @@ def test_summary_keeps_winding_number_minus_one() -> None:
     assert math.isnan(summary_row(ring)["chevron_index"])
     assert math.isnan(summary_row(chain)["winding_number"])
     assert summary_row(chain)["chevron_index"] == 7
+
+
+@pytest.mark.parametrize(("k", "n"), [(0, 100), (100, 100), (0, 1), (7, 9)])
+def test_wilson_interval_contains_the_share_exactly(k: int, n: int) -> None:
+    # the reproduction of Fig. 3d once crashed on a round-off: k = 0 of 100 gave a lower
+    # bound of 1e-17 > 0, hence a negative error bar
+    from metachron.ensemble.statistics import wilson_interval
+
+    low, high = wilson_interval(k, n)
+    assert low <= k / n <= high
+    assert (low == 0.0) == (k == 0)
+    assert (high == 1.0) == (k == n)

@@ -82,7 +82,7 @@ def plot_metachronal_share(
     pct = 100.0 * k / np.maximum(tot, 1)
     bounds = np.array([wilson_interval(int(a), int(b)) if b else (0.0, 0.0)
                        for a, b in zip(k, tot, strict=True)]) * 100.0
-    err = np.vstack([pct - bounds[:, 0], bounds[:, 1] - pct])
+    err = np.clip(np.vstack([pct - bounds[:, 0], bounds[:, 1] - pct]), 0.0, None)
     ax.errorbar(n, pct, yerr=err, fmt="o-", color="tab:red", capsize=3)
     ax.set_xlabel(r"number of flagella $N_c$")
     ax.set_ylabel("metachronal samples (%)")
