@@ -80,6 +80,7 @@ nav:
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
       - Benchmarks: benchmarks.md
+      - Reliability and fault injection: reliability.md
   - API reference:
       - Parameters and configuration: api/params.md
       - Model and operators: api/model.md

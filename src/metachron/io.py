@@ -33,6 +33,14 @@ from metachron.runfile import validate_run_dataset
 
 CHECKPOINT_FORMAT = "metachron-checkpoint"
 NETCDF_ENGINE: Final = "netcdf4"
+#: Bytes :func:`check_writable` writes to probe a location (a full disk fails there).
+PROBE_BYTES = 65536
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -49,6 +57,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide results from the group
         os.replace(tmp, final)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -57,18 +66,30 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
 
 def check_writable(path: str | os.PathLike[str]) -> None:
-    """Refuse an output location that cannot be written, before any long computation."""
+    """Refuse an output location that cannot be written, before any long computation.
+
+    The folder is created if needed and :data:`PROBE_BYTES` are written to a probe file there
+    (and removed), so that a read-only, missing or already full location fails now, in one
+    line, rather than after the run. An existing ``path`` must be a regular file.
+    """
     target = Path(path)
     parent = target.parent if str(target.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".probe.", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
+        try:
+            if os.write(fd, bytes(PROBE_BYTES)) < PROBE_BYTES:
+                raise OSError(28, "No space left on device")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
     except OSError as exc:
         raise MetachronError(f"cannot write to {str(parent)!r}: {exc.strerror or exc}") from exc
     if target.is_dir():
         raise MetachronError(f"output path {str(target)!r} is a directory")
+    if target.exists() and not target.is_file():
+        raise MetachronError(f"output path {str(target)!r} exists and is not a regular file")
 
 
 def _netcdf_attr(value: Any) -> Any:
@@ -80,11 +101,25 @@ def _netcdf_attr(value: Any) -> Any:
 
 
 def write_dataset(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
-    """Write any dataset to netCDF atomically (``netCDF4`` engine)."""
+    """Write any dataset to netCDF atomically (``netCDF4`` engine).
+
+    Every non-empty numeric array is stored with HDF5's Fletcher-32 checksum, so that
+    :func:`open_dataset` detects a damaged file instead of returning altered numbers (the
+    attributes are in checksummed HDF5 object headers already).
+    """
     ds = ds.copy()
     ds.attrs = {k: _netcdf_attr(v) for k, v in ds.attrs.items()}
-    with atomic_path(path) as tmp:
-        ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
+    for var in ds.variables.values():
+        if var.ndim and var.size and var.dtype.kind in "fiuc":
+            var.encoding = {k: v for k, v in var.encoding.items() if k != "contiguous"}
+            var.encoding["fletcher32"] = True
+    try:
+        with atomic_path(path) as tmp:
+            ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
+    except RuntimeError as exc:  # netCDF4/HDF5 report a full disk as "NetCDF: HDF error"
+        raise MetachronError(
+            f"cannot write {str(path)!r}: {exc} (is the disk full?); no file was left"
+        ) from exc
     return Path(path)
 
 
@@ -102,7 +137,8 @@ def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset
     try:
         with xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
             return ds.load()
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError, AttributeError) as exc:
+        # netCDF4 reports damaged HDF5 data or attributes as RuntimeError / AttributeError
         raise RunFileError(f"{str(p)!r} is not a readable netCDF {what}: {exc}") from exc
 
 
@@ -119,9 +155,11 @@ def validate_run(ds: xr.Dataset) -> None:
 
 
 def read_run(path: str | os.PathLike[str]) -> xr.Dataset:
-    """Read and validate a run file written by :func:`write_run`."""
+    """Read and validate a run file written by :func:`write_run` (``h`` must be finite)."""
     ds = open_dataset(path, "run file")
     validate_run(ds)
+    if not np.isfinite(ds["h"].values).all():  # metachron never writes one: damaged or foreign
+        raise RunFileError(f"run file {str(path)!r} holds non-finite values of h")
     return ds
 
 

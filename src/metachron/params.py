@@ -25,6 +25,9 @@ ARRAY_BOUNDARIES: tuple[str, ...] = ("periodic", "open")
 MAX_FLAGELLA = 100_000
 #: Largest number of grid intervals along one flagellum.
 MAX_INTERVALS = 20_000
+#: Longer-range coupling (R > 1): largest N_c * R, and largest open chain (dense eigensolver).
+MAX_KERNEL_SIZE = 10**7
+MAX_DENSE = 1000
 #: Largest advection speed accepted (larger ones overflow the operators; the paper: 1.5).
 MAX_SPEED = 1e3
 
@@ -159,6 +162,11 @@ class ModelParams:
                 "coupling_range",
                 self.coupling_range,
                 f"must be in [1, max(1, N_c // 2) = {max(1, n // 2)}]",
+            )
+        if rng > 1 and (n * rng > MAX_KERNEL_SIZE or (self.bc == "open" and n > MAX_DENSE)):
+            raise ParameterError(  # the eigenvalues below would take hours or all memory
+                "coupling_range", rng, f"R > 1 needs N_c * R <= {MAX_KERNEL_SIZE:.0e} and, "
+                f"for an open chain (dense eigenbasis), N_c <= {MAX_DENSE}; N_c = {n}",
             )
         set_(self, "coupling_range", rng)
         decay = _finite_number("coupling_decay", self.coupling_decay)

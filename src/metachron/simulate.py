@@ -205,12 +205,29 @@ def _resume(
                 f"checkpoint {str(path)!r} was written with {key} = {saved.get(key)!r}, "
                 f"not {header[key]!r}; remove it or run with the same settings"
             )
-    stepper.set_state({k[8:]: v for k, v in arrays.items() if k.startswith("stepper.")})
-    for obs in observers:
-        if obs.state_key is not None:
-            prefix = obs.state_key + "."
-            obs.set_state({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)})
-    return int(saved["step"])
+    state = {k[8:]: v for k, v in arrays.items() if k.startswith("stepper.")}
+    shape = np.shape(stepper.get_state()["u"])  # every array of a scheme's state has it
+    try:  # a checkpoint whose header fits but whose arrays do not is refused, not half-used
+        step = int(saved["step"])
+        if step < 0 or "u" not in state or any(np.shape(v) != shape for v in state.values()):
+            raise ValueError(f"step {step} or the scheme's arrays do not fit the shape {shape}")
+        stepper.set_state(state)
+        if not stepper.is_finite():
+            raise ValueError("the saved state is not finite")
+        for obs in observers:
+            if obs.state_key is not None:
+                prefix = obs.state_key + "."
+                obs.set_state({k[len(prefix) :]: v for k, v in arrays.items()
+                               if k.startswith(prefix)})
+                if isinstance(obs, Recorder) and obs.frames and (
+                    len(obs.frames) != len(obs.times) or obs.frames[0].shape != stepper.h.shape
+                ):
+                    raise ValueError("recorded frames do not fit the state")
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RunFileError(
+            f"checkpoint {str(path)!r} is damaged or foreign ({exc}); remove it to start afresh"
+        ) from exc
+    return step
 
 
 def simulate(

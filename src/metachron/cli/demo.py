@@ -9,10 +9,13 @@ import sys
 from pathlib import Path
 
 from metachron.cli._common import print_json
+from metachron.config import RunSettings
 from metachron.io import atomic_path, check_writable, write_run
+from metachron.model import ArrayModel
 from metachron.observables import analyze
 from metachron.params import ModelParams
-from metachron.simulate import simulate
+from metachron.schemes import DEFAULT_SCHEME, get_scheme
+from metachron.simulate import simulate, total_steps
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
@@ -50,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
     """Run ``demo``."""
     params = ModelParams(n_flagella=args.n_flagella, bc="periodic", seed=args.seed)
     out: Path = args.out
+    RunSettings(t_end=args.t_end, dt=args.dt)  # finite and > 0, before any output
+    get_scheme(DEFAULT_SCHEME).check_dt(ArrayModel(params), args.dt)
+    total_steps(args.t_end, args.dt)
     check_writable(out / "run.nc")
     print(
         f"simulating N_c = {params.n_flagella} flagella on a ring to t = {args.t_end:g} ...",

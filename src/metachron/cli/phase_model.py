@@ -61,8 +61,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ParameterError("--n-flagella", bad[0], f"every N_c must be in [2, {MAX_FLAGELLA}]")
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise ParameterError("--samples", args.samples, f"must be in [1, {MAX_SAMPLES}]")
-    if args.seed < 0:
-        raise ParameterError("--seed", args.seed, "must be an integer >= 0")
+    if not 0 <= args.seed < 2**63:
+        raise ParameterError("--seed", args.seed, "must be an integer in [0, 2**63)")
     if not (math.isfinite(args.t_max) and args.t_max > 0):
         raise ParameterError("--t-max", args.t_max, "must be a finite number > 0")
     if not (math.isfinite(args.tol) and args.tol > 0):

@@ -42,8 +42,16 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"reproduce: {message}", file=sys.stderr)
 
+    from metachron.ensemble.executors import check_workers, connect
+    from metachron.io import check_writable
     from metachron.reproduce.figures import reproduce
 
+    # refuse bad --workers, --scheduler or --out before the first line of progress
+    if args.scheduler:
+        connect(args.scheduler).close()
+    else:
+        check_workers(args.workers)
+    check_writable(args.out / "report.md")
     result = reproduce(args.target, args.out, quick=args.quick, workers=args.workers,
                        scheduler=args.scheduler, progress=args.progress, log=log)
     if args.json:

@@ -244,7 +244,10 @@ class EnsembleSpec:
                 raise ParameterError(name, value, "must be a finite number > 0 (time units)")
             set_(self, name, float(value))
         _is_multiple("record_every", self.analysis.record_every, self.dt, "dt")
-        total_steps(self.t_max, self.dt)  # refuses a t_max / dt beyond MAX_STEPS up front
+        try:  # a t_max / dt beyond MAX_STEPS is refused up front, not sample by sample
+            total_steps(self.t_max, self.dt)
+        except ParameterError as exc:
+            raise ParameterError("t_max", self.t_max, exc.allowed) from None
         if self.t_max < self.analysis.analysis_every:
             raise ParameterError("t_max", self.t_max,
                                  f"must be >= analysis_every = {self.analysis.analysis_every:g}")
@@ -303,7 +306,7 @@ class EnsembleSpec:
     @classmethod
     def from_manifest(cls, data: Mapping[str, Any]) -> EnsembleSpec:
         """Rebuild a spec from a manifest object (raises :class:`MetachronError` if foreign)."""
-        if data.get("format") != MANIFEST_FORMAT:
+        if not isinstance(data, Mapping) or data.get("format") != MANIFEST_FORMAT:
             raise MetachronError(
                 f"not a metachron ensemble manifest (format != {MANIFEST_FORMAT!r})"
             )

@@ -152,7 +152,7 @@ class CouplingFunction:
         if not p.is_file():
             raise RunFileError(f"Gamma file {str(p)!r} does not exist or is not a file")
         try:
-            with xr.open_dataset(p) as ds:
+            with xr.open_dataset(p, engine="netcdf4") as ds:  # one-line errors for any file
                 return cls.from_dataset(ds.load(), source=str(p))
         except RunFileError:
             raise

@@ -1,0 +1,213 @@
+"""Fault injection, interrupted runs: SIGKILL at random moments, then the same command again.
+
+``metachron simulate --checkpoint-every`` killed three times at random points of its run (one
+of them possibly in the middle of writing a checkpoint) and resumed each time ends with a run
+file byte-identical to an uninterrupted run; at every poll, each file under a final name is
+whole (the checkpoint reads back, the run file does not exist before the end). ``metachron
+ensemble`` killed part-way (its whole process group: the parent and its worker processes) and
+rerun gives the summary of an uninterrupted ensemble, with no sample lost or counted twice.
+A killed worker of the local process pool is the known limitation (xfail) at the end.
+tests/test_checkpoint.py holds the single-kill case and in-process interruptions. See
+docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from metachron.cli.main import main
+from metachron.ensemble import (
+    AnalysisSettings,
+    EnsembleResult,
+    EnsembleSpec,
+    read_manifest,
+    read_sample,
+    read_summary,
+    run_ensemble,
+)
+from metachron.io import checkpoint_path_for, read_checkpoint
+
+SIM_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "40",
+            "--checkpoint-every", "0.2", "--record-every", "0.05", "--no-progress"]
+TOTAL_STEPS = 20_000  # t_end / dt = 40 / 2e-3
+ENS_ARGS = ["ensemble", "--n-flagella", "6", "--samples", "12", "--t-max", "30", "--no-stop",
+            "--seed", "3", "--no-progress"]  # about 0.4 s a sample
+N_SAMPLES = 12
+TEMPORARY = re.compile(r"^\.(.+)\.[a-z0-9_]+\.tmp$")  # atomic_path's temporary files
+
+
+def start(args: list[str], cwd: Path) -> subprocess.Popen[bytes]:
+    """The command in a new session, so that killing its group also kills its workers."""
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    return subprocess.Popen([sys.executable, "-m", "metachron.cli.main", *args], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def kill_group(proc: subprocess.Popen[bytes]) -> None:
+    """SIGKILL the process and every process it started (a node failure)."""
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+
+
+def check_names(directory: Path, allowed: set[str]) -> None:
+    """Only final names in ``allowed`` and temporary files of those names."""
+    for path in directory.iterdir():
+        match = TEMPORARY.match(path.name)
+        ok = path.name.startswith(".probe.") or (match is not None and match.group(1) in allowed)
+        assert path.name in allowed or ok, path.name
+
+
+def poll_checkpoint(proc: subprocess.Popen[bytes], out: Path, target: int) -> int:
+    """Poll until the checkpoint holds step >= ``target``; check the files at every poll."""
+    ckpt = checkpoint_path_for(out)
+    deadline = time.monotonic() + 240
+    step = -1
+    while step < target:
+        assert time.monotonic() < deadline, "no progress"
+        if proc.poll() is not None:
+            return step  # finished (or failed: the caller looks)
+        assert not out.exists(), "the run file appeared before the run was complete"
+        check_names(out.parent, {ckpt.name})
+        if ckpt.exists():  # (FileNotFoundError: replaced meanwhile, read at the next poll)
+            with contextlib.suppress(FileNotFoundError):
+                step = read_checkpoint(ckpt)[0]["step"]  # a whole file under the final name
+        time.sleep(0.005)
+    return step
+
+
+def test_simulate_killed_three_times_resumes_byte_identical(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rng = random.Random(os.getpid())
+    targets = sorted(rng.sample(range(1000, TOTAL_STEPS - 4000), 3))
+    out = tmp_path / "run" / "run.nc"
+    out.parent.mkdir()
+    ckpt = checkpoint_path_for(out)
+    killed: list[int] = []
+    for i, target in enumerate(targets):
+        args = [*SIM_ARGS, "--out", str(out)] + (["--resume"] if i else [])
+        proc = start(args, tmp_path)
+        seen = poll_checkpoint(proc, out, target)
+        assert proc.poll() is None, f"finished before step {target}: {proc.communicate()}"
+        time.sleep(rng.uniform(0.0, 0.02))  # anywhere, possibly inside a checkpoint write
+        kill_group(proc)
+        assert proc.returncode == -signal.SIGKILL
+        assert not out.exists()
+        check_names(out.parent, {ckpt.name})
+        step = read_checkpoint(ckpt)[0]["step"]  # whole: written atomically
+        assert step >= seen >= target
+        assert not killed or step > killed[-1]
+        killed.append(step)
+    print(f"killed at steps {killed} (targets {targets})")
+    final = start([*SIM_ARGS, "--out", str(out), "--resume", "--json"], tmp_path)
+    stdout, stderr = final.communicate(timeout=300)
+    assert final.returncode == 0, stderr.decode()
+    assert json.loads(stdout)["resumed_from_step"] == killed[-1]
+    assert not ckpt.exists()  # removed once the run file is written
+    # what remains besides the run file: temporary files of checkpoint writes cut by a kill
+    check_names(out.parent, {out.name, ckpt.name})
+    reference = tmp_path / "whole.nc"
+    args = [a for a in SIM_ARGS if a not in ("--checkpoint-every", "0.2")]
+    assert main([*args, "--out", str(reference)]) == 0
+    capsys.readouterr()
+    assert out.read_bytes() == reference.read_bytes()  # data, attributes and layout
+
+
+def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rng = random.Random(os.getpid() + 1)
+    kill_after = rng.randint(1, 4)
+    out = tmp_path / "killed"
+    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    samples = out / "samples"
+    deadline = time.monotonic() + 240
+    checked: set[Path] = set()
+    try:
+        while len(checked) < kill_after:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            assert not (out / "summary.csv").exists()
+            new = set(samples.glob("*.nc")) - checked if samples.exists() else set()
+            if new:
+                by_name = {s.path(out).name: s for s in read_manifest(out).sample_specs()}
+            for path in sorted(new):  # every file under a final name is whole
+                read_sample(path, by_name[path.name])
+                checked.add(path)
+            time.sleep(0.005)
+        time.sleep(rng.uniform(0.0, 0.2))
+    finally:
+        kill_group(proc)
+    names = {s.path(out).name for s in read_manifest(out).sample_specs()}
+    check_names(samples, names)
+    finished = len(list(samples.glob("*.nc")))
+    assert 1 <= finished < N_SAMPLES, "killed too late to test a part-way ensemble"
+    assert not (out / "summary.csv").exists()
+    print(f"killed with {finished} of {N_SAMPLES} samples written")
+    capsys.readouterr()
+
+    assert main([*ENS_ARGS, "--workers", "2", "--json", "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["skipped"], report["computed"]) == (finished, N_SAMPLES - finished)
+    assert report["failed"] == 0
+    assert main([*ENS_ARGS, "--workers", "1", "--out", str(tmp_path / "whole")]) == 0
+    capsys.readouterr()
+    resumed, whole = read_summary(out), read_summary(tmp_path / "whole")
+    assert len(resumed) == N_SAMPLES
+    assert sorted(resumed["sample"]) == list(range(N_SAMPLES))  # none lost, none twice
+    assert set(resumed["status"]) == {"done"}
+    pd.testing.assert_frame_equal(resumed.drop(columns="wall_seconds"),
+                                  whole.drop(columns="wall_seconds"))
+    check_names(samples, names)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG (reported): one local worker process that dies (OOM killer, SIGKILL) breaks the "
+    "whole ProcessPoolExecutor: every sample not finished yet is recorded as failed "
+    "('worker failure: BrokenProcessPool ...') instead of being run again in a new pool; the "
+    "failures are explicit and --retry-failed recomputes them (checked first), but the "
+    "ensemble does not complete by itself as it does on Dask"))
+def test_local_worker_killed_its_samples_are_retried(tmp_path: Path) -> None:
+    psutil = pytest.importorskip("psutil")
+    spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=12, master_seed=13,
+                        t_max=30.0, analysis=AnalysisSettings(stop_on_convergence=False))
+    out = tmp_path / "ens"
+    outcome: dict[str, EnsembleResult] = {}
+    thread = threading.Thread(
+        target=lambda: outcome.update(r=run_ensemble(spec, out, workers=2, progress=False)))
+    thread.start()
+    deadline = time.monotonic() + 240
+    while not (out / "samples").exists() or not any((out / "samples").glob("*.nc")):
+        assert thread.is_alive()
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    workers = [p for p in psutil.Process().children(recursive=True)
+               if "--multiprocessing-fork" in " ".join(p.cmdline())]
+    assert len(workers) == 2
+    os.kill(workers[0].pid, signal.SIGKILL)  # a pool worker this test started
+    if len(list((out / "samples").glob("*.nc"))) > 8:
+        thread.join(timeout=300)
+        pytest.skip("the machine was too slow to kill the worker part-way")
+    thread.join(timeout=300)
+    result = outcome["r"]
+    assert result.computed == 12  # every sample has a file: none is lost
+    failed = result.failed
+    assert set(result.summary["error"][result.summary["status"] == "failed"].str[:31]) <= {
+        "worker failure: BrokenProcessPo"}
+    retried = run_ensemble(spec, out, workers=1, progress=False, retry_failed=True)
+    assert (retried.computed, retried.failed) == (failed, 0)  # the way to recover works
+    assert failed == 0  # the bug: the samples of the dead worker are not run again

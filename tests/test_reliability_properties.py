@@ -1,0 +1,178 @@
+"""Property-based fault injection over the parameter space (hypothesis).
+
+Any ``ModelParams`` + ``RunSettings`` (scheme, dt) a user can give is either refused up front
+with a :class:`ParameterError` naming a field, or runs a few steps of its scheme without NaN.
+tests/test_params.py checks the model alone (valid draws, sbdf2); here the draws include
+invalid values of every field and every scheme. A blow-up is never silent: with any accepted
+amplitude, a run ends finite or stops with :class:`SimulationBlowUp` giving the time, dt, the
+parameters and the advice to reduce dt. See docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from metachron.config import RunSettings
+from metachron.errors import ParameterError, SimulationBlowUp
+from metachron.model import ArrayModel
+from metachron.params import ModelParams, max_coupling
+from metachron.schemes import get_scheme, scheme_names
+from metachron.simulate import simulate
+
+NAN, INF = math.nan, math.inf
+WILD = st.sampled_from([NAN, INF, -INF, 0.0, -1.0, 1e308, -1e308, 1e-300])
+FIELD_NAMES = {f.name for f in dataclasses.fields(ModelParams)} | {
+    f.name for f in dataclasses.fields(RunSettings)} | {"initial_state"}
+STEPS = 12
+#: Whether each example was accepted (checked by the last test: the draws must exercise both).
+OUTCOMES: list[bool] = []
+
+
+VALID: dict[str, st.SearchStrategy[Any]] = {
+    "n_flagella": st.integers(1, 5),
+    "bc": st.sampled_from(["periodic", "open"]),
+    "n_intervals": st.integers(8, 40),
+    "length": st.floats(2.0, 30.0),
+    "eps": st.floats(0.0, 0.999),  # a fraction of the bound 1/lambda_max (see _build)
+    "c": st.floats(0.05, 5.0),
+    "seed": st.integers(0, 2**63 - 1),
+    "coupling_range": st.integers(1, 3),
+    "coupling_decay": st.floats(0.0, 10.0),
+    "scheme": st.sampled_from(scheme_names()),
+    "dt": st.one_of(st.none(), st.none(), st.floats(1e-7, 0.02)),
+}
+BAD: dict[str, st.SearchStrategy[Any]] = {
+    "n_flagella": st.sampled_from([0, -2, 2.5, 10**6, NAN, "3", True, None]),
+    "bc": st.sampled_from(["ring", "", None, 1]),
+    "n_intervals": st.sampled_from([0, 3, 10**5]),  # dx = L / n_intervals
+    "length": st.one_of(WILD, st.sampled_from(["12", None, True])),
+    "eps": st.one_of(st.floats(1.0, 3.0), st.sampled_from([-0.1, NAN, INF, "0.4", None])),
+    "c": st.one_of(WILD, st.sampled_from([5e3, "1.5", None])),
+    "seed": st.sampled_from([-1, 2**63, 1.5, "0", NAN, None]),
+    "coupling_range": st.sampled_from([0, -1, 10**6, 1.5, True]),
+    "coupling_decay": st.sampled_from([-1.0, 11.0, NAN, INF, "1"]),
+    "scheme": st.sampled_from(["rk4", "", None, 3, ["sbdf2"]]),
+    "dt": st.one_of(WILD, st.sampled_from([0.5, "0.002", True])),
+}
+
+
+@st.composite
+def user_input(draw: st.DrawFn) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """Raw model fields, run fields (none, one or two of them invalid) and a target initial
+    curvature (see below)."""
+    corrupt = draw(st.one_of(st.just(frozenset()),
+                             st.frozensets(st.sampled_from(sorted(BAD)), min_size=1,
+                                           max_size=2)))
+    v = {name: draw(BAD[name] if name in corrupt else VALID[name]) for name in VALID}
+    n_int, length = v.pop("n_intervals"), v["length"]
+    v["dx"] = length / n_int if isinstance(length, float) and math.isfinite(length) and n_int \
+        else 0.15
+    run = {"scheme": v.pop("scheme"), "dt": v.pop("dt"), "t_end": 1.0}
+    if v["coupling_range"] == 1 and "coupling_decay" not in corrupt:
+        del v["coupling_decay"]
+    target = draw(st.floats(1e-10, 1.0))  # max |h_xixi| of Eq. (4) at t = 0
+    return v, run, target
+
+
+def _build(model: dict[str, Any]) -> ModelParams:
+    """ModelParams with ``eps`` given as a fraction of its bound (the bound depends on N_c)."""
+    fields = dict(model)
+    fraction = fields.pop("eps")
+    try:
+        with np.errstate(all="ignore"):
+            bound = max_coupling(fields["n_flagella"], fields["bc"],
+                                 fields.get("coupling_range", 1),
+                                 fields.get("coupling_decay", 1.0))
+    except Exception:  # a field the bound cannot use: ModelParams below names it
+        bound = 0.5
+    eps = fraction * (3.0 if math.isinf(bound) else bound) if isinstance(fraction, float) \
+        else fraction
+    return ModelParams(**fields, eps=eps)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(user_input())
+@example(({"n_flagella": 2, "bc": "open", "length": 12.0, "dx": 0.15, "eps": 0.5, "c": 1.5,
+           "seed": 0, "coupling_range": 1}, {"scheme": "paper", "dt": 1e-5, "t_end": 1.0}, 1.0))
+@example(({"n_flagella": 3, "bc": "periodic", "length": 12.0, "dx": 0.15, "eps": 0.9, "c": 1.5,
+           "seed": 0, "coupling_range": 1}, {"scheme": "sbdf3", "dt": None, "t_end": 1.0}, 1.0))
+def test_accepted_input_runs_without_nan_or_is_refused_up_front(
+    case: tuple[dict[str, Any], dict[str, Any], float]
+) -> None:
+    model, run, target = case
+    try:
+        params = _build(model)
+        settings_ = RunSettings(**run)
+        dt = settings_.resolved_dt
+        # Eq. (4) scaled so that its largest curvature is `target` (<= 1, below the
+        # saturated |h_xixi| ~ sqrt 2): the amplitude A > 1e-5 case is the xfail below
+        m = ArrayModel(params)
+        curvature = np.abs(m.grid.second_derivative(m.initial_condition())).max()
+        params = params.replace(amplitude=min(1e3, params.amplitude * target / curvature))
+        result = simulate(params, STEPS * dt, scheme=settings_.scheme, dt=dt,
+                          record_every=dt)
+    except ParameterError as exc:
+        refused: ParameterError | None = exc
+    else:
+        refused = None
+    OUTCOMES.append(refused is None)
+    if refused is not None:
+        assert refused.name.strip("[]").split(".")[-1] in FIELD_NAMES | {"t_end"}, refused
+        assert "\n" not in str(refused)
+        assert str(refused).startswith(f"{refused.name} = ")
+        return
+    assert result.steps == STEPS
+    assert result.h.shape == (STEPS + 1, params.n_flagella, params.n_intervals)
+    assert np.isfinite(result.h).all()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scheme=st.sampled_from(scheme_names()), log_amplitude=st.floats(-12.0, 3.0),
+       n=st.integers(1, 4), bc=st.sampled_from(["periodic", "open"]))
+def test_no_silent_nan_for_any_accepted_amplitude(scheme: str, log_amplitude: float, n: int,
+                                                  bc: str) -> None:
+    params = ModelParams(n_flagella=n, bc=bc, amplitude=10.0**log_amplitude)
+    dt = get_scheme(scheme).default_dt
+    try:
+        result = simulate(params, 40 * dt, scheme=scheme, dt=dt, record_every=dt)
+    except SimulationBlowUp as exc:
+        message: str | None = str(exc)
+    else:
+        message = None
+    if message is not None:
+        assert message.startswith("the solution became non-finite by t = ")
+        assert f"dt = {dt:g}" in message
+        assert repr(params) in message
+        assert message.endswith("try a smaller dt")
+        return
+    assert np.isfinite(result.h).all()
+
+
+@pytest.mark.xfail(strict=True, raises=SimulationBlowUp, reason=(
+    "BUG (reported): ModelParams accepts amplitude in (0, 1e3], but with the paper's Eq. (4) "
+    "on L = 12 (A xi^3 (xi - L)^4, max |h_xixi| = 3.8e5 A) any A above ~3e-5 blows up in "
+    "the first steps of every scheme: refused at run time (SimulationBlowUp, one line), not "
+    "up front; a bound on the initial curvature would refuse it before the run"))
+@pytest.mark.parametrize("scheme", ["sbdf2", "paper"])
+def test_large_accepted_amplitude_is_refused_up_front(scheme: str) -> None:
+    params = ModelParams(n_flagella=3, bc="open", amplitude=1e-3)
+    dt = get_scheme(scheme).default_dt
+    try:
+        result = simulate(params, 200 * dt, scheme=scheme, dt=dt)
+    except ParameterError:
+        return  # refused up front: what the issue asks for
+    assert np.isfinite(result.h).all()
+
+
+def test_the_draws_exercise_both_outcomes() -> None:
+    if len(OUTCOMES) < 100:  # the property test did not run first (e.g. -k selection)
+        pytest.skip("needs test_accepted_input_runs_without_nan_or_is_refused_up_front")
+    share = sum(OUTCOMES) / len(OUTCOMES)
+    assert 0.1 < share < 0.9, share
