@@ -77,6 +77,8 @@ nav:
       - Phase-model tools: guide/phase-model.md
       - Reproducing the figures: guide/figures.md
       - Command line: guide/cli.md
+      - The paper's figures, recomputed: reproduction/index.md
+      - Reproduction report: reproduction/report.md
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
       - Benchmarks: benchmarks.md
