@@ -77,7 +77,7 @@ def long_run() -> None:
 
 
 def scaling(out: Path) -> None:
-    ns = [10, 20, 50, 100, 200]
+    ns = [10, 20, 50, 100, 200, 400]
     t_n = [per_step(ModelParams(n_flagella=n)) for n in ns]
     dxs = [0.3, 0.15, 0.1, 0.075]
     points = [round(12.0 / dx) for dx in dxs]

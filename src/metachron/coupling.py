@@ -122,8 +122,9 @@ class ModeBasis(abc.ABC):
 
 
 #: Above this many flagella the Hartley/sine transforms use FFTs instead of dense products
-#: (measured: a dense ``N x N`` product beats the FFT up to a few hundred flagella).
-FFT_THRESHOLD = 256
+#: (measured per sbdf2 step: dense 281 us against FFT 313 us at N_c = 150, 452 against 430
+#: at N_c = 200).
+FFT_THRESHOLD = 176
 
 
 class MatrixBasis(ModeBasis):
