@@ -86,8 +86,9 @@ STRINGS = {
     ("reproduce", "--scheduler"): ("bogus",),
 }
 #: Exit statuses of a normal end (stability: 1 when no twisted state is stable; phase-model:
-#: 1 when a sample has not converged).
-OK_STATUS = {"stability": {0, 1}, "phase-model": {0, 1}}
+#: 1 when a sample has not converged; ensemble: 1 when a sample failed, e.g. eps = 0 never
+#: synchronizes).
+OK_STATUS = {"stability": {0, 1}, "phase-model": {0, 1}, "ensemble": {0, 1}}
 #: Raised instead of starting the computation of ``reproduce`` (minutes even with --quick):
 #: everything before it (validation, folders, manifests) runs for real.
 ACCEPTED = "computation would start now"

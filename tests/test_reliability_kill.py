@@ -99,6 +99,10 @@ def test_simulate_killed_three_times_resumes_byte_identical(
     ckpt = checkpoint_path_for(out)
     killed: list[int] = []
     for i, target in enumerate(targets):
+        if killed:  # the last kill may have come after this target: wait for new progress
+            target = max(target, killed[-1] + 1)
+            if target > TOTAL_STEPS - 2000:
+                break
         args = [*SIM_ARGS, "--out", str(out)] + (["--resume"] if i else [])
         proc = start(args, tmp_path)
         seen = poll_checkpoint(proc, out, target)

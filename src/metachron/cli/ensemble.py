@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 from metachron.cli._common import MODEL_DEFAULTS, print_json
@@ -114,4 +115,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"{result.out_dir}: {result.computed} computed, {result.skipped} already done, "
               f"{result.failed} failed; states {counts}; {result.wall_seconds:.1f} s")
+    n_failed = int((result.summary["status"] == "failed").sum()) if len(result.summary) else 0
+    if n_failed:  # a cluster job must see it: exit status 1, the rest of the work is kept
+        print(f"metachron ensemble: {n_failed} sample(s) failed; their errors are in "
+              f"{result.out_dir}/summary.csv; rerun with --retry-failed to recompute them",
+              file=sys.stderr)
+        return 1
     return 0
