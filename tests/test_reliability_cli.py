@@ -497,7 +497,8 @@ def test_blow_up_in_an_ensemble_is_recorded_with_time_parameters_and_advice(
     rc, stdout, err, _ = invoke(["ensemble", "--n-flagella", "4", "--samples", "2",
                                  "--t-max", "4", "--amplitude", "1000", "--workers", "1",
                                  "--no-progress", "--json", "--out", str(out)], capsys)
-    assert rc == 0, err
+    assert rc == 1, err  # the ensemble ran to its end, but a failed sample is an exit status
+    assert err.startswith("metachron ensemble: 2 sample(s) failed")
     report = json.loads(stdout)
     assert (report["computed"], report["failed"]) == (2, 2)
     summary = read_summary(out)
