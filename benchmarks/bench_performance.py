@@ -19,41 +19,24 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from bench_schemes import seconds_per_step, time_advance  # benchmarks/ is on sys.path
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
-from metachron.simulate import simulate, single_threaded_blas
+from metachron.simulate import simulate
 
 
 def per_step(params: ModelParams, dt: float = 4e-3, steps: int = 500) -> float:
     """Best-of-three seconds per sbdf2 step."""
-    model = ArrayModel(params)
-    stepper = get_scheme("sbdf2")(model, dt, model.initial_condition())
-    stepper.advance(3)
-    best = np.inf
-    with single_threaded_blas():
-        for _ in range(3):
-            t0 = time.perf_counter()
-            stepper.advance(steps)
-            best = min(best, (time.perf_counter() - t0) / steps)
-    return float(best)
+    return seconds_per_step(params, "sbdf2", dt, steps)
 
 
 def per_sample_step_batched(n: int, batch: int, steps: int = 300) -> float:
     """Seconds per sample and step when ``batch`` samples share one state array."""
-    params = ModelParams(n_flagella=n)
-    model = ArrayModel(params)
+    model = ArrayModel(ModelParams(n_flagella=n))
     rng = np.random.default_rng(0)
     h0 = np.stack([model.initial_condition(rng.uniform(0, 2 * np.pi, n)) for _ in range(batch)])
-    stepper = get_scheme("sbdf2")(model, 4e-3, h0)
-    stepper.advance(3)
-    best = np.inf
-    with single_threaded_blas():
-        for _ in range(3):
-            t0 = time.perf_counter()
-            stepper.advance(steps)
-            best = min(best, (time.perf_counter() - t0) / steps / batch)
-    return float(best)
+    return time_advance(get_scheme("sbdf2")(model, 4e-3, h0), steps) / batch
 
 
 def batching() -> None:

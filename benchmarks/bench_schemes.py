@@ -16,15 +16,15 @@ import numpy as np
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
+from metachron.schemes.base import Stepper
 from metachron.simulate import single_threaded_blas
 
 CASES = (("paper", 1e-5), ("sbdf2", 2e-3), ("sbdf2", 4e-3), ("sbdf3", 2e-3))
 
 
-def seconds_per_step(params: ModelParams, scheme: str, dt: float, steps: int) -> float:
-    """Best of three timings of ``advance(steps)`` (after warm-up steps that compile kernels)."""
-    model = ArrayModel(params)
-    stepper = get_scheme(scheme)(model, dt, model.initial_condition())
+def time_advance(stepper: Stepper, steps: int) -> float:
+    """Best of three timings of ``stepper.advance(steps)``, in seconds per step (after
+    warm-up steps that compile the kernels)."""
     stepper.advance(3)
     best = np.inf
     with single_threaded_blas():
@@ -32,7 +32,13 @@ def seconds_per_step(params: ModelParams, scheme: str, dt: float, steps: int) ->
             t0 = time.perf_counter()
             stepper.advance(steps)
             best = min(best, (time.perf_counter() - t0) / steps)
-    return best
+    return float(best)
+
+
+def seconds_per_step(params: ModelParams, scheme: str, dt: float, steps: int) -> float:
+    """Seconds per step of ``scheme`` from the Eq.-4 initial state."""
+    model = ArrayModel(params)
+    return time_advance(get_scheme(scheme)(model, dt, model.initial_condition()), steps)
 
 
 def main() -> None:
