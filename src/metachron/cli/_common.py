@@ -55,6 +55,28 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_execution_arguments(group: argparse._ActionsContainer) -> None:
+    """Where an ensemble's samples run: ``--workers``, ``--scheduler`` and ``--progress``."""
+    group.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="local worker processes (default: all cores; 1 = in this process)",
+    )
+    group.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the samples on the Dask distributed scheduler at ADDRESS (tcp://HOST:PORT)",
+    )
+    group.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar over samples (default: on a terminal)",
+    )
+
+
 def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """Model fields given explicitly on the command line."""
     names = (

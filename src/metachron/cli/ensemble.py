@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from metachron.cli._common import MODEL_DEFAULTS, print_json
+from metachron.cli._common import MODEL_DEFAULTS, add_execution_arguments, print_json
 from metachron.ensemble import (
     AnalysisSettings,
     EnsembleSpec,
@@ -68,16 +68,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     r.add_argument("--no-stop", action="store_true",
                    help="run every sample to --t-max even once converged")
     x = p.add_argument_group("execution")
-    x.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: all cores; 1 = in this process)")
-    x.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="run on the Dask distributed scheduler at ADDRESS (tcp://HOST:PORT)")
+    add_execution_arguments(x)
     x.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
                    help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
     x.add_argument("--retry-failed", action="store_true",
                    help="recompute samples recorded as failed")
-    x.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bar over samples (default: on a terminal)")
     p.add_argument("--json", action="store_true", help="print a JSON summary of the call")
     p.set_defaults(func=run)
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from metachron.cli._common import print_json
+from metachron.cli._common import add_execution_arguments, print_json
 from metachron.reproduce.targets import TARGETS
 
 
@@ -26,12 +26,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
                    help="output folder (ensembles, runs, figures, movies, report.md)")
     p.add_argument("--quick", action="store_true",
                    help="small preset for a smoke test (about two minutes on two cores)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: all cores)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="run the ensembles on the Dask scheduler at ADDRESS (tcp://HOST:PORT)")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bars (default: on a terminal)")
+    add_execution_arguments(p)
     p.add_argument("--json", action="store_true", help="print the files written as JSON")
     p.set_defaults(func=run)
 
