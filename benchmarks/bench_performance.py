@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from bench_schemes import seconds_per_step, time_advance  # benchmarks/ is on sys.path
+from metachron import transforms
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
@@ -59,26 +60,58 @@ def long_run() -> None:
     )
 
 
+def per_step_dense(params: ModelParams) -> float:
+    """:func:`per_step` with the mode transforms forced to dense products (the reference)."""
+    saved = transforms.prefers_fft
+    transforms.prefers_fft = lambda kind, n: False  # type: ignore[assignment]
+    try:
+        return per_step(params)
+    finally:
+        transforms.prefers_fft = saved
+
+
 def scaling(out: Path) -> None:
     ns = [10, 20, 50, 100, 200, 400]
-    t_n = [per_step(ModelParams(n_flagella=n)) for n in ns]
+    print("\n2. scaling (sbdf2, us per step; 'dense' forces dense mode transforms)")
+    print("| N_c (80 points) | bc | transform | us/step | us per flagellum-step | dense us/step "
+          "| dense / used |\n|---:|---|---|---:|---:|---:|---:|")
+    t_n: dict[str, list[float]] = {}
+    for bc in ("periodic", "open"):
+        t_n[bc] = []
+        for n in ns:
+            params = ModelParams(n_flagella=n, bc=bc)
+            used = per_step(params)
+            code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
+            name = {transforms.DENSE: "dense", transforms.HARTLEY: "Hartley FFT",
+                    transforms.DST1: "DST-I FFT"}[code]
+            dense = used if code == transforms.DENSE else per_step_dense(params)
+            t_n[bc].append(used)
+            print(f"| {n} | {bc} | {name} | {used * 1e6:.1f} | {used * 1e6 / n:.2f} | "
+                  f"{dense * 1e6:.1f} | {dense / used:.2f} |")
+    odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199)]
+    print("\nN_c whose FFT length has a large prime factor (dense below 384 flagella):")
+    print("| N_c | bc | transform | us per flagellum-step |\n|---:|---|---|---:|")
+    for n, bc in odd:
+        params = ModelParams(n_flagella=n, bc=bc)
+        code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
+        print(f"| {n} | {bc} | {'dense' if code == transforms.DENSE else 'FFT'} | "
+              f"{per_step(params) * 1e6 / n:.2f} |")
     dxs = [0.3, 0.15, 0.1, 0.075]
     points = [round(12.0 / dx) for dx in dxs]
     t_x = [per_step(ModelParams(n_flagella=30, dx=dx)) for dx in dxs]
-    print("\n2. scaling (sbdf2, us per step)")
-    print("| N_c (80 points) | us/step |\n|---:|---:|")
-    for n, t in zip(ns, t_n, strict=True):
-        print(f"| {n} | {t * 1e6:.1f} |")
     print("\n| grid points (N_c = 30) | us/step |\n|---:|---:|")
     for p, t in zip(points, t_x, strict=True):
         print(f"| {p} | {t * 1e6:.1f} |")
-    slope_n = np.polyfit(np.log(ns[1:]), np.log(t_n[1:]), 1)[0]
+    slopes = {bc: np.polyfit(np.log(ns[1:]), np.log(t_n[bc][1:]), 1)[0] for bc in t_n}
     slope_x = np.polyfit(np.log(points), np.log(t_x), 1)[0]
-    print(f"\nlog-log slopes: {slope_n:.2f} in N_c (20..200), {slope_x:.2f} in grid points")
+    print(f"\nlog-log slopes in N_c (20..400): periodic {slopes['periodic']:.2f}, open "
+          f"{slopes['open']:.2f}; in grid points {slope_x:.2f}")
     fig = Figure(figsize=(8, 3.5), layout="constrained")
     a, b = fig.subplots(1, 2)
-    a.loglog(ns, np.array(t_n) * 1e6, "o-", label="sbdf2")
-    a.loglog(ns, t_n[0] * 1e6 * np.array(ns) / ns[0], "k--", lw=0.8, label="linear")
+    for bc, marker in (("periodic", "o-"), ("open", "^-")):
+        a.loglog(ns, np.array(t_n[bc]) * 1e6, marker, label=f"sbdf2, {bc}")
+    a.loglog(ns, t_n["periodic"][0] * 1e6 * np.array(ns) / ns[0], "k--", lw=0.8,
+             label="linear")
     a.set(xlabel="N_c (80 grid points)", ylabel="us per step")
     a.legend()
     b.loglog(points, np.array(t_x) * 1e6, "s-", label="sbdf2 (N_c = 30)")
@@ -123,7 +156,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     parser.add_argument("--skip-dask", action="store_true")
+    parser.add_argument("--only-scaling", action="store_true")
     args = parser.parse_args()
+    if args.only_scaling:
+        scaling(args.out)
+        return
     long_run()
     scaling(args.out)
     batching()

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from metachron import transforms
 from metachron.coupling import (
-    FFT_THRESHOLD,
     DenseBasis,
     HartleyBasis,
     ModeBasis,
@@ -86,7 +86,7 @@ def test_eigenvalues_closed_forms() -> None:
 
 
 @pytest.mark.parametrize("bc", BCS)
-@pytest.mark.parametrize("n", [1, 3, 10, FFT_THRESHOLD + 44])
+@pytest.mark.parametrize("n", [1, 3, 10, 64, 101, 400])
 def test_to_modes_and_from_modes_are_inverse(n: int, bc: str) -> None:
     basis = mode_basis(n, bc)
     x = np.random.default_rng(n).standard_normal((2, n, N_XI))
@@ -135,10 +135,13 @@ def test_fast_bases_equal_dense_eigenbasis_and_numpy_solve(n: int, bc: str) -> N
 
 
 @pytest.mark.parametrize("bc", BCS)
-def test_fft_path_equals_dense_path(bc: str) -> None:
-    n = 300
-    assert n > FFT_THRESHOLD
+@pytest.mark.parametrize("n", [64, 159, 300, 601])
+def test_fft_path_equals_dense_path(bc: str, n: int) -> None:
     basis = mode_basis(n, bc)
+    # ring: 64, 300 (smooth), 601 (prime; Bluestein) FFTs, 159 = 3 * 53 dense;
+    # chain: 159 (length 320), 601 FFTs, 64 (length 130 = 2 * 5 * 13), 300 dense
+    uses_fft = n == 601 or (n in (64, 300)) == (bc == "periodic")
+    assert (basis.transform_code != transforms.DENSE) == uses_fft
     x = np.random.default_rng(4).standard_normal((2, n, N_XI))
     dense = np.einsum("jk,...jn->...kn", basis.vectors, x)  # Q^T x, Q from the closed form
     np.testing.assert_allclose(basis.to_modes(x), dense, rtol=0, atol=1e-12)

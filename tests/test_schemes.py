@@ -223,8 +223,10 @@ def test_the_stability_limit_is_real(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
-@pytest.mark.parametrize("params", [CHAIN, ModelParams(n_flagella=8, bc="periodic")],
-                         ids=["chain3", "ring8"])
+@pytest.mark.parametrize("params", [CHAIN, ModelParams(n_flagella=8, bc="periodic"),
+                                    ModelParams(n_flagella=64, bc="periodic"),
+                                    ModelParams(n_flagella=159, bc="open")],
+                         ids=["chain3", "ring8", "ring64-fft", "chain159-fft"])
 def test_advance_is_bit_identical_to_stepping(scheme: str, params: ModelParams,
                                               saturated: np.ndarray) -> None:
     model = ArrayModel(params)
@@ -287,7 +289,7 @@ def test_banded_kernels_equal_dense_solve() -> None:
 
 
 def test_fft_sized_ring_in_phase_equals_single_flagellum_ring() -> None:
-    # N_c = 300 > FFT_THRESHOLD: the FFT path, in phase, evolves as N_c = 1 on a ring (Eq. 8)
+    # N_c = 300: the FFT path, in phase, evolves as N_c = 1 on a ring (Eq. 8)
     big = ArrayModel(ModelParams(n_flagella=300, bc="periodic"))
     one = ArrayModel(ModelParams(n_flagella=1, bc="periodic"))
     h1 = one.initial_condition(np.array([0.7])) * 1e6

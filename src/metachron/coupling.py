@@ -15,7 +15,12 @@ to grow, see REFERENCE.md):
   (``lambda_k = 2 cos(pi (k+1)/(N+1))``);
 * any other symmetric coupling (a chain with longer-range kernels): a dense eigenbasis.
 
-This module is a leaf: it imports nothing from metachron.
+The Hartley and sine transforms run as compiled FFTs (:mod:`metachron.transforms`) where that
+is faster (:func:`metachron.transforms.prefers_fft`: large arrays whose FFT length factors
+well), otherwise as dense products; the fused time-stepping kernels
+make the same choice through :attr:`MatrixBasis.transform_code`.
+
+This module imports only the leaf :mod:`metachron.transforms` from metachron.
 
 All transforms act on axis ``-2`` (the flagellum axis) of arrays shaped ``(..., N_c, n)``.
 """
@@ -27,8 +32,9 @@ import dataclasses
 from functools import cached_property
 
 import numpy as np
-import scipy.fft
 from numpy.typing import NDArray
+
+from metachron import transforms
 
 FloatArray = NDArray[np.float64]
 
@@ -121,12 +127,6 @@ class ModeBasis(abc.ABC):
         return self.from_modes(g * self.to_modes(rhs))
 
 
-#: Above this many flagella the Hartley/sine transforms use FFTs instead of dense products
-#: (measured per sbdf2 step: dense 281 us against FFT 313 us at N_c = 150, 452 against 430
-#: at N_c = 200).
-FFT_THRESHOLD = 176
-
-
 class MatrixBasis(ModeBasis):
     """A basis applied as a dense orthonormal product ``Q^T x`` (``Q``: eigenvectors)."""
 
@@ -134,6 +134,12 @@ class MatrixBasis(ModeBasis):
     @abc.abstractmethod
     def vectors(self) -> FloatArray:
         """Orthonormal eigenvectors of ``A`` as columns, ``Q[j, k]``."""
+
+    @property
+    def transform_code(self) -> int:
+        """How the transform is applied: :data:`metachron.transforms.DENSE` (the default),
+        ``HARTLEY`` or ``DST1`` (FFTs)."""
+        return transforms.DENSE
 
     def _dense_to(self, x: FloatArray) -> FloatArray:
         result: FloatArray = np.matmul(self.vectors.T, x)
@@ -167,12 +173,15 @@ class HartleyBasis(MatrixBasis):
         arg = 2.0 * np.pi * np.outer(np.arange(n), np.arange(n)) / n
         return (np.cos(arg) + np.sin(arg)) / np.sqrt(n)
 
+    @property
+    def transform_code(self) -> int:
+        fast = transforms.prefers_fft(transforms.HARTLEY, self.n_flagella)
+        return transforms.HARTLEY if fast else transforms.DENSE
+
     def to_modes(self, x: FloatArray) -> FloatArray:
-        if self.n_flagella <= FFT_THRESHOLD:
+        if self.transform_code == transforms.DENSE:
             return self._dense_to(x)
-        X = scipy.fft.fft(x, axis=-2, norm="ortho")
-        result: FloatArray = X.real - X.imag
-        return result
+        return transforms.apply(transforms.HARTLEY, x)
 
     def from_modes(self, x: FloatArray) -> FloatArray:
         return self.to_modes(x)
@@ -195,11 +204,15 @@ class SineBasis(MatrixBasis):
         j = np.arange(1, n + 1)
         return np.sqrt(2.0 / (n + 1)) * np.sin(np.pi * np.outer(j, j) / (n + 1))
 
+    @property
+    def transform_code(self) -> int:
+        fast = transforms.prefers_fft(transforms.DST1, self.n_flagella)
+        return transforms.DST1 if fast else transforms.DENSE
+
     def to_modes(self, x: FloatArray) -> FloatArray:
-        if self.n_flagella <= FFT_THRESHOLD:
+        if self.transform_code == transforms.DENSE:
             return self._dense_to(x)
-        result: FloatArray = scipy.fft.dst(x, type=1, axis=-2, norm="ortho")
-        return result
+        return transforms.apply(transforms.DST1, x)
 
     def from_modes(self, x: FloatArray) -> FloatArray:
         return self.to_modes(x)

@@ -13,12 +13,15 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.coupling import FFT_THRESHOLD, MatrixBasis
+from metachron import transforms
+from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.kernels import banded_lu, banded_solve, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
+#: Placeholder for the transform matrices of the fused kernel when it uses FFTs.
+_NO_MATRIX: FloatArray = np.empty((0, 0))
 
 
 #: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
@@ -129,9 +132,11 @@ class SBDF2(_TwoStep):
         return self._solver.apply(rhs)
 
     def advance(self, n_steps: int) -> None:
-        """Advance ``n_steps`` steps with the fused compiled kernel (dense mode transforms).
+        """Advance ``n_steps`` steps with the fused compiled kernel.
 
-        Falls back to :meth:`step` for the first (start-up) step and for FFT-sized arrays.
+        The kernel applies the basis's own mode transform (dense product or FFT, see
+        :attr:`metachron.coupling.MatrixBasis.transform_code`), so it is bit-identical to
+        :meth:`step`, which it uses for the first (start-up) step.
         """
         basis = self.model.basis
         if n_steps > 0 and self.u_prev is None:
@@ -139,7 +144,7 @@ class SBDF2(_TwoStep):
             n_steps -= 1
         if n_steps <= 0:
             return
-        if not isinstance(basis, MatrixBasis) or basis.n_flagella > FFT_THRESHOLD:
+        if not isinstance(basis, MatrixBasis):
             super().advance(n_steps)
             return
         assert self.u_prev is not None
@@ -152,6 +157,7 @@ class SBDF2(_TwoStep):
             u,
             u_prev,
             n_prev,
+            basis.transform_code,
             self._to_modes,
             self._from_modes,
             self._solver.bands,
@@ -170,12 +176,16 @@ class SBDF2(_TwoStep):
     def _to_modes(self) -> FloatArray:
         basis = self.model.basis
         assert isinstance(basis, MatrixBasis)
+        if basis.transform_code != transforms.DENSE:
+            return _NO_MATRIX  # never build an N_c x N_c matrix for an FFT-sized array
         return np.ascontiguousarray(basis.vectors.T)
 
     @property
     def _from_modes(self) -> FloatArray:
         basis = self.model.basis
         assert isinstance(basis, MatrixBasis)
+        if basis.transform_code != transforms.DENSE:
+            return _NO_MATRIX
         return np.ascontiguousarray(basis.vectors)
 
 

@@ -11,6 +11,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from metachron.transforms import transform_rows
+
 FloatArray = NDArray[np.float64]
 
 #: Half bandwidth of the pentadiagonal systems.
@@ -106,6 +108,7 @@ def sbdf2_advance(
     u: FloatArray,
     u_prev: FloatArray,
     n_prev: FloatArray,
+    transform: int,
     to_modes: FloatArray,
     from_modes: FloatArray,
     bands: FloatArray,
@@ -118,16 +121,20 @@ def sbdf2_advance(
 
     Same arithmetic as :class:`metachron.schemes.imex.SBDF2` step by step:
     ``(3 u^{n+1} - 4 u^n + u^{n-1}) = 2 dt g (L u^{n+1} + 2 N^n - N^{n-1})``. ``u, u_prev,
-    n_prev`` have shape ``(S, K, n)``; ``to_modes``/``from_modes`` are the ``K x K`` mode
-    transform matrices (``P`` and ``P^{-1}``); ``bands`` the LU factors of ``3 I - 2 dt g_k L``.
+    n_prev`` have shape ``(S, K, n)``. ``transform`` is a code of :mod:`metachron.transforms`:
+    ``DENSE`` applies the ``K x K`` matrices ``to_modes``/``from_modes`` (``P`` and ``P^{-1}``),
+    ``HARTLEY``/``DST1`` the self-inverse FFT transforms (the matrices are then unused).
+    ``bands`` holds the LU factors of ``3 I - 2 dt g_k L``.
     """
     S, K, n = u.shape
+    h = np.empty((K, n))
     cubic = np.empty((K, n))
+    n_hat = np.empty((K, n))
     rhs = np.empty(n)
     new = np.empty(n)
     for _ in range(n_steps):
         for s in range(S):
-            h = np.dot(from_modes, u[s])
+            transform_rows(transform, from_modes, u[s], h)
             for j in range(K):
                 row = h[j]
                 d = (row[1] - 2.0 * row[0]) * inv_dx2
@@ -136,7 +143,7 @@ def sbdf2_advance(
                     d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
                     cubic[j, i] = d * d * d
                 cubic[j, n - 1] = 0.0
-            n_hat = np.dot(to_modes, cubic)
+            transform_rows(transform, to_modes, cubic, n_hat)
             for k in range(K):
                 g2 = 2.0 * dt * gains[k]
                 for i in range(n):
