@@ -3,26 +3,63 @@
 Runs ensemble samples with the paper's explicit Euler (dt = 1e-5) and with sbdf2 (dt = 4e-3),
 from the same seeds (the seeds of ``metachron reproduce``'s ensemble, master seed 0), and
 compares state, winding number, tau_s and omega for every sample. Expensive: the paper
-scheme needs about 2e6 steps per sample.
+scheme needs 2-4 x 10^6 steps per sample. Finished sample files are kept in OUT_DIR and
+reused, so an interrupted run resumes.
 
-    python benchmarks/bench_paper_agreement.py OUT_DIR [--samples 8] [--n-flagella 10,30]
+    python benchmarks/bench_paper_agreement.py OUT_DIR [--samples 8 | --sample-indices 0,6,12]
+        [--n-flagella 10,30] [--bc periodic,open] [--workers 2]
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from metachron.ensemble import EnsembleSpec, run_ensemble
-from metachron.ensemble.spec import parse_bc_list, parse_int_list
+from metachron.ensemble import EnsembleSpec, current_state
+from metachron.ensemble.executors import execute
+from metachron.ensemble.runner import read_sample, write_sample
+from metachron.ensemble.spec import SampleSpec, parse_bc_list, parse_int_list
+from metachron.ensemble.summary import summary_frame, summary_row
+from metachron.errors import RunFileError
+
+SCHEMES = (("sbdf2", 4e-3), ("paper", 1e-5))
+
+
+def run_subset(specs: list[SampleSpec], out: Path, workers: int) -> pd.DataFrame:
+    """Compute the samples not already in ``out`` and return the summary of all of them."""
+    todo = []
+    for s in specs:
+        try:
+            read_sample(s.path(out), s)
+        except (RunFileError, FileNotFoundError, OSError):
+            todo.append(s)
+    for task, datasets in execute([[s] for s in todo], workers=workers):
+        for s, ds in zip(task, datasets, strict=True):
+            write_sample(ds, s.path(out))
+    rows = []
+    for s in specs:
+        ds = read_sample(s.path(out), s)
+        rows.append(summary_row({**ds.attrs, **current_state(ds, s.analysis.tol_phase)}))
+    return summary_frame(rows).set_index(["n_flagella", "bc", "sample"]).sort_index()
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal, or both missing (NaN / NA: no winding number on a chain, no chevron on a ring)."""
+    if pd.isna(a) or pd.isna(b):
+        return bool(pd.isna(a) and pd.isna(b))
+    return bool(a == b)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("out", type=Path)
     parser.add_argument("--samples", type=int, default=8)
+    parser.add_argument("--sample-indices", default="",
+                        help="comma-separated sample indices k (instead of 0..samples-1)")
     parser.add_argument("--n-flagella", default="10")
     parser.add_argument("--bc", default="periodic")
     parser.add_argument("--t-max", type=float, default=60.0)
@@ -30,20 +67,19 @@ def main() -> None:
     args = parser.parse_args()
     ns = parse_int_list("--n-flagella", args.n_flagella)
     bcs = parse_bc_list(args.bc)
+    if args.sample_indices:
+        indices = parse_int_list("--sample-indices", args.sample_indices)
+    else:
+        indices = tuple(range(args.samples))
     frames = {}
-    for scheme, dt in (("sbdf2", 4e-3), ("paper", 1e-5)):
-        spec = EnsembleSpec(
-            n_flagella=ns,
-            bcs=bcs,
-            samples=args.samples,
-            master_seed=0,
-            t_max=args.t_max,
-            scheme=scheme,
-            dt=dt,
-        )
-        result = run_ensemble(spec, args.out / scheme, workers=args.workers, progress=False)
-        frames[scheme] = result.summary.set_index(["n_flagella", "bc", "sample"]).sort_index()
-        print(f"{scheme}: {result.wall_seconds:.0f} s wall")
+    for scheme, dt in SCHEMES:
+        spec = EnsembleSpec(n_flagella=ns, bcs=bcs, samples=max(indices) + 1, master_seed=0,
+                            t_max=args.t_max, scheme=scheme, dt=dt)
+        specs = [s for s in spec.sample_specs() if s.sample in indices]
+        start = time.perf_counter()
+        frames[scheme] = run_subset(specs, args.out / scheme, args.workers)
+        print(f"{scheme}: {time.perf_counter() - start:.0f} s wall this call, "
+              f"{frames[scheme]['wall_seconds'].sum():.0f} s summed over samples")
     fast, paper = frames["sbdf2"], frames["paper"]
     print(
         "| N_c | bc | sample | state (sbdf2 / paper) | n | tau_s sbdf2 | tau_s paper | "
@@ -53,16 +89,18 @@ def main() -> None:
     same = 0
     for key in fast.index:
         f, p = fast.loc[key], paper.loc[key]
-        same += int(f["state"] == p["state"] and f["winding_number"] == p["winding_number"])
+        same += int(f["state"] == p["state"] and _same(f["winding_number"], p["winding_number"])
+                    and _same(f["chevron_index"], p["chevron_index"]))
+        label = (f"{f['winding_number']} / {p['winding_number']}" if key[1] == "periodic"
+                 else f"chevron {f['chevron_index']} / {p['chevron_index']}")
         print(
-            f"| {key[0]} | {key[1]} | {key[2]} | {f['state']} / {p['state']} | "
-            f"{f['winding_number']} / {p['winding_number']} | {f['tau_s']:.5f} | "
-            f"{p['tau_s']:.5f} | {f['omega']:.4f} | {p['omega']:.4f} |"
+            f"| {key[0]} | {key[1]} | {key[2]} | {f['state']} / {p['state']} | {label} | "
+            f"{f['tau_s']:.5f} | {p['tau_s']:.5f} | {f['omega']:.4f} | {p['omega']:.4f} |"
         )
     d_tau = np.abs(fast["tau_s"] - paper["tau_s"]).max()
     d_om = np.abs(fast["omega"] / paper["omega"] - 1).max()
     print(
-        f"\nsame state and winding number: {same} of {len(fast)}; "
+        f"\nsame state, winding number and chevron index: {same} of {len(fast)}; "
         f"max |delta tau_s| = {d_tau:.2e}; max relative delta omega = {d_om:.2e}"
     )
 

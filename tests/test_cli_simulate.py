@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -257,12 +258,31 @@ def test_short_run_is_written_or_refused_up_front(tmp_path: Path,
 
 def test_blow_up_exits_2_with_the_time_and_no_file(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    # passes the start-up probe, blows up in saturated beating (ring gain 10, dt = 0.01)
     out = tmp_path / "run.nc"
-    rc, _, err = run_cli([*BASE, "--amplitude", "1000", "--out", str(out)], capsys)
+    rc, _, err = run_cli(["simulate", "--n-flagella", "4", "--bc", "periodic", "--length", "30",
+                          "--c", "0.05", "--eps", "0.45", "--dt", "0.01", "--t-end", "5",
+                          "--no-progress", "--out", str(out)], capsys)
     assert rc == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
-    assert "non-finite by t = 0.05" in lines[0]
+    assert "non-finite by t = 2.2 " in lines[0]
+    assert lines[0].endswith("try a smaller dt")
+    assert not out.exists()
+
+
+def test_too_large_amplitude_is_refused_up_front_with_its_bound(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.nc"
+    rc, _, err = run_cli([*BASE, "--amplitude", "1000", "--out", str(out)], capsys)
+    assert rc == 2
+    line = err.strip()
+    assert "\n" not in line
+    match = re.search(r"amplitude = 1000.0 is not allowed: must be <= ([0-9.e+-]+) for sbdf2 "
+                      r"at dt = 0.002", line)
+    assert match is not None, line
+    # Eq. (4) on L = 12 has curvature 3.8e5 A; the sbdf2 probe accepts up to about 4.6-5
+    assert 1.0e-5 < float(match.group(1)) < 1.5e-5
     assert not out.exists()
 
 

@@ -488,14 +488,32 @@ def test_real_process_full_disk_and_bad_value(tmp_path: Path) -> None:
 
 # -- a numerical blow-up -------------------------------------------------------------------
 
+def test_too_large_amplitude_refuses_an_ensemble_before_its_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "ens"
+    rc, _, err, _ = invoke(["ensemble", "--n-flagella", "4,8", "--samples", "2", "--t-max", "4",
+                            "--amplitude", "1e-3", "--workers", "1", "--no-progress",
+                            "--out", str(out)], capsys)
+    assert rc == 2
+    line = err.strip()
+    assert "\n" not in line
+    assert line.startswith("metachron ensemble: error: amplitude = 0.001 is not allowed: "
+                           "must be <= ")
+    assert "for sbdf2 at dt = 0.004" in line
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_blow_up_in_an_ensemble_is_recorded_with_time_parameters_and_advice(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # A = 1000 is accepted by ModelParams (amplitude <= 1e3) but blows up at once; the samples
-    # are recorded as failed with the time, dt, the parameters and "try a smaller dt"
+    # passes the start-up probe but blows up in saturated beating (ring gain 10 at dt = 0.01
+    # on L = 30); the samples are recorded as failed with the time, dt, the parameters and
+    # "try a smaller dt"
     out = tmp_path / "ens"
     rc, stdout, err, _ = invoke(["ensemble", "--n-flagella", "4", "--samples", "2",
-                                 "--t-max", "4", "--amplitude", "1000", "--workers", "1",
+                                 "--t-max", "6", "--length", "30", "--c", "0.05", "--eps",
+                                 "0.45", "--dt", "0.01", "--workers", "1",
                                  "--no-progress", "--json", "--out", str(out)], capsys)
     assert rc == 1, err  # the ensemble ran to its end, but a failed sample is an exit status
     assert err.startswith("metachron ensemble: 2 sample(s) failed")
@@ -505,6 +523,7 @@ def test_blow_up_in_an_ensemble_is_recorded_with_time_parameters_and_advice(
     assert list(summary["status"]) == ["failed", "failed"]
     for error in summary["error"]:
         assert error.startswith("SimulationBlowUp: the solution became non-finite by t = ")
-        assert "dt = 0.004" in error
-        assert "amplitude=1000.0" in error
+        assert "dt = 0.01" in error
+        assert "length=30.0" in error
+        assert "eps=0.45" in error
         assert error.endswith("; try a smaller dt")

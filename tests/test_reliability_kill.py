@@ -13,6 +13,7 @@ docs/reliability.md.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import contextlib
 import json
 import os
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import pandas as pd
@@ -33,11 +35,13 @@ from metachron.ensemble import (
     AnalysisSettings,
     EnsembleResult,
     EnsembleSpec,
+    executors,
     read_manifest,
     read_sample,
     read_summary,
     run_ensemble,
 )
+from metachron.ensemble.spec import SampleSpec
 from metachron.io import checkpoint_path_for, read_checkpoint
 
 SIM_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "40",
@@ -179,12 +183,6 @@ def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
     check_names(samples, names)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (reported): one local worker process that dies (OOM killer, SIGKILL) breaks the "
-    "whole ProcessPoolExecutor: every sample not finished yet is recorded as failed "
-    "('worker failure: BrokenProcessPool ...') instead of being run again in a new pool; the "
-    "failures are explicit and --retry-failed recomputes them (checked first), but the "
-    "ensemble does not complete by itself as it does on Dask"))
 def test_local_worker_killed_its_samples_are_retried(tmp_path: Path) -> None:
     psutil = pytest.importorskip("psutil")
     spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=12, master_seed=13,
@@ -213,5 +211,41 @@ def test_local_worker_killed_its_samples_are_retried(tmp_path: Path) -> None:
     assert set(result.summary["error"][result.summary["status"] == "failed"].str[:31]) <= {
         "worker failure: BrokenProcessPo"}
     retried = run_ensemble(spec, out, workers=1, progress=False, retry_failed=True)
-    assert (retried.computed, retried.failed) == (failed, 0)  # the way to recover works
-    assert failed == 0  # the bug: the samples of the dead worker are not run again
+    assert failed == 0  # the samples of the dead worker were run again in a new pool
+    assert (retried.computed, retried.failed) == (0, 0)  # nothing left to recompute
+    whole = run_ensemble(spec, tmp_path / "whole", workers=2, progress=False).summary
+    pd.testing.assert_frame_equal(result.summary.drop(columns="wall_seconds"),
+                                  whole.drop(columns="wall_seconds"))
+
+
+def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # a pool whose every task dies with its worker: each task is submitted 1 + MAX_TASK_RETRIES
+    # times (in fresh pools), then reported as failed; none is lost or reported twice
+    submitted: list[int] = []
+
+    class DeadPool:
+        def __init__(self, max_workers: int, mp_context: object) -> None:
+            pass
+
+        def __enter__(self) -> DeadPool:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            pass
+
+        def submit(self, fn: object, task: list[SampleSpec]) -> cf.Future[object]:
+            submitted.append(task[0].sample)
+            fut: cf.Future[object] = cf.Future()
+            fut.set_exception(BrokenProcessPool("a worker died"))
+            return fut
+
+    monkeypatch.setattr(executors.cf, "ProcessPoolExecutor", DeadPool)
+    spec = EnsembleSpec(n_flagella=(4,), samples=3, t_max=4.0)
+    tasks = [[s] for s in spec.sample_specs()]
+    results = list(executors.run_local(tasks, workers=2))
+    assert sorted(task[0].sample for task, _ in results) == [0, 1, 2]
+    assert sorted(submitted) == sorted([0, 1, 2] * (1 + executors.MAX_TASK_RETRIES))
+    for _, datasets in results:
+        assert datasets[0].attrs["status"] == "failed"
+        assert datasets[0].attrs["error"].startswith("worker failure: BrokenProcessPool")

@@ -2,6 +2,8 @@
 
 Any ``ModelParams`` + ``RunSettings`` (scheme, dt) a user can give is either refused up front
 with a :class:`ParameterError` naming a field, or runs a few steps of its scheme without NaN.
+The draws cover the whole accepted amplitude range, so an initial state too large for the
+scheme must be refused by the start-up probe (:mod:`metachron.preflight`).
 tests/test_params.py checks the model alone (valid draws, sbdf2); here the draws include
 invalid values of every field and every scheme. A blow-up is never silent: with any accepted
 amplitude, a run ends finite or stops with :class:`SimulationBlowUp` giving the time, dt, the
@@ -12,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -21,7 +24,6 @@ from hypothesis import strategies as st
 
 from metachron.config import RunSettings
 from metachron.errors import ParameterError, SimulationBlowUp
-from metachron.model import ArrayModel
 from metachron.params import ModelParams, max_coupling
 from metachron.schemes import get_scheme, scheme_names
 from metachron.simulate import simulate
@@ -43,8 +45,12 @@ VALID: dict[str, st.SearchStrategy[Any]] = {
     "eps": st.floats(0.0, 0.999),  # a fraction of the bound 1/lambda_max (see _build)
     "c": st.floats(0.05, 5.0),
     "seed": st.integers(0, 2**63 - 1),
-    "coupling_range": st.integers(1, 3),
+    "coupling_range": st.sampled_from([1, 1, 1, 2, 3]),  # R > N_c // 2 is refused
     "coupling_decay": st.floats(0.0, 10.0),
+    # log-uniform over the whole range ModelParams accepts, (0, 1e3], and, twice as often,
+    # over amplitudes that can run (above ~1e-5 most grids are refused by the probe)
+    "amplitude": st.one_of(st.floats(-12.0, 3.0), st.floats(-12.0, -6.0),
+                           st.floats(-12.0, -6.0)).map(lambda e: 10.0**e),
     "scheme": st.sampled_from(scheme_names()),
     "dt": st.one_of(st.none(), st.none(), st.floats(1e-7, 0.02)),
 }
@@ -58,15 +64,15 @@ BAD: dict[str, st.SearchStrategy[Any]] = {
     "seed": st.sampled_from([-1, 2**63, 1.5, "0", NAN, None]),
     "coupling_range": st.sampled_from([0, -1, 10**6, 1.5, True]),
     "coupling_decay": st.sampled_from([-1.0, 11.0, NAN, INF, "1"]),
+    "amplitude": st.sampled_from([0.0, -1e-8, 1e4, NAN, INF, "1e-8", None]),
     "scheme": st.sampled_from(["rk4", "", None, 3, ["sbdf2"]]),
     "dt": st.one_of(WILD, st.sampled_from([0.5, "0.002", True])),
 }
 
 
 @st.composite
-def user_input(draw: st.DrawFn) -> tuple[dict[str, Any], dict[str, Any], float]:
-    """Raw model fields, run fields (none, one or two of them invalid) and a target initial
-    curvature (see below)."""
+def user_input(draw: st.DrawFn) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Raw model fields and run fields, none, one or two of them invalid."""
     corrupt = draw(st.one_of(st.just(frozenset()),
                              st.frozensets(st.sampled_from(sorted(BAD)), min_size=1,
                                            max_size=2)))
@@ -77,8 +83,7 @@ def user_input(draw: st.DrawFn) -> tuple[dict[str, Any], dict[str, Any], float]:
     run = {"scheme": v.pop("scheme"), "dt": v.pop("dt"), "t_end": 1.0}
     if v["coupling_range"] == 1 and "coupling_decay" not in corrupt:
         del v["coupling_decay"]
-    target = draw(st.floats(1e-10, 1.0))  # max |h_xixi| of Eq. (4) at t = 0
-    return v, run, target
+    return v, run
 
 
 def _build(model: dict[str, Any]) -> ModelParams:
@@ -97,25 +102,23 @@ def _build(model: dict[str, Any]) -> ModelParams:
     return ModelParams(**fields, eps=eps)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(user_input())
 @example(({"n_flagella": 2, "bc": "open", "length": 12.0, "dx": 0.15, "eps": 0.5, "c": 1.5,
-           "seed": 0, "coupling_range": 1}, {"scheme": "paper", "dt": 1e-5, "t_end": 1.0}, 1.0))
+           "seed": 0, "coupling_range": 1, "amplitude": 1e-3},
+          {"scheme": "paper", "dt": 1e-5, "t_end": 1.0}))
 @example(({"n_flagella": 3, "bc": "periodic", "length": 12.0, "dx": 0.15, "eps": 0.9, "c": 1.5,
-           "seed": 0, "coupling_range": 1}, {"scheme": "sbdf3", "dt": None, "t_end": 1.0}, 1.0))
+           "seed": 0, "coupling_range": 1, "amplitude": 1e3},
+          {"scheme": "sbdf3", "dt": None, "t_end": 1.0}))
 def test_accepted_input_runs_without_nan_or_is_refused_up_front(
-    case: tuple[dict[str, Any], dict[str, Any], float]
+    case: tuple[dict[str, Any], dict[str, Any]]
 ) -> None:
-    model, run, target = case
+    model, run = case
     try:
         params = _build(model)
         settings_ = RunSettings(**run)
         dt = settings_.resolved_dt
-        # Eq. (4) scaled so that its largest curvature is `target` (<= 1, below the
-        # saturated |h_xixi| ~ sqrt 2): the amplitude A > 1e-5 case is the xfail below
-        m = ArrayModel(params)
-        curvature = np.abs(m.grid.second_derivative(m.initial_condition())).max()
-        params = params.replace(amplitude=min(1e3, params.amplitude * target / curvature))
         result = simulate(params, STEPS * dt, scheme=settings_.scheme, dt=dt,
                           record_every=dt)
     except ParameterError as exc:
@@ -133,42 +136,52 @@ def test_accepted_input_runs_without_nan_or_is_refused_up_front(
     assert np.isfinite(result.h).all()
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(scheme=st.sampled_from(scheme_names()), log_amplitude=st.floats(-12.0, 3.0),
        n=st.integers(1, 4), bc=st.sampled_from(["periodic", "open"]))
 def test_no_silent_nan_for_any_accepted_amplitude(scheme: str, log_amplitude: float, n: int,
                                                   bc: str) -> None:
     params = ModelParams(n_flagella=n, bc=bc, amplitude=10.0**log_amplitude)
     dt = get_scheme(scheme).default_dt
+    refused: ParameterError | None = None
     try:
-        result = simulate(params, 40 * dt, scheme=scheme, dt=dt, record_every=dt)
-    except SimulationBlowUp as exc:
-        message: str | None = str(exc)
-    else:
-        message = None
-    if message is not None:
+        result = simulate(params, 200 * dt, scheme=scheme, dt=dt, record_every=dt)
+    except ParameterError as exc:  # refused up front by the start-up probe
+        refused = exc
+    except SimulationBlowUp as exc:  # or stopped with the time, dt, parameters and advice
+        message = str(exc)
         assert message.startswith("the solution became non-finite by t = ")
         assert f"dt = {dt:g}" in message
         assert repr(params) in message
         assert message.endswith("try a smaller dt")
         return
+    if refused is not None:
+        assert refused.name == "amplitude"
+        assert f"for {scheme} at dt = {dt:g}" in str(refused)
+        return
     assert np.isfinite(result.h).all()
 
 
-@pytest.mark.xfail(strict=True, raises=SimulationBlowUp, reason=(
-    "BUG (reported): ModelParams accepts amplitude in (0, 1e3], but with the paper's Eq. (4) "
-    "on L = 12 (A xi^3 (xi - L)^4, max |h_xixi| = 3.8e5 A) any A above ~3e-5 blows up in "
-    "the first steps of every scheme: refused at run time (SimulationBlowUp, one line), not "
-    "up front; a bound on the initial curvature would refuse it before the run"))
-@pytest.mark.parametrize("scheme", ["sbdf2", "paper"])
+@pytest.mark.parametrize("scheme", ["sbdf2", "sbdf3", "imex-euler", "paper"])
 def test_large_accepted_amplitude_is_refused_up_front(scheme: str) -> None:
+    # Eq. (4) with A = 1e-3 on L = 12 has curvature 380, far above the saturated beat's ~1.2
     params = ModelParams(n_flagella=3, bc="open", amplitude=1e-3)
     dt = get_scheme(scheme).default_dt
-    try:
-        result = simulate(params, 200 * dt, scheme=scheme, dt=dt)
-    except ParameterError:
-        return  # refused up front: what the issue asks for
-    assert np.isfinite(result.h).all()
+    with pytest.raises(ParameterError) as info:
+        simulate(params, 200 * dt, scheme=scheme, dt=dt)
+    assert info.value.name == "amplitude"
+    match = re.search(r"must be <= ([0-9.e+-]+) for ", str(info.value))
+    assert match is not None, info.value
+    bound = float(match.group(1))
+    assert 1e-6 < bound < 1e-3
+    # the stated bound is accepted and runs 200 steps (400 for the paper scheme) finite
+    steps = 400 if scheme == "paper" else 200
+    result = simulate(params.replace(amplitude=bound), steps * dt, scheme=scheme, dt=dt)
+    assert np.isfinite(result.final_state).all()
+    # and twice the bound is refused (the bisection brackets it within a factor 2^(1/4))
+    with pytest.raises(ParameterError):
+        simulate(params.replace(amplitude=2 * bound), steps * dt, scheme=scheme, dt=dt)
 
 
 def test_the_draws_exercise_both_outcomes() -> None:

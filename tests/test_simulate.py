@@ -14,6 +14,7 @@ from metachron.io import read_checkpoint, read_run, write_run
 from metachron.model import ArrayModel
 from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
+from metachron.preflight import probe_steps
 from metachron.schemes import get_scheme
 from metachron.seeding import initial_phases
 from metachron.simulate import simulate
@@ -225,28 +226,46 @@ def blow_up_time(message: str) -> float:
     return float(match.group(1))
 
 
+#: Passes the start-up probe but blows up in saturated beating: the ring's in-phase gain
+#: 1/(1 - 2 eps) = 10 makes dt = 0.01 too large for the explicit cubic term on L = 30.
+UNSTABLE = ModelParams(n_flagella=4, bc="periodic", length=30.0, c=0.05, eps=0.45, seed=1)
+
+
 @pytest.mark.parametrize("scheme", ["sbdf2", "imex-euler", "paper"])
-def test_overflowing_state_stops_with_the_time(scheme: str) -> None:
-    # a huge state: (h_xixi)^3 overflows within a few steps
+def test_overflowing_initial_state_is_refused_before_the_run(scheme: str) -> None:
+    # a huge state: (h_xixi)^3 would overflow within a few steps; the probe refuses it
     model = ArrayModel(PAIR)
     h0 = model.initial_condition() * 1e10
     dt = get_scheme(scheme).default_dt
-    with pytest.raises(SimulationBlowUp) as info:
+    with pytest.raises(ParameterError) as info:
         simulate(PAIR, 1.0, scheme=scheme, dt=dt, initial_state=h0, record_every=50 * dt)
-    assert blow_up_time(str(info.value)) == pytest.approx(50 * dt, rel=1e-9)
-    assert scheme in str(info.value)
+    assert info.value.name == "initial_state"
+    steps = probe_steps(model, dt)
+    assert f"{scheme} at dt = {dt:g} blows up within {steps} steps" in str(info.value)
+
+
+def test_blow_up_in_mid_run_stops_with_the_time() -> None:
+    with pytest.raises(SimulationBlowUp) as info:
+        simulate(UNSTABLE, 5.0, dt=0.01, record_every=0.05)
+    message = str(info.value)
+    # the first finiteness check after the overflow: checks every 0.05 (the record interval)
+    assert blow_up_time(message) == pytest.approx(2.2, abs=1e-9), message
+    assert "sbdf2" in message
+    assert "dt = 0.01" in message
+    assert message.endswith("try a smaller dt")
 
 
 def inject_nan(monkeypatch: pytest.MonkeyPatch, scheme: str, at_step: int) -> None:
-    """Make ``scheme`` put a NaN into its state once it has taken ``at_step`` steps."""
+    """Make ``scheme`` put a NaN into its state once a stepper has taken ``at_step`` steps
+    (counted per stepper: the start-up probe takes its own stepper)."""
     cls = get_scheme(scheme)
     original = cls.step
-    counter = {"n": 0}
 
     def step(self: object) -> None:
         original(self)
-        counter["n"] += 1
-        if counter["n"] >= at_step:
+        taken = getattr(self, "_steps_taken", 0) + 1
+        self._steps_taken = taken  # type: ignore[attr-defined]
+        if taken >= at_step:
             self.u[0, 3] = np.nan  # type: ignore[attr-defined]
 
     def advance(self: object, n_steps: int) -> None:

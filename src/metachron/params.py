@@ -30,6 +30,8 @@ MAX_KERNEL_SIZE = 10**7
 MAX_DENSE = 1000
 #: Largest advection speed accepted (larger ones overflow the operators; the paper: 1.5).
 MAX_SPEED = 1e3
+#: Largest flagellum length (the paper's L = 12); Eq. (4), ``A xi^3 (xi - L)^4``, grows as L^7.
+MAX_LENGTH = 1e3
 
 
 def _finite_number(name: str, value: Any) -> float:
@@ -135,8 +137,8 @@ class ModelParams:
             )
         set_(self, "c", c)
         length = _finite_number("length", self.length)
-        if length <= 0:
-            raise ParameterError("length", self.length, "must be > 0")
+        if not 0 < length <= MAX_LENGTH:
+            raise ParameterError("length", self.length, f"must be in (0, {MAX_LENGTH:g}]")
         set_(self, "length", length)
         dx = _finite_number("dx", self.dx)
         if dx <= 0:

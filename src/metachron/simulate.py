@@ -34,6 +34,7 @@ from metachron.observers import (
     steps_per_interval,
 )
 from metachron.params import ModelParams
+from metachron.preflight import check_initial_state
 from metachron.runfile import RUN_FORMAT, RUN_FORMAT_VERSION
 from metachron.schemes import DEFAULT_SCHEME, get_scheme
 from metachron.schemes.base import Stepper
@@ -293,9 +294,14 @@ def simulate(
         h0 = np.asarray(initial_state, dtype=float)
         if h0.shape != model.shape or not np.isfinite(h0).all():
             raise ParameterError("initial_state", h0.shape, f"must be finite, shape {model.shape}")
+    ckpt_path = Path(checkpoint) if checkpoint is not None else None
+    resuming = resume and ckpt_path is not None and ckpt_path.exists()
+    if not resuming:  # a resumed run continues from its checkpoint, which already ran
+        with single_threaded_blas():
+            check_initial_state(stepper_cls, model, dt, h0,
+                                from_amplitude=initial_state is None)
     stepper = stepper_cls(model, dt, h0)
     recorder = Recorder(record_every)
-    ckpt_path = Path(checkpoint) if checkpoint is not None else None
     header = _checkpoint_header(params, scheme, dt, record_every)
     loop_observers: list[Observer] = [recorder, *observers]
     if ckpt_path is not None:
@@ -313,7 +319,8 @@ def simulate(
         loop_observers.append(checkpointer)
     loop_observers.append(ProgressBar(dt * max(1, steps // 200), enabled=progress))
     start_step = 0
-    if resume and ckpt_path is not None and ckpt_path.exists():
+    if resuming:
+        assert ckpt_path is not None
         start_step = _resume(ckpt_path, header, stepper, loop_observers)
     run = RunContext(stepper=stepper, dt=dt, total_steps=max(steps, start_step), step=start_step)
     wall = time.perf_counter()

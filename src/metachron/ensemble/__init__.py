@@ -56,7 +56,11 @@ from metachron.ensemble.summary import (
     write_summary,
 )
 from metachron.errors import RunFileError
+from metachron.model import ArrayModel
 from metachron.observables import classify_state
+from metachron.preflight import check_initial_state
+from metachron.schemes import get_scheme
+from metachron.simulate import single_threaded_blas
 
 __all__ = [
     "COLUMNS",
@@ -174,6 +178,27 @@ def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd
     return summary_frame(rows)
 
 
+def check_start(spec: EnsembleSpec) -> None:
+    """Refuse, before any sample runs, settings whose scheme cannot start from Eq. (4).
+
+    Runs the start-up probe (:func:`metachron.preflight.check_initial_state`) on the first
+    sample of every ``(N_c, bc)``; a sample whose own phases fail it later is recorded as
+    failed with the same message.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``amplitude`` (with its largest accepted value) or ``dt``.
+    """
+    firsts = {(s.n_flagella, s.bc): s for s in reversed(spec.sample_specs())}
+    stepper_cls = get_scheme(spec.scheme)
+    for sample in firsts.values():
+        model = ArrayModel(sample.params)
+        with single_threaded_blas():
+            check_initial_state(stepper_cls, model, spec.dt, model.initial_condition(),
+                                from_amplitude=True)
+
+
 def run_ensemble(
     spec: EnsembleSpec,
     out_dir: str | Path,
@@ -219,6 +244,7 @@ def run_ensemble(
         connect(scheduler, connect_timeout).close()
     else:
         check_workers(workers)
+    check_start(spec)
     prepare_directory(spec, out)
     todo, skipped, damaged = _pending(spec, out, retry_failed)
     total = len(todo) + skipped

@@ -6,7 +6,8 @@ changing this module). Every executor runs the same pure function
 :func:`~metachron.ensemble.runner.compute_samples` and yields ``(task, datasets)`` as tasks
 finish; the caller writes the sample files, so workers need no shared file system. A sample
 that fails inside the function comes back as a ``failed`` dataset; a task whose worker dies
-is reported by :class:`TaskFailure` for each of its samples.
+is run again (a new local pool, or Dask's own rescheduling), and reported as ``failed`` only
+if that keeps happening.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import contextlib
 import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import xarray as xr
@@ -25,6 +27,8 @@ from metachron.ensemble.spec import SampleSpec
 from metachron.errors import MetachronError, ParameterError
 
 Task = list[SampleSpec]
+#: Times a task whose worker process died is run again in a new local pool.
+MAX_TASK_RETRIES = 3
 #: Seconds to wait for a Dask scheduler before giving up.
 DEFAULT_CONNECT_TIMEOUT = 10.0
 #: Environment variables pinning numerical libraries to one thread per worker process.
@@ -56,7 +60,9 @@ def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tup
 
     ``workers = 1`` runs them in this process, one after the other. Worker processes are
     started with ``spawn`` and one thread per numerical library, so that results do not
-    depend on the number of workers.
+    depend on the number of workers. A worker that dies (OOM killer, SIGKILL) breaks a
+    ``ProcessPoolExecutor``; the tasks it took down with it are then run again in a new pool,
+    each up to :data:`MAX_TASK_RETRIES` times, before they are reported as failed.
     """
     n = check_workers(workers)
     if n == 1 or len(tasks) <= 1:
@@ -68,18 +74,32 @@ def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tup
         os.environ.setdefault(k, "1")
     try:
         ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(n, len(tasks)), mp_context=ctx) as pool:
-            futures = {pool.submit(compute_samples, task): task for task in tasks}
-            try:
-                for fut in cf.as_completed(futures):
-                    task = futures[fut]
-                    try:
-                        yield task, fut.result()
-                    except Exception as exc:  # a dead worker (BrokenProcessPool) or pickling
-                        yield task, _failed_task(task, exc)
-            finally:
-                for fut in futures:
-                    fut.cancel()
+        retries = [0] * len(tasks)
+        pending = list(range(len(tasks)))
+        while pending:
+            lost: list[int] = []
+            with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)),
+                                        mp_context=ctx) as pool:
+                futures = {pool.submit(compute_samples, tasks[i]): i for i in pending}
+                try:
+                    for fut in cf.as_completed(futures):
+                        i = futures[fut]
+                        try:
+                            datasets = fut.result()
+                        except BrokenProcessPool as exc:  # a worker died: this pool is lost
+                            if retries[i] < MAX_TASK_RETRIES:
+                                retries[i] += 1
+                                lost.append(i)
+                            else:
+                                yield tasks[i], _failed_task(tasks[i], exc)
+                        except Exception as exc:  # pickling, or an error outside the sample
+                            yield tasks[i], _failed_task(tasks[i], exc)
+                        else:
+                            yield tasks[i], datasets
+                finally:
+                    for fut in futures:
+                        fut.cancel()
+            pending = sorted(lost)
     finally:
         for k, v in saved.items():
             if v is None:
