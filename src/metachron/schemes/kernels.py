@@ -34,25 +34,36 @@ def banded_lu(matrix: FloatArray) -> FloatArray:
         If the matrix is not pentadiagonal or a pivot vanishes.
     """
     A = np.array(matrix, dtype=float)
-    n = A.shape[0]
     i, j = np.indices(A.shape)
     if np.any(A[np.abs(i - j) > BANDWIDTH] != 0.0):
         raise ValueError("matrix is not pentadiagonal")
-    bands = np.zeros((n, 5))
-    for k in range(n - 1):  # Doolittle elimination, restricted to the band
+    bands = np.zeros((A.shape[0], 5))
+    if not _eliminate(A, bands):
+        raise ValueError("zero pivot in banded LU")
+    return bands
+
+
+@numba.njit(cache=True, nogil=True)
+def _eliminate(A: FloatArray, bands: FloatArray) -> bool:
+    """Doolittle elimination restricted to the band, in place; False on a zero pivot."""
+    n = A.shape[0]
+    for k in range(n - 1):
         if A[k, k] == 0.0:
-            raise ValueError("zero pivot in banded LU")
+            return False
         for r in range(k + 1, min(k + BANDWIDTH + 1, n)):
             factor = A[r, k] / A[k, k]
-            A[r, k : k + BANDWIDTH + 1] -= factor * A[k, k : k + BANDWIDTH + 1]
+            for c in range(k, min(k + BANDWIDTH + 1, n)):
+                A[r, c] -= factor * A[k, c]
             bands[r, 2 - (r - k)] = factor
     for r in range(n):
+        if A[r, r] == 0.0:
+            return False
         bands[r, 2] = 1.0 / A[r, r]
         if r + 1 < n:
             bands[r, 3] = A[r, r + 1]
         if r + 2 < n:
             bands[r, 4] = A[r, r + 2]
-    return bands
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
