@@ -89,7 +89,8 @@ def scaling(out: Path) -> None:
             print(f"| {n} | {bc} | {name} | {used * 1e6:.1f} | {used * 1e6 / n:.2f} | "
                   f"{dense * 1e6:.1f} | {dense / used:.2f} |")
     odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199)]
-    print("\nN_c whose FFT length has a large prime factor (dense below 384 flagella):")
+    print("\nN_c whose FFT length has a large prime factor (dense below 512 flagella for a "
+          "ring, 600 for a chain):")
     print("| N_c | bc | transform | us per flagellum-step |\n|---:|---|---|---:|")
     for n, bc in odd:
         params = ModelParams(n_flagella=n, bc=bc)

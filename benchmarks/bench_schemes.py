@@ -23,12 +23,12 @@ CASES = (("paper", 1e-5), ("sbdf2", 2e-3), ("sbdf2", 4e-3), ("sbdf3", 2e-3))
 
 
 def time_advance(stepper: Stepper, steps: int) -> float:
-    """Best of three timings of ``stepper.advance(steps)``, in seconds per step (after
+    """Best of seven timings of ``stepper.advance(steps)``, in seconds per step (after
     warm-up steps that compile the kernels)."""
     stepper.advance(3)
     best = np.inf
     with single_threaded_blas():
-        for _ in range(3):
+        for _ in range(7):  # the best of many: this VM's timings jitter by 20-30 %
             t0 = time.perf_counter()
             stepper.advance(steps)
             best = min(best, (time.perf_counter() - t0) / steps)

@@ -100,7 +100,7 @@ def transform_rows(kind: int, matrix: FloatArray, x: FloatArray, out: FloatArray
     elif kind == DST1:
         dst1_rows(x, out)
     else:
-        out[:, :] = np.dot(matrix, x)
+        np.dot(matrix, x, out)
 
 
 def apply(kind: int, x: FloatArray) -> FloatArray:

@@ -11,7 +11,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.transforms import transform_rows
+from metachron.transforms import DENSE, transform_rows
 
 FloatArray = NDArray[np.float64]
 
@@ -145,7 +145,10 @@ def sbdf2_advance(
     new = np.empty(n)
     for _ in range(n_steps):
         for s in range(S):
-            transform_rows(transform, from_modes, u[s], h)
+            if transform == DENSE:  # inline, as the dense product is the common case
+                np.dot(from_modes, u[s], h)
+            else:
+                transform_rows(transform, from_modes, u[s], h)
             for j in range(K):
                 row = h[j]
                 d = (row[1] - 2.0 * row[0]) * inv_dx2
@@ -154,7 +157,10 @@ def sbdf2_advance(
                     d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
                     cubic[j, i] = d * d * d
                 cubic[j, n - 1] = 0.0
-            transform_rows(transform, to_modes, cubic, n_hat)
+            if transform == DENSE:
+                np.dot(to_modes, cubic, n_hat)
+            else:
+                transform_rows(transform, to_modes, cubic, n_hat)
             for k in range(K):
                 g2 = 2.0 * dt * gains[k]
                 for i in range(n):
