@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 
 from bench_schemes import seconds_per_step, time_advance  # benchmarks/ is on sys.path
 from metachron import transforms
+from metachron.coupling import HartleyBasis, SineBasis
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
@@ -61,18 +62,21 @@ def long_run() -> None:
 
 
 def per_step_dense(params: ModelParams) -> float:
-    """:func:`per_step` with the mode transforms forced to dense products (the reference)."""
-    saved = transforms.prefers_fft
-    transforms.prefers_fft = lambda kind, n: False  # type: ignore[assignment]
+    """:func:`per_step` with the mode transforms forced to plain dense ``N_c x N_c`` products
+    (the first session's method, the reference)."""
+    saved = {cls: cls.__dict__["transform_code"] for cls in (HartleyBasis, SineBasis)}
+    for cls in saved:
+        cls.transform_code = property(lambda self: transforms.DENSE)  # type: ignore[assignment,method-assign]
     try:
         return per_step(params)
     finally:
-        transforms.prefers_fft = saved
+        for cls, prop in saved.items():
+            cls.transform_code = prop  # type: ignore[method-assign]
 
 
 def scaling(out: Path) -> None:
     ns = [10, 20, 50, 100, 200, 400]
-    print("\n2. scaling (sbdf2, us per step; 'dense' forces dense mode transforms)")
+    print("\n2. scaling (sbdf2, us per step; 'dense' forces plain dense mode transforms)")
     print("| N_c (80 points) | bc | transform | us/step | us per flagellum-step | dense us/step "
           "| dense / used |\n|---:|---|---|---:|---:|---:|---:|")
     t_n: dict[str, list[float]] = {}
@@ -83,19 +87,21 @@ def scaling(out: Path) -> None:
             used = per_step(params)
             code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
             name = {transforms.DENSE: "dense", transforms.HARTLEY: "Hartley FFT",
-                    transforms.DST1: "DST-I FFT"}[code]
-            dense = used if code == transforms.DENSE else per_step_dense(params)
+                    transforms.DST1: "DST-I FFT", transforms.HARTLEY_FOLDED: "folded dense",
+                    transforms.DST1_FOLDED: "folded dense"}[code]
+            dense = per_step_dense(params)
             t_n[bc].append(used)
             print(f"| {n} | {bc} | {name} | {used * 1e6:.1f} | {used * 1e6 / n:.2f} | "
                   f"{dense * 1e6:.1f} | {dense / used:.2f} |")
     odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199)]
-    print("\nN_c whose FFT length has a large prime factor (dense below 512 flagella for a "
-          "ring, 600 for a chain):")
+    print("\nN_c whose FFT length has a large prime factor (folded dense below 512 flagella "
+          "for a ring, 600 for a chain):")
     print("| N_c | bc | transform | us per flagellum-step |\n|---:|---|---|---:|")
     for n, bc in odd:
         params = ModelParams(n_flagella=n, bc=bc)
         code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
-        print(f"| {n} | {bc} | {'dense' if code == transforms.DENSE else 'FFT'} | "
+        fft = code in (transforms.HARTLEY, transforms.DST1)
+        print(f"| {n} | {bc} | {'FFT' if fft else 'folded'} | "
               f"{per_step(params) * 1e6 / n:.2f} |")
     dxs = [0.3, 0.15, 0.1, 0.075]
     points = [round(12.0 / dx) for dx in dxs]

@@ -136,12 +136,14 @@ def test_fast_bases_equal_dense_eigenbasis_and_numpy_solve(n: int, bc: str) -> N
 
 @pytest.mark.parametrize("bc", BCS)
 @pytest.mark.parametrize("n", [64, 159, 300, 601])
-def test_fft_path_equals_dense_path(bc: str, n: int) -> None:
+def test_fft_and_folded_paths_equal_the_dense_product(bc: str, n: int) -> None:
     basis = mode_basis(n, bc)
-    # ring: 64, 300 (smooth), 601 (prime; Bluestein) FFTs, 159 = 3 * 53 dense;
-    # chain: 159 (length 320), 601 FFTs, 64 (length 130 = 2 * 5 * 13), 300 dense
+    # ring: 64, 300 (smooth), 601 (prime; Bluestein) FFTs, 159 = 3 * 53 folded;
+    # chain: 159 (length 320), 601 FFTs, 64 (length 130 = 2 * 5 * 13), 300 folded
     uses_fft = n == 601 or (n in (64, 300)) == (bc == "periodic")
-    assert (basis.transform_code != transforms.DENSE) == uses_fft
+    fft = transforms.HARTLEY if bc == "periodic" else transforms.DST1
+    folded = transforms.HARTLEY_FOLDED if bc == "periodic" else transforms.DST1_FOLDED
+    assert basis.transform_code == (fft if uses_fft else folded)
     x = np.random.default_rng(4).standard_normal((2, n, N_XI))
     dense = np.einsum("jk,...jn->...kn", basis.vectors, x)  # Q^T x, Q from the closed form
     np.testing.assert_allclose(basis.to_modes(x), dense, rtol=0, atol=1e-12)

@@ -225,8 +225,9 @@ def test_the_stability_limit_is_real(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("params", [CHAIN, ModelParams(n_flagella=8, bc="periodic"),
                                     ModelParams(n_flagella=64, bc="periodic"),
-                                    ModelParams(n_flagella=159, bc="open")],
-                         ids=["chain3", "ring8", "ring64-fft", "chain159-fft"])
+                                    ModelParams(n_flagella=159, bc="open"),
+                                    ModelParams(n_flagella=100, bc="open")],
+                         ids=["chain3", "ring8", "ring64-fft", "chain159-fft", "chain100-folded"])
 def test_advance_is_bit_identical_to_stepping(scheme: str, params: ModelParams,
                                               saturated: np.ndarray) -> None:
     model = ArrayModel(params)

@@ -39,11 +39,40 @@ def test_dst1_equals_its_matrix_and_scipy(n: int) -> None:
     np.testing.assert_allclose(transforms.apply(transforms.DST1, y), x, rtol=0, atol=1e-13 * n)
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 10, 11, 64, 97, 101])
+def test_folded_transforms_equal_their_matrices(n: int) -> None:
+    x = np.random.default_rng(n).standard_normal((2, n, 6))
+    for kind, matrix in ((transforms.HARTLEY_FOLDED, hartley_matrix(n)),
+                         (transforms.DST1_FOLDED, dst1_matrix(n))):
+        first, second = transforms.folded_matrices_cached(kind, n)
+        # half the multiply-adds of the dense product
+        assert first.size + second.size <= (n * n) // 2 + n + 1
+        y = transforms.apply(kind, x, first, second)
+        np.testing.assert_allclose(y, np.einsum("kj,sjn->skn", matrix, x), rtol=0,
+                                   atol=1e-13 * max(1, n))
+        np.testing.assert_allclose(transforms.apply(kind, y, first, second), x, rtol=0,
+                                   atol=1e-13 * max(1, n))
+
+
+@pytest.mark.parametrize(("kind", "n", "code"), [
+    (transforms.HARTLEY, 63, transforms.DENSE),
+    (transforms.HARTLEY, 64, transforms.HARTLEY),
+    (transforms.HARTLEY, 101, transforms.HARTLEY_FOLDED),
+    (transforms.DST1, 30, transforms.DENSE),
+    (transforms.DST1, 100, transforms.DST1_FOLDED),
+    (transforms.DST1, 159, transforms.DST1),
+])
+def test_transform_for(kind: int, n: int, code: int) -> None:
+    assert transforms.transform_for(kind, n) == code
+
+
 def test_apply_keeps_shape_and_refuses_unknown_codes() -> None:
     x = np.arange(12.0).reshape(4, 3)  # no batch axis
     assert transforms.apply(transforms.HARTLEY, x).shape == (4, 3)
-    with pytest.raises(ValueError, match="unknown FFT transform code"):
+    with pytest.raises(ValueError, match="unknown transform code"):
         transforms.apply(transforms.DENSE, x)
+    with pytest.raises(ValueError, match="no folded form"):
+        transforms.folded_matrices(transforms.HARTLEY, 4)
 
 
 @pytest.mark.parametrize(("n", "expected"), [(1, 1), (2, 2), (12, 3), (97, 97), (202, 101),

@@ -17,8 +17,8 @@ to grow, see REFERENCE.md):
 
 The Hartley and sine transforms run as compiled FFTs (:mod:`metachron.transforms`) where that
 is faster (:func:`metachron.transforms.prefers_fft`: large arrays whose FFT length factors
-well), otherwise as dense products; the fused time-stepping kernels
-make the same choice through :attr:`MatrixBasis.transform_code`.
+well), otherwise as dense products, folded by symmetry from 64 flagella on; the fused
+time-stepping kernels make the same choice through :attr:`MatrixBasis.transform_code`.
 
 This module imports only the leaf :mod:`metachron.transforms` from metachron.
 
@@ -138,8 +138,28 @@ class MatrixBasis(ModeBasis):
     @property
     def transform_code(self) -> int:
         """How the transform is applied: :data:`metachron.transforms.DENSE` (the default),
-        ``HARTLEY`` or ``DST1`` (FFTs)."""
+        ``HARTLEY``/``DST1`` (FFTs) or ``HARTLEY_FOLDED``/``DST1_FOLDED`` (dense products
+        folded by symmetry)."""
         return transforms.DENSE
+
+    @property
+    def transform_matrices(self) -> tuple[FloatArray, FloatArray]:
+        """The matrices the compiled transform uses: ``(Q^T, Q)`` for ``DENSE``, the folded
+        halves (:func:`metachron.transforms.folded_matrices`), or none for an FFT."""
+        code = self.transform_code
+        if code == transforms.DENSE:
+            return (np.ascontiguousarray(self.vectors.T), np.ascontiguousarray(self.vectors))
+        if code in (transforms.HARTLEY_FOLDED, transforms.DST1_FOLDED):
+            return transforms.folded_matrices_cached(code, self.n_flagella)
+        return (transforms.NO_MATRIX, transforms.NO_MATRIX)
+
+    def _apply(self, x: FloatArray) -> FloatArray:
+        """The transform by :attr:`transform_code` (the Hartley and sine bases are their own
+        inverse)."""
+        code = self.transform_code
+        if code == transforms.DENSE:
+            return self._dense_to(x)
+        return transforms.apply(code, x, *self.transform_matrices)
 
     def _dense_to(self, x: FloatArray) -> FloatArray:
         result: FloatArray = np.matmul(self.vectors.T, x)
@@ -175,13 +195,10 @@ class HartleyBasis(MatrixBasis):
 
     @property
     def transform_code(self) -> int:
-        fast = transforms.prefers_fft(transforms.HARTLEY, self.n_flagella)
-        return transforms.HARTLEY if fast else transforms.DENSE
+        return transforms.transform_for(transforms.HARTLEY, self.n_flagella)
 
     def to_modes(self, x: FloatArray) -> FloatArray:
-        if self.transform_code == transforms.DENSE:
-            return self._dense_to(x)
-        return transforms.apply(transforms.HARTLEY, x)
+        return self._apply(x)
 
     def from_modes(self, x: FloatArray) -> FloatArray:
         return self.to_modes(x)
@@ -206,13 +223,10 @@ class SineBasis(MatrixBasis):
 
     @property
     def transform_code(self) -> int:
-        fast = transforms.prefers_fft(transforms.DST1, self.n_flagella)
-        return transforms.DST1 if fast else transforms.DENSE
+        return transforms.transform_for(transforms.DST1, self.n_flagella)
 
     def to_modes(self, x: FloatArray) -> FloatArray:
-        if self.transform_code == transforms.DENSE:
-            return self._dense_to(x)
-        return transforms.apply(transforms.DST1, x)
+        return self._apply(x)
 
     def from_modes(self, x: FloatArray) -> FloatArray:
         return self.to_modes(x)

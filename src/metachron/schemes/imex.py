@@ -13,15 +13,12 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron import transforms
 from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.kernels import banded_lu, banded_solve, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
-#: Placeholder for the transform matrices of the fused kernel when it uses FFTs.
-_NO_MATRIX: FloatArray = np.empty((0, 0))
 
 
 #: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
@@ -134,7 +131,7 @@ class SBDF2(_TwoStep):
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` steps with the fused compiled kernel.
 
-        The kernel applies the basis's own mode transform (dense product or FFT, see
+        The kernel applies the basis's own mode transform (dense or folded product, or FFT, see
         :attr:`metachron.coupling.MatrixBasis.transform_code`), so it is bit-identical to
         :meth:`step`, which it uses for the first (start-up) step.
         """
@@ -158,8 +155,7 @@ class SBDF2(_TwoStep):
             u_prev,
             n_prev,
             basis.transform_code,
-            self._to_modes,
-            self._from_modes,
+            *basis.transform_matrices,
             self._solver.bands,
             self.model.gains,
             self.dt,
@@ -171,22 +167,6 @@ class SBDF2(_TwoStep):
             u_prev.reshape(shape),
             n_prev.reshape(shape),
         )
-
-    @property
-    def _to_modes(self) -> FloatArray:
-        basis = self.model.basis
-        assert isinstance(basis, MatrixBasis)
-        if basis.transform_code != transforms.DENSE:
-            return _NO_MATRIX  # never build an N_c x N_c matrix for an FFT-sized array
-        return np.ascontiguousarray(basis.vectors.T)
-
-    @property
-    def _from_modes(self) -> FloatArray:
-        basis = self.model.basis
-        assert isinstance(basis, MatrixBasis)
-        if basis.transform_code != transforms.DENSE:
-            return _NO_MATRIX
-        return np.ascontiguousarray(basis.vectors)
 
 
 @register("sbdf3")

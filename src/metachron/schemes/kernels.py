@@ -120,8 +120,8 @@ def sbdf2_advance(
     u_prev: FloatArray,
     n_prev: FloatArray,
     transform: int,
-    to_modes: FloatArray,
-    from_modes: FloatArray,
+    first: FloatArray,
+    second: FloatArray,
     bands: FloatArray,
     gains: FloatArray,
     dt: float,
@@ -132,9 +132,11 @@ def sbdf2_advance(
 
     Same arithmetic as :class:`metachron.schemes.imex.SBDF2` step by step:
     ``(3 u^{n+1} - 4 u^n + u^{n-1}) = 2 dt g (L u^{n+1} + 2 N^n - N^{n-1})``. ``u, u_prev,
-    n_prev`` have shape ``(S, K, n)``. ``transform`` is a code of :mod:`metachron.transforms`:
-    ``DENSE`` applies the ``K x K`` matrices ``to_modes``/``from_modes`` (``P`` and ``P^{-1}``),
-    ``HARTLEY``/``DST1`` the self-inverse FFT transforms (the matrices are then unused).
+    n_prev`` have shape ``(S, K, n)``. ``transform`` is a code of :mod:`metachron.transforms`
+    and ``first, second`` its matrices
+    (:attr:`metachron.coupling.MatrixBasis.transform_matrices`): for ``DENSE`` the ``K x K``
+    ``P`` and ``P^{-1}``; for the folded and FFT transforms, which are their own inverse, the
+    folded halves or nothing.
     ``bands`` holds the LU factors of ``3 I - 2 dt g_k L``.
     """
     S, K, n = u.shape
@@ -145,10 +147,10 @@ def sbdf2_advance(
     new = np.empty(n)
     for _ in range(n_steps):
         for s in range(S):
-            if transform == DENSE:  # inline, as the dense product is the common case
-                np.dot(from_modes, u[s], h)
+            if transform == DENSE:  # inline: a general dense basis (chains with R > 1)
+                np.dot(second, u[s], h)
             else:
-                transform_rows(transform, from_modes, u[s], h)
+                transform_rows(transform, first, second, u[s], h)
             for j in range(K):
                 row = h[j]
                 d = (row[1] - 2.0 * row[0]) * inv_dx2
@@ -158,9 +160,9 @@ def sbdf2_advance(
                     cubic[j, i] = d * d * d
                 cubic[j, n - 1] = 0.0
             if transform == DENSE:
-                np.dot(to_modes, cubic, n_hat)
+                np.dot(first, cubic, n_hat)
             else:
-                transform_rows(transform, to_modes, cubic, n_hat)
+                transform_rows(transform, first, second, cubic, n_hat)
             for k in range(K):
                 g2 = 2.0 * dt * gains[k]
                 for i in range(n):
