@@ -6,7 +6,7 @@ file byte-identical to an uninterrupted run; at every poll, each file under a fi
 whole (the checkpoint reads back, the run file does not exist before the end). ``metachron
 ensemble`` killed part-way (its whole process group: the parent and its worker processes) and
 rerun gives the summary of an uninterrupted ensemble, with no sample lost or counted twice.
-A killed worker of the local process pool is the known limitation (xfail) at the end.
+A killed worker of the local process pool: its samples are run again in a new pool (the end).
 tests/test_checkpoint.py holds the single-kill case and in-process interruptions. See
 docs/reliability.md.
 """
