@@ -25,14 +25,16 @@ def test_probe_length_spans_a_fifth_of_the_fastest_growth_time() -> None:
     assert preflight.probe_steps(model, 1e-2) == preflight.MIN_PROBE_STEPS  # 20
 
 
-@pytest.mark.parametrize("scheme", ["sbdf2", "paper"])
-def test_verdicts_bracket_the_reported_bound(scheme: str) -> None:
+@pytest.mark.parametrize(("scheme", "expected"), [("sbdf2", 0.0122), ("paper", 0.0392)])
+def test_verdicts_bracket_the_reported_bound(scheme: str, expected: float) -> None:
     model = ArrayModel(CHAIN)
     cls = get_scheme(scheme)
     h0 = model.initial_condition() * 1e5  # A = 1e-3: curvature 381
     assert not preflight.survives(cls, model, cls.default_dt, h0)
     scale = preflight.largest_surviving_scale(cls, model, cls.default_dt, h0)
-    assert 1e-3 < scale < 0.1
+    # measured: the largest accepted curvature is 4.6 (sbdf2, dt = 2e-3) and 15 (paper, 1e-5);
+    # the bisection brackets it within a factor 2^(1/4)
+    assert scale == pytest.approx(expected, rel=0.25)
     assert preflight.survives(cls, model, cls.default_dt, scale * h0)
     assert not preflight.survives(cls, model, cls.default_dt, 2.0**0.25 * scale * h0)
     # deterministic: the same verdict every time

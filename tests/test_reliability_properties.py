@@ -163,8 +163,9 @@ def test_no_silent_nan_for_any_accepted_amplitude(scheme: str, log_amplitude: fl
     assert np.isfinite(result.h).all()
 
 
-@pytest.mark.parametrize("scheme", ["sbdf2", "sbdf3", "imex-euler", "paper"])
-def test_large_accepted_amplitude_is_refused_up_front(scheme: str) -> None:
+@pytest.mark.parametrize(("scheme", "expected"), [("sbdf2", 1.22e-5), ("sbdf3", 9.31e-6),
+                                                   ("imex-euler", 2.09e-5), ("paper", 3.92e-5)])
+def test_large_accepted_amplitude_is_refused_up_front(scheme: str, expected: float) -> None:
     # Eq. (4) with A = 1e-3 on L = 12 has curvature 380, far above the saturated beat's ~1.2
     params = ModelParams(n_flagella=3, bc="open", amplitude=1e-3)
     dt = get_scheme(scheme).default_dt
@@ -174,7 +175,7 @@ def test_large_accepted_amplitude_is_refused_up_front(scheme: str) -> None:
     match = re.search(r"must be <= ([0-9.e+-]+) for ", str(info.value))
     assert match is not None, info.value
     bound = float(match.group(1))
-    assert 1e-6 < bound < 1e-3
+    assert bound == pytest.approx(expected, rel=0.25)  # the bounds measured for the benchmarks
     # the stated bound is accepted and runs 200 steps (400 for the paper scheme) finite
     steps = 400 if scheme == "paper" else 200
     result = simulate(params.replace(amplitude=bound), steps * dt, scheme=scheme, dt=dt)

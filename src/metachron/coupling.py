@@ -148,10 +148,15 @@ class MatrixBasis(ModeBasis):
         halves (:func:`metachron.transforms.folded_matrices`), or none for an FFT."""
         code = self.transform_code
         if code == transforms.DENSE:
-            return (np.ascontiguousarray(self.vectors.T), np.ascontiguousarray(self.vectors))
+            return self._dense_pair
         if code in (transforms.HARTLEY_FOLDED, transforms.DST1_FOLDED):
             return transforms.folded_matrices_cached(code, self.n_flagella)
         return (transforms.NO_MATRIX, transforms.NO_MATRIX)
+
+    @cached_property
+    def _dense_pair(self) -> tuple[FloatArray, FloatArray]:
+        """``(Q^T, Q)`` as C-contiguous arrays, made once (the kernel gets them every chunk)."""
+        return (np.ascontiguousarray(self.vectors.T), np.ascontiguousarray(self.vectors))
 
     def _apply(self, x: FloatArray) -> FloatArray:
         """The transform by :attr:`transform_code` (the Hartley and sine bases are their own

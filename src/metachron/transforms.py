@@ -32,8 +32,10 @@ DST1_FOLDED = 4
 
 #: Smallest arrays for which an FFT beats the dense product, by transform, when the FFT length
 #: has only prime factors pocketfft has fast passes for. Measured per fused sbdf2 step on the
-#: paper's grid: the Hartley FFT breaks even at N_c = 64 and is 1.3x faster at 100, 3x at 400;
-#: the DST-I (an FFT of twice the length) breaks even at about 127 and is 1.7x faster at 199.
+#: paper's grid against the plain product: the Hartley FFT breaks even at N_c = 64 and is 1.3x
+#: faster at 100, 3x at 400; the DST-I (an FFT of twice the length) breaks even at about 127
+#: and is 1.7x faster at 199. (Against the folded product, which came later, the break-even
+#: points are higher, about 80 and 200; the thresholds were left where they were measured.)
 FFT_MIN_SMOOTH = {HARTLEY: 64, DST1: 128}
 #: Smallest arrays for which an FFT of any length beats the dense product: a length with a
 #: large prime factor goes through Bluestein's algorithm, ~5x slower (break-even at N_c = 509
@@ -211,8 +213,8 @@ def transform_rows(kind: int, first: FloatArray, second: FloatArray, x: FloatArr
                    out: FloatArray) -> None:
     """Transform ``kind`` of ``x`` (shape ``(K, n)``) into ``out``.
 
-    ``DENSE``: ``first @ x``; the folded kinds: ``first, second`` from
-    :func:`folded_matrices`; the FFTs use neither.
+    The folded kinds take ``first, second`` from :func:`folded_matrices`; the FFTs use
+    neither. ``DENSE`` is not handled here: callers apply their own matrix product.
     """
     if kind == HARTLEY:
         hartley_rows(x, out)
@@ -223,7 +225,7 @@ def transform_rows(kind: int, first: FloatArray, second: FloatArray, x: FloatArr
     elif kind == DST1_FOLDED:
         folded_dst1_rows(first, second, x, out)
     else:
-        np.dot(first, x, out)
+        raise ValueError("transform_rows: not an FFT or folded transform code")
 
 
 #: Placeholder for a matrix argument a transform does not use.
