@@ -12,8 +12,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -24,12 +26,14 @@ from metachron import transforms
 from metachron.coupling import HartleyBasis, SineBasis
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
-from metachron.schemes import get_scheme
+from metachron.schemes import embedding, get_scheme
 from metachron.simulate import simulate
 
 
-def per_step(params: ModelParams, dt: float = 4e-3, steps: int = 500) -> float:
-    """Best-of-three seconds per sbdf2 step."""
+def per_step(params: ModelParams, dt: float = 4e-3, steps: int | None = None) -> float:
+    """Best-of-seven seconds per sbdf2 step (by default over ``max(30, 50000 / N_c)`` steps)."""
+    if steps is None:
+        steps = max(30, 50_000 // params.n_flagella)
     return seconds_per_step(params, "sbdf2", dt, steps)
 
 
@@ -61,48 +65,73 @@ def long_run() -> None:
     )
 
 
-def per_step_dense(params: ModelParams) -> float:
-    """:func:`per_step` with the mode transforms forced to plain dense ``N_c x N_c`` products
-    (the first session's method, the reference)."""
+@contextlib.contextmanager
+def plain_dense() -> Iterator[None]:
+    """Force plain dense ``N_c x N_c`` mode transforms and no ring embedding (the first
+    session's method, the reference)."""
     saved = {cls: cls.__dict__["transform_code"] for cls in (HartleyBasis, SineBasis)}
+    saved_min = embedding.MIN_FLAGELLA
     for cls in saved:
         cls.transform_code = property(lambda self: transforms.DENSE)  # type: ignore[assignment,method-assign]
+    embedding.MIN_FLAGELLA = 10**9
     try:
-        return per_step(params)
+        yield
     finally:
         for cls, prop in saved.items():
             cls.transform_code = prop  # type: ignore[method-assign]
+        embedding.MIN_FLAGELLA = saved_min
+
+
+@contextlib.contextmanager
+def no_embedding() -> Iterator[None]:
+    """Keep open chains on their own sine transform (folded, FFT or dense)."""
+    saved_min = embedding.MIN_FLAGELLA
+    embedding.MIN_FLAGELLA = 10**9
+    try:
+        yield
+    finally:
+        embedding.MIN_FLAGELLA = saved_min
+
+
+def path_name(params: ModelParams) -> str:
+    """Which transform or solve the fused sbdf2 kernel uses for ``params``."""
+    model = ArrayModel(params)
+    if embedding.applies(model):
+        return f"chain in ring of {embedding.ring_length(params.n_flagella)}"
+    code = model.basis.transform_code  # type: ignore[attr-defined]
+    return {transforms.DENSE: "dense", transforms.HARTLEY: "Hartley FFT",
+            transforms.DST1: "DST-I FFT", transforms.HARTLEY_FOLDED: "folded dense",
+            transforms.DST1_FOLDED: "folded dense"}[code]
 
 
 def scaling(out: Path) -> None:
-    ns = [10, 20, 50, 100, 200, 400]
-    print("\n2. scaling (sbdf2, us per step; 'dense' forces plain dense mode transforms)")
-    print("| N_c (80 points) | bc | transform | us/step | us per flagellum-step | dense us/step "
-          "| dense / used |\n|---:|---|---|---:|---:|---:|---:|")
+    ns = [10, 20, 50, 100, 200, 400, 800]
+    print("\n2. scaling (sbdf2, us per step; 'dense' forces plain dense mode transforms, "
+          "'own basis' keeps a chain on its sine transform)")
+    print("| N_c (80 points) | bc | path | us/step | us per flagellum-step | dense us/step "
+          "| dense / used | own basis / used |\n|---:|---|---|---:|---:|---:|---:|---:|")
     t_n: dict[str, list[float]] = {}
     for bc in ("periodic", "open"):
         t_n[bc] = []
         for n in ns:
             params = ModelParams(n_flagella=n, bc=bc)
             used = per_step(params)
-            code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
-            name = {transforms.DENSE: "dense", transforms.HARTLEY: "Hartley FFT",
-                    transforms.DST1: "DST-I FFT", transforms.HARTLEY_FOLDED: "folded dense",
-                    transforms.DST1_FOLDED: "folded dense"}[code]
-            dense = per_step_dense(params)
+            with plain_dense():
+                dense = per_step(params)
+            own = ""
+            if embedding.applies(ArrayModel(params)):
+                with no_embedding():
+                    own = f"{per_step(params) / used:.2f}"
             t_n[bc].append(used)
-            print(f"| {n} | {bc} | {name} | {used * 1e6:.1f} | {used * 1e6 / n:.2f} | "
-                  f"{dense * 1e6:.1f} | {dense / used:.2f} |")
-    odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199)]
-    print("\nN_c whose FFT length has a large prime factor (folded dense below 512 flagella "
-          "for a ring, 600 for a chain):")
-    print("| N_c | bc | transform | us per flagellum-step |\n|---:|---|---|---:|")
+            print(f"| {n} | {bc} | {path_name(params)} | {used * 1e6:.1f} | "
+                  f"{used * 1e6 / n:.2f} | {dense * 1e6:.1f} | {dense / used:.2f} | {own} |")
+    odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199, 401)]
+    print("\nN_c whose FFT length has a large prime factor (a ring: folded dense below 512 "
+          "flagella; a chain: folded below 128, then solved inside a ring):")
+    print("| N_c | bc | path | us per flagellum-step |\n|---:|---|---|---:|")
     for n, bc in odd:
         params = ModelParams(n_flagella=n, bc=bc)
-        code = ArrayModel(params).basis.transform_code  # type: ignore[attr-defined]
-        fft = code in (transforms.HARTLEY, transforms.DST1)
-        print(f"| {n} | {bc} | {'FFT' if fft else 'folded'} | "
-              f"{per_step(params) * 1e6 / n:.2f} |")
+        print(f"| {n} | {bc} | {path_name(params)} | {per_step(params) * 1e6 / n:.2f} |")
     dxs = [0.3, 0.15, 0.1, 0.075]
     points = [round(12.0 / dx) for dx in dxs]
     t_x = [per_step(ModelParams(n_flagella=30, dx=dx)) for dx in dxs]
@@ -111,7 +140,7 @@ def scaling(out: Path) -> None:
         print(f"| {p} | {t * 1e6:.1f} |")
     slopes = {bc: np.polyfit(np.log(ns[1:]), np.log(t_n[bc][1:]), 1)[0] for bc in t_n}
     slope_x = np.polyfit(np.log(points), np.log(t_x), 1)[0]
-    print(f"\nlog-log slopes in N_c (20..400): periodic {slopes['periodic']:.2f}, open "
+    print(f"\nlog-log slopes in N_c (20..800): periodic {slopes['periodic']:.2f}, open "
           f"{slopes['open']:.2f}; in grid points {slope_x:.2f}")
     fig = Figure(figsize=(8, 3.5), layout="constrained")
     a, b = fig.subplots(1, 2)

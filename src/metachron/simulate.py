@@ -207,10 +207,10 @@ def _resume(
                 f"not {header[key]!r}; remove it or run with the same settings"
             )
     state = {k[8:]: v for k, v in arrays.items() if k.startswith("stepper.")}
-    shape = np.shape(stepper.get_state()["u"])  # every array of a scheme's state has it
+    shape = np.shape(stepper.h)  # every array of a scheme's state has the state's shape
     try:  # a checkpoint whose header fits but whose arrays do not is refused, not half-used
         step = int(saved["step"])
-        if step < 0 or "u" not in state or any(np.shape(v) != shape for v in state.values()):
+        if step < 0 or not state or any(np.shape(v) != shape for v in state.values()):
             raise ValueError(f"step {step} or the scheme's arrays do not fit the shape {shape}")
         stepper.set_state(state)
         if not stepper.is_finite():

@@ -89,22 +89,28 @@ def prefers_fft(kind: int, n: int) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
-def hartley_rows(x: FloatArray, out: FloatArray) -> None:
-    """``out[k] = sum_j x[j] cas(2 pi j k / K) / sqrt(K)`` for ``x, out`` of shape ``(K, n)``.
+def hartley_last(x: FloatArray, out: FloatArray) -> None:
+    """``out[i, k] = sum_j x[i, j] cas(2 pi j k / K) / sqrt(K)``: the orthonormal Hartley
+    transform along the last axis of ``x, out`` (shape ``(n, K)``).
 
     From one real FFT: ``H_k = Re X_k - Im X_k``, and ``X_k = conj(X_{K-k})`` above ``K/2``.
     """
-    K, n = x.shape
-    X = np.fft.rfft(x, axis=0)
+    n, K = x.shape
+    X = np.fft.rfft(x, axis=1)
     scale = 1.0 / math.sqrt(K)
-    half = X.shape[0]
-    for k in range(half):
-        for i in range(n):
-            out[k, i] = (X[k, i].real - X[k, i].imag) * scale
-    for k in range(half, K):
-        m = K - k
-        for i in range(n):
-            out[k, i] = (X[m, i].real + X[m, i].imag) * scale
+    half = X.shape[1]
+    for i in range(n):
+        for k in range(half):
+            out[i, k] = (X[i, k].real - X[i, k].imag) * scale
+        for k in range(half, K):
+            m = K - k
+            out[i, k] = (X[i, m].real + X[i, m].imag) * scale
+
+
+@numba.njit(cache=True, nogil=True)
+def hartley_rows(x: FloatArray, out: FloatArray) -> None:
+    """The orthonormal Hartley transform along axis 0 of ``x, out`` (shape ``(K, n)``)."""
+    hartley_last(x.T, out.T)
 
 
 @numba.njit(cache=True, nogil=True)

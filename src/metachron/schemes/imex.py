@@ -15,7 +15,9 @@ from numpy.typing import NDArray
 
 from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
+from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
+from metachron.schemes.embedding import PhysicalChain
 from metachron.schemes.kernels import banded_lu, banded_solve, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
@@ -114,40 +116,129 @@ class SBDF2(_TwoStep):
     ``(3 u^{n+1} - 4 u^n + u^{n-1}) / (2 dt) = g L u^{n+1} + g (2 N^n - N^{n-1})``.
     Its implicit part damps the stiff bending modes strongly (L-stable), so the step is limited
     only by the explicit cubic term.
+
+    On a long open chain (:func:`metachron.schemes.embedding.applies`) the steps after the
+    first run in physical space, each implicit solve done inside a periodic ring with a
+    low-rank correction for the cut links (:class:`metachron.schemes.embedding.PhysicalChain`):
+    linear in ``N_c`` where the chain's own sine transform is not. The state is then the
+    physical ``h, h_prev, cubic_prev`` (also in checkpoints); :attr:`u` is derived from it.
+
+    Parameters
+    ----------
+    model, dt, h0
+        As for :class:`~metachron.schemes.base.Stepper`.
+    embed_chain
+        Allow the ring-embedded chain path (``False`` keeps every step in the mode basis).
     """
 
     order: ClassVar[int] = 2
     default_dt: ClassVar[float] = 2e-3
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
 
-    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+    def __init__(
+        self, model: ArrayModel, dt: float, h0: FloatArray, *, embed_chain: bool = True
+    ) -> None:
+        self._chain: PhysicalChain | None = None
         super().__init__(model, dt, h0)
+        self._shape = self._u.shape
         self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
+        if embed_chain and embedding.applies(model):
+            self._chain = PhysicalChain(model, self.dt)
 
+    # -- the state: modal, or physical on the embedded chain path ----------------------------
+    @property
+    def _physical(self) -> bool:
+        return self._chain is not None and self._chain.started
+
+    @property
+    def u(self) -> FloatArray:
+        """Modal state ``u = P h`` (computed from ``h`` on the embedded chain path)."""
+        if self._chain is not None and self._chain.started:
+            return self.model.basis.to_modes(self.h)
+        return self._u
+
+    @u.setter
+    def u(self, value: FloatArray) -> None:
+        if self._chain is not None:
+            self._chain.arrays = {}
+        self._u = value
+
+    @property
+    def h(self) -> FloatArray:
+        if self._chain is not None and self._chain.started:
+            return self._chain.arrays["h"].reshape(self._shape).copy()
+        return super().h
+
+    def _enter_physical(self) -> None:
+        """Hand the modal state after the start-up step to the embedded chain path."""
+        assert self._chain is not None
+        assert self.u_prev is not None
+        assert self.n_prev is not None
+        basis = self.model.basis
+        self._chain.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
+                         "cubic_prev": basis.from_modes(self.n_prev)})
+        self.u_prev = self.n_prev = None
+
+    def get_state(self) -> dict[str, FloatArray]:
+        if self._chain is not None and self._chain.started:
+            return {k: v.reshape(self._shape).copy() for k, v in self._chain.arrays.items()}
+        return super().get_state()
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        if embedding.STATE_KEYS[0] in state:
+            if self._chain is None:
+                raise ValueError("the state is of the embedded chain path, which this run "
+                                 "does not use")
+            self._chain.set(state)
+            return
+        super().set_state(state)
+        if self._chain is not None and self.u_prev is not None:
+            self._enter_physical()
+
+    def is_finite(self) -> bool:
+        if self._chain is not None and self._chain.started:
+            return all(bool(np.isfinite(v).all()) for v in self._chain.arrays.values())
+        return super().is_finite()
+
+    # -- stepping --------------------------------------------------------------------------
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
         rhs = 4.0 * self.u - u_prev + (2.0 * self.dt) * self._gains * (2.0 * n_hat - n_prev)
         return self._solver.apply(rhs)
+
+    def step(self) -> None:
+        if self._chain is not None:
+            if self._chain.started:
+                self._chain.advance(1)
+                return
+            super().step()  # the start-up step, in the mode basis
+            self._enter_physical()
+            return
+        super().step()
 
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` steps with the fused compiled kernel.
 
         The kernel applies the basis's own mode transform (dense or folded product, or FFT, see
-        :attr:`metachron.coupling.MatrixBasis.transform_code`), so it is bit-identical to
-        :meth:`step`, which it uses for the first (start-up) step.
+        :attr:`metachron.coupling.MatrixBasis.transform_code`), or on the embedded chain path
+        the ring solve, so it is bit-identical to :meth:`step`, which it uses for the first
+        (start-up) step.
         """
         basis = self.model.basis
-        if n_steps > 0 and self.u_prev is None:
+        if n_steps > 0 and self.u_prev is None and not self._physical:
             self.step()
             n_steps -= 1
         if n_steps <= 0:
+            return
+        if self._chain is not None:
+            self._chain.advance(n_steps)
             return
         if not isinstance(basis, MatrixBasis):
             super().advance(n_steps)
             return
         assert self.u_prev is not None
         assert self.n_prev is not None
-        shape = self.u.shape
-        u = np.ascontiguousarray(self.u.reshape(-1, *shape[-2:]))
+        shape = self._u.shape
+        u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
         u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))
         n_prev = np.ascontiguousarray(self.n_prev.reshape(u.shape))
         sbdf2_advance(
@@ -162,7 +253,7 @@ class SBDF2(_TwoStep):
             1.0 / self.model.grid.dx**2,
             n_steps,
         )
-        self.u, self.u_prev, self.n_prev = (
+        self._u, self.u_prev, self.n_prev = (
             u.reshape(shape),
             u_prev.reshape(shape),
             n_prev.reshape(shape),
@@ -207,7 +298,8 @@ class SBDF3(_IMEXStepper):
     def _start_up_step(self) -> None:
         """One of the first two steps: ``startup_substeps`` SBDF2 sub-steps."""
         if self._sub is None:
-            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h)
+            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
+                              embed_chain=False)
         self.u_hist = [self.u, *self.u_hist]
         self.n_hist = [self.modal_nonlinear(self.u), *self.n_hist]
         for _ in range(self.startup_substeps):
@@ -245,5 +337,6 @@ class SBDF3(_IMEXStepper):
         self.n_hist = [np.array(state[f"n_hist{i}"], dtype=float) for i in range(count)]
         self._sub = None
         if "sub.u" in state:
-            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h)
+            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
+                              embed_chain=False)
             self._sub.set_state({k[4:]: v for k, v in state.items() if k.startswith("sub.")})

@@ -1,0 +1,189 @@
+"""The open chain solved inside a ring (capacitance-matrix correction) and SBDF2 on that path."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metachron import transforms
+from metachron.coupling import adjacency
+from metachron.io import read_checkpoint
+from metachron.model import ArrayModel
+from metachron.params import ModelParams
+from metachron.schemes import embedding
+from metachron.schemes.embedding import RingEmbedding, cut_links, ring_length
+from metachron.schemes.imex import SBDF2
+from metachron.schemes.kernels import embedded_solve, interleave_bands
+from metachron.simulate import simulate
+
+DT = 2e-3
+
+
+def chain_model(n: int, **kw: float) -> ArrayModel:
+    return ArrayModel(ModelParams(n_flagella=n, bc="open", **kw))  # type: ignore[arg-type]
+
+
+def test_ring_length_is_the_smallest_7_smooth_length() -> None:
+    for n in range(2, 500):
+        m = ring_length(n)
+        assert transforms.largest_prime_factor(m) <= 7
+        assert all(transforms.largest_prime_factor(k) > 7 for k in range(n, m))
+    assert [ring_length(n) for n in (100, 101, 128, 200, 401)] == [100, 105, 128, 200, 405]
+
+
+def test_cut_links() -> None:
+    assert cut_links(100, 100) == [(99, 0)]
+    assert cut_links(13, 14) == [(12, 13), (13, 0)]
+    assert cut_links(101, 105) == [(100, 101), (104, 0)]
+
+
+@pytest.mark.parametrize(("n", "ring", "touched"), [(20, 20, 2), (13, 14, 3), (37, 40, 4)])
+@pytest.mark.parametrize("eps", [0.0, 0.4, 0.45])
+def test_embedded_solve_equals_the_dense_chain_solve(n: int, ring: int, touched: int,
+                                                      eps: float) -> None:
+    model = chain_model(n)
+    L = model.linear
+    size = L.shape[0]
+    a, b = 3.0, 2 * DT
+    emb = RingEmbedding.build(n, L, eps, a, b)
+    assert (emb.ring, len(emb.cut)) == (ring, touched)
+    chain = a * np.kron(np.eye(n) - eps * adjacency(n, "open"), np.eye(size)) - b * np.kron(
+        np.eye(n), L)
+    r = np.random.default_rng(n).standard_normal((n, size))
+    expected = np.linalg.solve(chain, r.ravel()).reshape(n, size)
+    x = np.zeros((size, ring))
+    x[:, :n] = r.T
+    work = [np.empty_like(x) for _ in range(3)]
+    embedded_solve(interleave_bands(emb.bands), emb.cas_cut, emb.correction, x, *work)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(x[:, :n].T, expected, rtol=0, atol=1e-13 * scale)
+    assert np.abs(x[:, n:]).max(initial=0.0) <= 1e-13 * scale  # the padding stays empty
+
+
+def test_embedding_refuses_eps_near_the_ring_limit() -> None:
+    with pytest.raises(ValueError, match=r"eps <= 0\.45"):
+        RingEmbedding.build(200, chain_model(200).linear, 0.46, 3.0, 2 * DT)
+
+
+@pytest.mark.parametrize(
+    ("params", "expected"),
+    [
+        ({"n_flagella": 128, "bc": "open"}, True),
+        ({"n_flagella": 127, "bc": "open"}, False),
+        ({"n_flagella": 128, "bc": "periodic"}, False),
+        ({"n_flagella": 128, "bc": "open", "eps": 0.46}, False),
+        ({"n_flagella": 128, "bc": "open", "coupling_range": 2, "eps": 0.3}, False),
+    ],
+)
+def test_which_runs_take_the_embedded_path(params: dict[str, object], expected: bool) -> None:
+    model = ArrayModel(ModelParams(**params))  # type: ignore[arg-type]
+    assert embedding.applies(model) is expected
+    assert (SBDF2(model, DT, model.initial_condition())._chain is not None) is expected
+
+
+@pytest.fixture
+def small_chains(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Send chains from 8 flagella through the embedded path (fast tests)."""
+    monkeypatch.setattr(embedding, "MIN_FLAGELLA", 8)
+
+
+@functools.lru_cache(maxsize=1)
+def beating_frames() -> np.ndarray:
+    """Frames of one flagellum's saturated beat (t = 30 to 31.5, one frame per 0.05)."""
+    one = chain_model(1)
+    stepper = SBDF2(one, DT, one.initial_condition())
+    stepper.advance(15000)
+    frames = []
+    for _ in range(30):
+        stepper.advance(25)
+        frames.append(stepper.h[0])
+    return np.array(frames)
+
+
+def saturated_chain(n: int) -> tuple[ArrayModel, np.ndarray]:
+    """A chain whose flagella beat at saturation with random phases (curvature of order 1)."""
+    frames = beating_frames()
+    pick = np.random.default_rng(n).integers(0, len(frames), n)
+    return chain_model(n), frames[pick]
+
+
+@pytest.mark.parametrize("n", [37, 128, 201])
+def test_embedded_sbdf2_agrees_with_the_mode_basis_path(n: int, small_chains: None) -> None:
+    model, h0 = saturated_chain(n)
+    ring = SBDF2(model, DT, h0)
+    modal = SBDF2(model, DT, h0, embed_chain=False)
+    assert ring._chain is not None
+    assert modal._chain is None
+    scale = np.abs(h0).max()
+    for steps, tol in ((3, 1e-12), (397, 1e-9)):  # a few solves to roundoff; 400 steps of beating
+        ring.advance(steps)
+        modal.advance(steps)
+        np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=tol * scale)
+        np.testing.assert_allclose(ring.u, modal.u, rtol=0, atol=tol * scale)
+
+
+def test_embedded_path_is_independent_of_chunking_and_resumes_bit_identically(
+    small_chains: None,
+) -> None:
+    model, h0 = saturated_chain(40)
+    whole = SBDF2(model, DT, h0)
+    whole.advance(300)
+    pieces = SBDF2(model, DT, h0)
+    for _ in range(5):
+        pieces.step()
+    pieces.advance(101)
+    state = pieces.get_state()
+    assert sorted(state) == ["cubic_prev", "h", "h_prev"]
+    resumed = SBDF2(model, DT, h0)
+    resumed.set_state(state)
+    pieces.advance(194)
+    resumed.advance(194)
+    assert np.array_equal(pieces.h, whole.h)
+    assert np.array_equal(resumed.h, whole.h)
+    assert resumed.is_finite()
+    resumed._chain.arrays["h"][0, 3, 4] = np.nan  # type: ignore[union-attr]
+    assert not resumed.is_finite()
+
+
+def test_a_modal_two_step_state_enters_the_embedded_path(small_chains: None) -> None:
+    model, h0 = saturated_chain(40)
+    modal = SBDF2(model, DT, h0, embed_chain=False)
+    modal.advance(50)
+    ring = SBDF2(model, DT, h0)
+    ring.set_state(modal.get_state())
+    assert ring._physical
+    ring.advance(100)
+    modal.advance(100)
+    np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=1e-11 * np.abs(modal.h).max())
+    with pytest.raises(ValueError, match="embedded chain path"):
+        modal.set_state(ring.get_state())
+
+
+def test_batched_samples_equal_single_runs(small_chains: None) -> None:
+    model, h0 = saturated_chain(24)
+    other = h0[::-1].copy()
+    batch = SBDF2(model, DT, np.stack([h0, other]))
+    batch.advance(120)
+    for i, start in enumerate((h0, other)):
+        one = SBDF2(model, DT, start)
+        one.advance(120)
+        assert np.array_equal(batch.h[i], one.h)
+    assert batch.h.shape == (2, 24, model.grid.n)
+
+
+def test_interrupted_embedded_run_resumes_bit_identically(small_chains: None,
+                                                          tmp_path: Path) -> None:
+    params = ModelParams(n_flagella=30, bc="open", seed=3)
+    whole = simulate(params, 1.0, dt=DT, record_every=0.1)
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(params, 0.6, dt=DT, record_every=0.1, checkpoint=ckpt, checkpoint_every=0.2)
+    _, arrays = read_checkpoint(ckpt)
+    assert {k for k in arrays if k.startswith("stepper.")} == {
+        "stepper.h", "stepper.h_prev", "stepper.cubic_prev"}
+    resumed = simulate(params, 1.0, dt=DT, record_every=0.1, checkpoint=ckpt,
+                       checkpoint_every=0.2, resume=True)
+    assert resumed.diagnostics["resumed_from_step"] == 300
+    assert np.array_equal(resumed.h, whole.h)
