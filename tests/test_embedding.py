@@ -16,7 +16,7 @@ from metachron.params import ModelParams
 from metachron.schemes import embedding
 from metachron.schemes.embedding import RingEmbedding, cut_links, ring_length
 from metachron.schemes.imex import SBDF2
-from metachron.schemes.kernels import embedded_solve, interleave_bands
+from metachron.schemes.kernels import embedded_solve
 from metachron.simulate import simulate
 
 DT = 2e-3
@@ -57,9 +57,10 @@ def test_embedded_solve_equals_the_dense_chain_solve(n: int, ring: int, touched:
     x = np.zeros((size, ring))
     x[:, :n] = r.T
     work = [np.empty_like(x) for _ in range(3)]
-    embedded_solve(interleave_bands(emb.bands), emb.cas_cut, emb.correction, x, *work)
+    embedded_solve(emb.bands_t, emb.cas_cut, emb.correction, x, *work)
     scale = np.abs(expected).max()
-    np.testing.assert_allclose(x[:, :n].T, expected, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(x[:, :n].T, expected, rtol=0, atol=1e-13 * scale,
+                               equal_nan=False)
     assert np.abs(x[:, n:]).max(initial=0.0) <= 1e-13 * scale  # the padding stays empty
 
 
@@ -121,8 +122,8 @@ def test_embedded_sbdf2_agrees_with_the_mode_basis_path(n: int, small_chains: No
     for steps, tol in ((3, 1e-12), (397, 1e-9)):  # a few solves to roundoff; 400 steps of beating
         ring.advance(steps)
         modal.advance(steps)
-        np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=tol * scale)
-        np.testing.assert_allclose(ring.u, modal.u, rtol=0, atol=tol * scale)
+        np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=tol * scale, equal_nan=False)
+        np.testing.assert_allclose(ring.u, modal.u, rtol=0, atol=tol * scale, equal_nan=False)
 
 
 def test_embedded_path_is_independent_of_chunking_and_resumes_bit_identically(
@@ -154,10 +155,11 @@ def test_a_modal_two_step_state_enters_the_embedded_path(small_chains: None) -> 
     modal.advance(50)
     ring = SBDF2(model, DT, h0)
     ring.set_state(modal.get_state())
-    assert ring._physical
+    assert ring._started_chain() is not None
     ring.advance(100)
     modal.advance(100)
-    np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=1e-11 * np.abs(modal.h).max())
+    np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=1e-11 * np.abs(modal.h).max(),
+                               equal_nan=False)
     with pytest.raises(ValueError, match="embedded chain path"):
         modal.set_state(ring.get_state())
 
@@ -187,3 +189,18 @@ def test_interrupted_embedded_run_resumes_bit_identically(small_chains: None,
                        checkpoint_every=0.2, resume=True)
     assert resumed.diagnostics["resumed_from_step"] == 300
     assert np.array_equal(resumed.h, whole.h)
+
+
+def test_uncoupled_chain_on_the_embedded_path_equals_single_flagella(small_chains: None) -> None:
+    # eps = 0: no coupling, no correction; the ring's FFTs and padding must still be exact
+    _, h0 = saturated_chain(21)
+    model = chain_model(21, eps=0.0)
+    chain = SBDF2(model, DT, h0)
+    assert chain._chain is not None
+    chain.advance(200)
+    one = chain_model(1)
+    for j in (0, 10, 20):
+        single = SBDF2(one, DT, h0[j : j + 1])
+        single.advance(200)
+        np.testing.assert_allclose(chain.h[j], single.h[0], rtol=0,
+                                   atol=1e-11 * np.abs(h0).max(), equal_nan=False)

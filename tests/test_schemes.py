@@ -24,7 +24,7 @@ from metachron.schemes import get_scheme, register, scheme_names
 from metachron.schemes.base import Stepper
 from metachron.schemes.explicit import ExplicitEuler
 from metachron.schemes.imex import MAX_IMEX_DT
-from metachron.schemes.kernels import banded_lu, banded_solve
+from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands
 from metachron.simulate import simulate
 
 SCHEMES = scheme_names()
@@ -282,7 +282,7 @@ def test_banded_kernels_equal_dense_solve() -> None:
     bands = banded_lu(M)
     r = rng.standard_normal((2, 1, n))
     out = np.empty_like(r)
-    banded_solve(bands[None], r, out)
+    banded_solve(interleave_bands(bands[None]), r, out)
     np.testing.assert_allclose(out[:, 0], np.linalg.solve(M, r[:, 0].T).T, rtol=0, atol=1e-13)
     M[0, 3] = 1.0
     with pytest.raises(ValueError, match="pentadiagonal"):

@@ -18,7 +18,9 @@ to grow, see REFERENCE.md):
 The Hartley and sine transforms run as compiled FFTs (:mod:`metachron.transforms`) where that
 is faster (:func:`metachron.transforms.prefers_fft`: large arrays whose FFT length factors
 well), otherwise as dense products, folded by symmetry from 64 flagella on; the fused
-time-stepping kernels make the same choice through :attr:`MatrixBasis.transform_code`.
+time-stepping kernels make the same choice through :attr:`MatrixBasis.transform_code`. (The
+default scheme solves long open chains without the sine transform, inside a periodic ring:
+:mod:`metachron.schemes.embedding`.)
 
 This module imports only the leaf :mod:`metachron.transforms` from metachron.
 

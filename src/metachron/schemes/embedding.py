@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from metachron import transforms
 from metachron.coupling import SineBasis
 from metachron.model import ArrayModel
-from metachron.schemes.kernels import banded_lu, sbdf2_chain_advance
+from metachron.schemes.kernels import banded_lu, interleave_bands, sbdf2_chain_advance
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -75,8 +75,9 @@ class RingEmbedding:
         Indices of the ``F`` flagella touched by the cut links.
     cas_cut
         Rows ``cut`` of the ring's orthonormal Hartley matrix, shape ``(F, M)``.
-    bands
-        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for every ring mode ``k``.
+    bands_t
+        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for every ring mode ``k``,
+        interleaved (:func:`metachron.schemes.kernels.interleave_bands`), ``(n, 5, M)``.
     correction
         ``T``, shape ``(F n, F n)``.
     """
@@ -85,7 +86,7 @@ class RingEmbedding:
     ring: int
     cut: IntArray
     cas_cut: FloatArray
-    bands: FloatArray
+    bands_t: FloatArray
     correction: FloatArray
 
     @classmethod
@@ -112,7 +113,8 @@ class RingEmbedding:
         unique, index = np.unique(diag, return_inverse=True)
         eye = np.eye(n)
         systems = [d * eye - b * linear for d in unique]
-        bands = np.ascontiguousarray(np.stack([banded_lu(m) for m in systems])[index])
+        factors = np.stack([banded_lu(m) for m in systems])[index]
+        bands_t = interleave_bands(np.ascontiguousarray(factors))
         inverses = np.stack([np.linalg.inv(m) for m in systems])[index]  # (M, n, n)
         weights = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
         G = (weights @ inverses.reshape(ring, n * n)).reshape(F, F, n, n)
@@ -123,7 +125,7 @@ class RingEmbedding:
             E[position[j], position[i]] += 1.0
         C = np.kron(a * eps * E, eye)
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
-        return cls(n_flagella, ring, cut, np.ascontiguousarray(cas_cut), bands,
+        return cls(n_flagella, ring, cut, np.ascontiguousarray(cas_cut), bands_t,
                    np.ascontiguousarray(correction))
 
 
@@ -184,5 +186,5 @@ class PhysicalChain:
         """Advance the state by ``n_steps`` SBDF2 steps."""
         emb = self.embedding
         a = self.arrays
-        sbdf2_chain_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.bands,
+        sbdf2_chain_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.bands_t,
                             emb.cas_cut, emb.correction, self.dt, self.inv_dx2, n_steps)

@@ -18,7 +18,7 @@ from metachron.model import ArrayModel
 from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.embedding import PhysicalChain
-from metachron.schemes.kernels import banded_lu, banded_solve, sbdf2_advance
+from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
 
@@ -38,13 +38,14 @@ class _ModalSolver:
         unique, index = np.unique(np.round(gains, 14), return_inverse=True)
         eye = np.eye(model.grid.n)
         factors = np.stack([banded_lu(a * eye - b_dt * g * model.linear) for g in unique])
-        self.bands: FloatArray = np.ascontiguousarray(factors[index])  # (K, n, 5)
+        #: The factors interleaved for :func:`~metachron.schemes.kernels.solve_modes`.
+        self.bands_t: FloatArray = interleave_bands(np.ascontiguousarray(factors[index]))
 
     def apply(self, r: FloatArray) -> FloatArray:
         """``u_k = M_k^{-1} r_k`` for ``r`` of shape ``(..., K, n)``."""
         r3 = np.ascontiguousarray(r.reshape(-1, *r.shape[-2:]))
         out = np.empty_like(r3)
-        banded_solve(self.bands, r3, out)
+        banded_solve(self.bands_t, r3, out)
         return out.reshape(r.shape)
 
 
@@ -142,18 +143,24 @@ class SBDF2(_TwoStep):
         super().__init__(model, dt, h0)
         self._shape = self._u.shape
         self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
+        basis = model.basis
+        self._transform = (
+            (basis.transform_code, *basis.transform_matrices)
+            if isinstance(basis, MatrixBasis) else None
+        )
         if embed_chain and embedding.applies(model):
             self._chain = PhysicalChain(model, self.dt)
 
     # -- the state: modal, or physical on the embedded chain path ----------------------------
-    @property
-    def _physical(self) -> bool:
-        return self._chain is not None and self._chain.started
+    def _started_chain(self) -> PhysicalChain | None:
+        """The embedded chain path, once it holds the state (after the start-up step)."""
+        chain = self._chain
+        return chain if chain is not None and chain.started else None
 
     @property
     def u(self) -> FloatArray:
         """Modal state ``u = P h`` (computed from ``h`` on the embedded chain path)."""
-        if self._chain is not None and self._chain.started:
+        if self._started_chain() is not None:
             return self.model.basis.to_modes(self.h)
         return self._u
 
@@ -165,8 +172,8 @@ class SBDF2(_TwoStep):
 
     @property
     def h(self) -> FloatArray:
-        if self._chain is not None and self._chain.started:
-            return self._chain.arrays["h"].reshape(self._shape).copy()
+        if (chain := self._started_chain()) is not None:
+            return chain.arrays["h"].reshape(self._shape).copy()
         return super().h
 
     def _enter_physical(self) -> None:
@@ -175,13 +182,14 @@ class SBDF2(_TwoStep):
         assert self.u_prev is not None
         assert self.n_prev is not None
         basis = self.model.basis
+        self._shape = self._u.shape
         self._chain.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
                          "cubic_prev": basis.from_modes(self.n_prev)})
         self.u_prev = self.n_prev = None
 
     def get_state(self) -> dict[str, FloatArray]:
-        if self._chain is not None and self._chain.started:
-            return {k: v.reshape(self._shape).copy() for k, v in self._chain.arrays.items()}
+        if (chain := self._started_chain()) is not None:
+            return {k: v.reshape(self._shape).copy() for k, v in chain.arrays.items()}
         return super().get_state()
 
     def set_state(self, state: dict[str, FloatArray]) -> None:
@@ -189,6 +197,7 @@ class SBDF2(_TwoStep):
             if self._chain is None:
                 raise ValueError("the state is of the embedded chain path, which this run "
                                  "does not use")
+            self._shape = np.shape(state[embedding.STATE_KEYS[0]])
             self._chain.set(state)
             return
         super().set_state(state)
@@ -196,8 +205,8 @@ class SBDF2(_TwoStep):
             self._enter_physical()
 
     def is_finite(self) -> bool:
-        if self._chain is not None and self._chain.started:
-            return all(bool(np.isfinite(v).all()) for v in self._chain.arrays.values())
+        if (chain := self._started_chain()) is not None:
+            return all(bool(np.isfinite(v).all()) for v in chain.arrays.values())
         return super().is_finite()
 
     # -- stepping --------------------------------------------------------------------------
@@ -223,8 +232,7 @@ class SBDF2(_TwoStep):
         the ring solve, so it is bit-identical to :meth:`step`, which it uses for the first
         (start-up) step.
         """
-        basis = self.model.basis
-        if n_steps > 0 and self.u_prev is None and not self._physical:
+        if n_steps > 0 and self.u_prev is None and self._started_chain() is None:
             self.step()
             n_steps -= 1
         if n_steps <= 0:
@@ -232,7 +240,7 @@ class SBDF2(_TwoStep):
         if self._chain is not None:
             self._chain.advance(n_steps)
             return
-        if not isinstance(basis, MatrixBasis):
+        if self._transform is None:
             super().advance(n_steps)
             return
         assert self.u_prev is not None
@@ -245,9 +253,8 @@ class SBDF2(_TwoStep):
             u,
             u_prev,
             n_prev,
-            basis.transform_code,
-            *basis.transform_matrices,
-            self._solver.bands,
+            *self._transform,
+            self._solver.bands_t,
             self.model.gains,
             self.dt,
             1.0 / self.model.grid.dx**2,

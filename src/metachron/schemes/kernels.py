@@ -1,8 +1,11 @@
-"""Compiled kernels (numba) for the hot loop: banded LU solves of the implicit mode systems.
+"""Compiled kernels (numba) for the hot loop: banded LU solves and the fused SBDF2 steps.
 
 Every implicit system ``M_k = a I - b dt g_k L`` is pentadiagonal (the bending stencil and
 its ghost-point closures reach two points either side), so it is factorised once per mode as
-``M_k = L_k U_k`` without pivoting and solved in ``O(n)`` per mode and step.
+``M_k = L_k U_k`` without pivoting and solved in ``O(n)`` per mode and step, all modes side by
+side (:func:`solve_modes`). :func:`sbdf2_advance` runs SBDF2 in the coupling's mode basis;
+:func:`sbdf2_chain_advance` runs it in physical space on an open chain, each solve done inside
+a periodic ring (:mod:`metachron.schemes.embedding`).
 """
 
 from __future__ import annotations
@@ -107,13 +110,13 @@ def solve_modes(bands_t: FloatArray, r_t: FloatArray, out_t: FloatArray) -> None
 
 
 @numba.njit(cache=True, nogil=True)
-def banded_solve(bands: FloatArray, r: FloatArray, out: FloatArray) -> None:
+def banded_solve(bands_t: FloatArray, r: FloatArray, out: FloatArray) -> None:
     """Solve ``M_k x = r`` for every batch member and mode; ``r, out``: ``(S, K, n)``.
 
-    ``bands`` has shape ``(K, n, 5)`` from :func:`banded_lu`, one factorisation per mode.
+    ``bands_t``: the factors of every mode (:func:`banded_lu`) interleaved by
+    :func:`interleave_bands`, shape ``(n, 5, K)``.
     """
     S, K, n = r.shape
-    bands_t = interleave_bands(bands)
     r_t = np.empty((n, K))
     out_t = np.empty((n, K))
     for s in range(S):
@@ -152,7 +155,7 @@ def sbdf2_advance(
     transform: int,
     first: FloatArray,
     second: FloatArray,
-    bands: FloatArray,
+    bands_t: FloatArray,
     gains: FloatArray,
     dt: float,
     inv_dx2: float,
@@ -167,13 +170,13 @@ def sbdf2_advance(
     (:attr:`metachron.coupling.MatrixBasis.transform_matrices`): for ``DENSE`` the ``K x K``
     ``P`` and ``P^{-1}``; for the folded and FFT transforms, which are their own inverse, the
     folded halves or nothing.
-    ``bands`` holds the LU factors of ``3 I - 2 dt g_k L``.
+    ``bands_t`` holds the LU factors of ``3 I - 2 dt g_k L``, interleaved
+    (:func:`interleave_bands`).
     """
     S, K, n = u.shape
     h = np.empty((K, n))
     cubic = np.empty((K, n))
     n_hat = np.empty((K, n))
-    bands_t = interleave_bands(bands)
     rhs_t = np.empty((n, K))
     new_t = np.empty((n, K))
     for _ in range(n_steps):
@@ -248,7 +251,7 @@ def sbdf2_chain_advance(
     h_prev: FloatArray,
     c_prev: FloatArray,
     eps: float,
-    bands: FloatArray,
+    bands_t: FloatArray,
     cas_cut: FloatArray,
     correction: FloatArray,
     dt: float,
@@ -265,8 +268,7 @@ def sbdf2_chain_advance(
     exact, so the result does not depend on how a run is split into calls).
     """
     S, N, n = h.shape
-    M = bands.shape[0]
-    bands_t = interleave_bands(bands)
+    M = bands_t.shape[2]
     x = np.zeros((n, M))
     work = np.empty((n, M))
     y = np.empty((n, M))
