@@ -46,7 +46,7 @@ def main() -> None:
     specs = sample_specs(ns, args.samples)
     if args.only is not None:  # one path, in this process (workers = 1)
         if args.only == "sine":
-            embedding.MIN_FLAGELLA = 10**9
+            embedding.MIN_CHAIN = 10**9
         start = time.perf_counter()
         frame = run_subset(specs, args.out / args.only, workers=1)
         print(f"{args.only}: {time.perf_counter() - start:.0f} s wall, "

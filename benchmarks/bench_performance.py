@@ -70,34 +70,38 @@ def plain_dense() -> Iterator[None]:
     """Force plain dense ``N_c x N_c`` mode transforms and no ring embedding (the first
     session's method, the reference)."""
     saved = {cls: cls.__dict__["transform_code"] for cls in (HartleyBasis, SineBasis)}
-    saved_min = embedding.MIN_FLAGELLA
     for cls in saved:
         cls.transform_code = property(lambda self: transforms.DENSE)  # type: ignore[assignment,method-assign]
-    embedding.MIN_FLAGELLA = 10**9
     try:
-        yield
+        with no_embedding():
+            yield
     finally:
         for cls, prop in saved.items():
             cls.transform_code = prop  # type: ignore[method-assign]
-        embedding.MIN_FLAGELLA = saved_min
 
 
 @contextlib.contextmanager
 def no_embedding() -> Iterator[None]:
-    """Keep open chains on their own sine transform (folded, FFT or dense)."""
-    saved_min = embedding.MIN_FLAGELLA
-    embedding.MIN_FLAGELLA = 10**9
+    """Keep every array on its own mode transform (folded, FFT or dense)."""
+    names = ("MIN_CHAIN", "MIN_RING", "MIN_RING_CORRECTED")
+    saved = {name: getattr(embedding, name) for name in names}
+    for name in names:
+        setattr(embedding, name, 10**9)
     try:
         yield
     finally:
-        embedding.MIN_FLAGELLA = saved_min
+        for name, value in saved.items():
+            setattr(embedding, name, value)
 
 
 def path_name(params: ModelParams) -> str:
     """Which transform or solve the fused sbdf2 kernel uses for ``params``."""
     model = ArrayModel(params)
     if embedding.applies(model):
-        return f"chain in ring of {embedding.ring_length(params.n_flagella)}"
+        ring = embedding.ring_length(params.n_flagella)
+        if params.bc == "periodic" and ring == params.n_flagella:
+            return "physical, ring FFT"
+        return f"physical, in ring of {ring}"
     code = model.basis.transform_code  # type: ignore[attr-defined]
     return {transforms.DENSE: "dense", transforms.HARTLEY: "Hartley FFT",
             transforms.DST1: "DST-I FFT", transforms.HARTLEY_FOLDED: "folded dense",
@@ -107,7 +111,7 @@ def path_name(params: ModelParams) -> str:
 def scaling(out: Path) -> None:
     ns = [10, 20, 50, 100, 200, 400, 800]
     print("\n2. scaling (sbdf2, us per step; 'dense' forces plain dense mode transforms, "
-          "'own basis' keeps a chain on its sine transform)")
+          "'own basis' keeps the array on its own mode transform instead of the physical path)")
     print("| N_c (80 points) | bc | path | us/step | us per flagellum-step | dense us/step "
           "| dense / used | own basis / used |\n|---:|---|---|---:|---:|---:|---:|---:|")
     t_n: dict[str, list[float]] = {}
@@ -126,8 +130,8 @@ def scaling(out: Path) -> None:
             print(f"| {n} | {bc} | {path_name(params)} | {used * 1e6:.1f} | "
                   f"{used * 1e6 / n:.2f} | {dense * 1e6:.1f} | {dense / used:.2f} | {own} |")
     odd = [(n, bc) for bc in ("periodic", "open") for n in (97, 101, 150, 199, 401)]
-    print("\nN_c whose FFT length has a large prime factor (a ring: folded dense below 512 "
-          "flagella; a chain: folded below 128, then solved inside a ring):")
+    print("\nN_c whose FFT length has a large prime factor (folded dense below 200 flagella "
+          "for a ring, 128 for a chain, then solved inside a longer ring):")
     print("| N_c | bc | path | us per flagellum-step |\n|---:|---|---|---:|")
     for n, bc in odd:
         params = ModelParams(n_flagella=n, bc=bc)

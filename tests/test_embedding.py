@@ -1,4 +1,4 @@
-"""The open chain solved inside a ring (capacitance-matrix correction) and SBDF2 on that path."""
+"""Arrays solved inside a ring (capacitance-matrix correction) and SBDF2 on that path."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from metachron.io import read_checkpoint
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import embedding
-from metachron.schemes.embedding import RingEmbedding, cut_links, ring_length
+from metachron.schemes.embedding import RingEmbedding, link_corrections, ring_length
 from metachron.schemes.imex import SBDF2
 from metachron.schemes.kernels import embedded_solve
 from metachron.simulate import simulate
@@ -34,23 +34,40 @@ def test_ring_length_is_the_smallest_7_smooth_length() -> None:
     assert [ring_length(n) for n in (100, 101, 128, 200, 401)] == [100, 105, 128, 200, 405]
 
 
-def test_cut_links() -> None:
-    assert cut_links(100, 100) == [(99, 0)]
-    assert cut_links(13, 14) == [(12, 13), (13, 0)]
-    assert cut_links(101, 105) == [(100, 101), (104, 0)]
+def test_link_corrections() -> None:
+    assert link_corrections(100, 100, "open") == [(99, 0, 1.0)]
+    assert link_corrections(13, 14, "open") == [(12, 13, 1.0), (13, 0, 1.0)]
+    assert link_corrections(101, 105, "open") == [(100, 101, 1.0), (104, 0, 1.0)]
+    assert link_corrections(100, 100, "periodic") == []
+    assert link_corrections(101, 105, "periodic") == [(100, 101, 1.0), (104, 0, 1.0),
+                                                      (100, 0, -1.0)]
+    for n, ring in ((13, 14), (37, 40)):  # E = A_ring - (A_array padded by a decoupled chain)
+        for bc in ("open", "periodic"):
+            E = np.zeros((ring, ring))
+            for i, j, w in link_corrections(n, ring, bc):
+                E[i, j] += w
+                E[j, i] += w
+            padded = np.zeros((ring, ring))
+            padded[:n, :n] = adjacency(n, bc)
+            padded[n:, n:] = adjacency(ring - n, "open")
+            np.testing.assert_array_equal(adjacency(ring, "periodic") - padded, E)
 
 
-@pytest.mark.parametrize(("n", "ring", "touched"), [(20, 20, 2), (13, 14, 3), (37, 40, 4)])
+@pytest.mark.parametrize(
+    ("bc", "n", "ring", "touched"),
+    [("open", 20, 20, 2), ("open", 13, 14, 3), ("open", 37, 40, 4),
+     ("periodic", 20, 20, 0), ("periodic", 13, 14, 3), ("periodic", 37, 40, 4)],
+)
 @pytest.mark.parametrize("eps", [0.0, 0.4, 0.45])
-def test_embedded_solve_equals_the_dense_chain_solve(n: int, ring: int, touched: int,
-                                                      eps: float) -> None:
+def test_embedded_solve_equals_the_dense_solve(bc: str, n: int, ring: int, touched: int,
+                                               eps: float) -> None:
     model = chain_model(n)
     L = model.linear
     size = L.shape[0]
     a, b = 3.0, 2 * DT
-    emb = RingEmbedding.build(n, L, eps, a, b)
+    emb = RingEmbedding.build(n, bc, L, eps, a, b)
     assert (emb.ring, len(emb.cut)) == (ring, touched)
-    chain = a * np.kron(np.eye(n) - eps * adjacency(n, "open"), np.eye(size)) - b * np.kron(
+    chain = a * np.kron(np.eye(n) - eps * adjacency(n, bc), np.eye(size)) - b * np.kron(
         np.eye(n), L)
     r = np.random.default_rng(n).standard_normal((n, size))
     expected = np.linalg.solve(chain, r.ravel()).reshape(n, size)
@@ -64,9 +81,11 @@ def test_embedded_solve_equals_the_dense_chain_solve(n: int, ring: int, touched:
     assert np.abs(x[:, n:]).max(initial=0.0) <= 1e-13 * scale  # the padding stays empty
 
 
-def test_embedding_refuses_eps_near_the_ring_limit() -> None:
+def test_embedding_refuses_a_chain_with_eps_near_the_ring_limit() -> None:
     with pytest.raises(ValueError, match=r"eps <= 0\.45"):
-        RingEmbedding.build(200, chain_model(200).linear, 0.46, 3.0, 2 * DT)
+        RingEmbedding.build(200, "open", chain_model(200).linear, 0.46, 3.0, 2 * DT)
+    ring = RingEmbedding.build(201, "periodic", chain_model(201).linear, 0.49, 3.0, 2 * DT)
+    assert ring.ring == 210
 
 
 @pytest.mark.parametrize(
@@ -74,7 +93,13 @@ def test_embedding_refuses_eps_near_the_ring_limit() -> None:
     [
         ({"n_flagella": 128, "bc": "open"}, True),
         ({"n_flagella": 127, "bc": "open"}, False),
-        ({"n_flagella": 128, "bc": "periodic"}, False),
+        ({"n_flagella": 64, "bc": "periodic"}, True),
+        ({"n_flagella": 63, "bc": "periodic"}, False),
+        ({"n_flagella": 199, "bc": "periodic"}, False),
+        ({"n_flagella": 200, "bc": "periodic"}, True),
+        ({"n_flagella": 201, "bc": "periodic"}, True),
+        ({"n_flagella": 128, "bc": "periodic", "coupling_range": 2, "eps": 0.3}, False),
+        ({"n_flagella": 128, "bc": "periodic", "eps": 0.49}, True),
         ({"n_flagella": 128, "bc": "open", "eps": 0.46}, False),
         ({"n_flagella": 128, "bc": "open", "coupling_range": 2, "eps": 0.3}, False),
     ],
@@ -82,13 +107,14 @@ def test_embedding_refuses_eps_near_the_ring_limit() -> None:
 def test_which_runs_take_the_embedded_path(params: dict[str, object], expected: bool) -> None:
     model = ArrayModel(ModelParams(**params))  # type: ignore[arg-type]
     assert embedding.applies(model) is expected
-    assert (SBDF2(model, DT, model.initial_condition())._chain is not None) is expected
+    assert (SBDF2(model, DT, model.initial_condition())._ring is not None) is expected
 
 
 @pytest.fixture
 def small_chains(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Send chains from 8 flagella through the embedded path (fast tests)."""
-    monkeypatch.setattr(embedding, "MIN_FLAGELLA", 8)
+    """Send arrays from 8 flagella through the embedded path (fast tests)."""
+    for name in ("MIN_CHAIN", "MIN_RING", "MIN_RING_CORRECTED"):
+        monkeypatch.setattr(embedding, name, 8)
 
 
 @functools.lru_cache(maxsize=1)
@@ -104,20 +130,22 @@ def beating_frames() -> np.ndarray:
     return np.array(frames)
 
 
-def saturated_chain(n: int) -> tuple[ArrayModel, np.ndarray]:
-    """A chain whose flagella beat at saturation with random phases (curvature of order 1)."""
+def saturated_chain(n: int, bc: str = "open") -> tuple[ArrayModel, np.ndarray]:
+    """An array whose flagella beat at saturation with random phases (curvature of order 1)."""
     frames = beating_frames()
     pick = np.random.default_rng(n).integers(0, len(frames), n)
-    return chain_model(n), frames[pick]
+    return ArrayModel(ModelParams(n_flagella=n, bc=bc)), frames[pick]
 
 
-@pytest.mark.parametrize("n", [37, 128, 201])
-def test_embedded_sbdf2_agrees_with_the_mode_basis_path(n: int, small_chains: None) -> None:
-    model, h0 = saturated_chain(n)
+@pytest.mark.parametrize(("bc", "n"), [("open", 37), ("open", 128), ("open", 201),
+                                       ("periodic", 37), ("periodic", 40), ("periodic", 199)])
+def test_embedded_sbdf2_agrees_with_the_mode_basis_path(bc: str, n: int,
+                                                        small_chains: None) -> None:
+    model, h0 = saturated_chain(n, bc)
     ring = SBDF2(model, DT, h0)
-    modal = SBDF2(model, DT, h0, embed_chain=False)
-    assert ring._chain is not None
-    assert modal._chain is None
+    modal = SBDF2(model, DT, h0, embed=False)
+    assert ring._ring is not None
+    assert modal._ring is None
     scale = np.abs(h0).max()
     for steps, tol in ((3, 1e-12), (397, 1e-9)):  # a few solves to roundoff; 400 steps of beating
         ring.advance(steps)
@@ -126,10 +154,11 @@ def test_embedded_sbdf2_agrees_with_the_mode_basis_path(n: int, small_chains: No
         np.testing.assert_allclose(ring.u, modal.u, rtol=0, atol=tol * scale, equal_nan=False)
 
 
+@pytest.mark.parametrize(("bc", "n"), [("open", 40), ("periodic", 37)])
 def test_embedded_path_is_independent_of_chunking_and_resumes_bit_identically(
-    small_chains: None,
+    bc: str, n: int, small_chains: None,
 ) -> None:
-    model, h0 = saturated_chain(40)
+    model, h0 = saturated_chain(n, bc)
     whole = SBDF2(model, DT, h0)
     whole.advance(300)
     pieces = SBDF2(model, DT, h0)
@@ -145,22 +174,22 @@ def test_embedded_path_is_independent_of_chunking_and_resumes_bit_identically(
     assert np.array_equal(pieces.h, whole.h)
     assert np.array_equal(resumed.h, whole.h)
     assert resumed.is_finite()
-    resumed._chain.arrays["h"][0, 3, 4] = np.nan  # type: ignore[union-attr]
+    resumed._ring.arrays["h"][0, 3, 4] = np.nan  # type: ignore[union-attr]
     assert not resumed.is_finite()
 
 
 def test_a_modal_two_step_state_enters_the_embedded_path(small_chains: None) -> None:
     model, h0 = saturated_chain(40)
-    modal = SBDF2(model, DT, h0, embed_chain=False)
+    modal = SBDF2(model, DT, h0, embed=False)
     modal.advance(50)
     ring = SBDF2(model, DT, h0)
     ring.set_state(modal.get_state())
-    assert ring._started_chain() is not None
+    assert ring._started_ring() is not None
     ring.advance(100)
     modal.advance(100)
     np.testing.assert_allclose(ring.h, modal.h, rtol=0, atol=1e-11 * np.abs(modal.h).max(),
                                equal_nan=False)
-    with pytest.raises(ValueError, match="embedded chain path"):
+    with pytest.raises(ValueError, match="embedded path"):
         modal.set_state(ring.get_state())
 
 
@@ -196,7 +225,7 @@ def test_uncoupled_chain_on_the_embedded_path_equals_single_flagella(small_chain
     _, h0 = saturated_chain(21)
     model = chain_model(21, eps=0.0)
     chain = SBDF2(model, DT, h0)
-    assert chain._chain is not None
+    assert chain._ring is not None
     chain.advance(200)
     one = chain_model(1)
     for j in (0, 10, 20):

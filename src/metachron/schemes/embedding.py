@@ -1,24 +1,28 @@
-"""Open chains solved inside a periodic ring: the capacitance-matrix form of the implicit solve.
+"""Arrays solved inside a periodic ring of FFT-friendly length: the capacitance-matrix solve.
 
 The open chain's mode transform, the DST-I, is an FFT of length ``2 (N_c + 1)``; for most
 ``N_c`` (101, 201 = 3 x 67, 401, ...) that length has a large prime factor, and the transform
-falls back on an ``O(N_c^2)`` product. Here the chain is instead placed in a ring of
-``M >= N_c`` flagella whose Hartley FFT is fast (``M`` 7-smooth), and the ring's links that do
-not belong to the chain are removed exactly by a low-rank correction: the capacitance-matrix
-method of Buzbee, Dorr, George & Golub, SIAM J. Numer. Anal. 8, 722 (1971), i.e. the
+falls back on an ``O(N_c^2)`` product; so does a ring's Hartley transform when ``N_c`` itself
+has one (97, 101, 199, 401). Here the array is instead placed in a ring of ``M >= N_c``
+flagella whose Hartley FFT is fast (``M`` 7-smooth), and the links in which the ring differs
+from the array are corrected exactly by a low-rank update: the capacitance-matrix method of
+Buzbee, Dorr, George & Golub, SIAM J. Numer. Anal. 8, 722 (1971), i.e. the
 Sherman-Morrison-Woodbury formula.
 
-With ``B = a (I - eps A_ring) - b L`` (diagonal in the ring's Hartley modes) and ``E`` the
-adjacency of the cut links (between flagella ``N_c - 1`` and ``N_c`` and between ``M - 1``
-and ``0``, or between ``N_c - 1`` and ``0`` when ``M = N_c``), the chain's operator padded by
-decoupled ring flagella is ``D = B + a eps E``, and
+With ``B = a (I - eps A_M) - b L`` (diagonal in the ring's Hartley modes) and ``E = A_M - A``
+the difference between the ring's adjacency and the array's, padded by ``M - N_c`` flagella
+that are decoupled from it (:func:`link_corrections`: for a chain, the ring's links between
+flagella ``N_c - 1`` and ``N_c`` and between ``M - 1`` and ``0``; for a ring of ``N_c``, also
+the link from ``N_c - 1`` back to ``0``), the array's padded operator is ``D = B + a eps E``,
+and
 
     D^{-1} = B^{-1} - B^{-1} U T U^T B^{-1},     T = (I + C G)^{-1} C,
 
-where ``U`` selects the ``F <= 4`` flagella touched by the cut links, ``C = a eps E_F`` and
+where ``U`` selects the ``F <= 4`` flagella that ``E`` touches, ``C = a eps E_F`` and
 ``G = U^T B^{-1} U``. A right-hand side that is zero on the padding flagella has a solution
-that is zero there too, so the first ``N_c`` rows are the chain's solution. A solve costs two
-Hartley FFTs, two banded sweeps and ``O(F N_c n)`` for the correction: linear in ``N_c``.
+that is zero there too, so the first ``N_c`` rows are the array's solution. A solve costs two
+Hartley FFTs, two banded sweeps and ``O(F N_c n)`` for the correction (none at all for a ring
+whose own length is 7-smooth): linear in ``N_c``.
 """
 
 from __future__ import annotations
@@ -30,9 +34,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from metachron import transforms
-from metachron.coupling import SineBasis
+from metachron.coupling import HartleyBasis, SineBasis
 from metachron.model import ArrayModel
-from metachron.schemes.kernels import banded_lu, interleave_bands, sbdf2_chain_advance
+from metachron.schemes.kernels import banded_lu, interleave_bands, sbdf2_physical_advance
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -53,26 +57,32 @@ def ring_length(n_flagella: int) -> int:
     return m
 
 
-def cut_links(n_flagella: int, ring: int) -> list[tuple[int, int]]:
-    """Links of a ring of ``ring`` flagella that are not links of the chain ``0..N_c - 1``."""
+def link_corrections(n_flagella: int, ring: int, bc: str) -> list[tuple[int, int, float]]:
+    """The links ``(i, j, w)`` of ``E = A_M - A``: ``w = 1`` for a link of the ring of
+    ``ring`` flagella that the array ``0..N_c - 1`` (bc ``"open"`` or ``"periodic"``) lacks,
+    ``w = -1`` for a link of the array that the ring lacks."""
     n = n_flagella
-    if ring == n:
-        return [(n - 1, 0)]
-    return [(n - 1, n), (ring - 1, 0)]
+    if bc == "open":
+        return [(n - 1, 0, 1.0)] if ring == n else [(n - 1, n, 1.0), (ring - 1, 0, 1.0)]
+    if bc == "periodic":
+        return [] if ring == n else [(n - 1, n, 1.0), (ring - 1, 0, 1.0), (n - 1, 0, -1.0)]
+    raise ValueError(f"unknown array boundary {bc!r}")
 
 
 @dataclasses.dataclass(frozen=True)
 class RingEmbedding:
-    """What the compiled solve needs to solve ``[a (I - eps A) - b L] x = r`` on a chain.
+    """What the compiled solve needs to solve ``[a (I - eps A) - b L] x = r`` on an array.
 
     Attributes
     ----------
     n_flagella
-        ``N_c`` of the chain.
+        ``N_c`` of the array.
+    periodic
+        Whether the array is a ring (else an open chain).
     ring
         ``M``, the ring's length.
     cut
-        Indices of the ``F`` flagella touched by the cut links.
+        Indices of the ``F`` flagella that ``E`` touches.
     cas_cut
         Rows ``cut`` of the ring's orthonormal Hartley matrix, shape ``(F, M)``.
     bands_t
@@ -83,6 +93,7 @@ class RingEmbedding:
     """
 
     n_flagella: int
+    periodic: bool
     ring: int
     cut: IntArray
     cas_cut: FloatArray
@@ -91,19 +102,19 @@ class RingEmbedding:
 
     @classmethod
     def build(
-        cls, n_flagella: int, linear: FloatArray, eps: float, a: float, b: float
+        cls, n_flagella: int, bc: str, linear: FloatArray, eps: float, a: float, b: float
     ) -> RingEmbedding:
         """Factorise the ring's mode systems and form the capacitance correction ``T``.
 
         ``linear`` is ``L`` (``n x n``), ``a`` and ``b`` the scheme's coefficients (SBDF2:
         ``a = 3``, ``b = 2 dt``).
         """
-        if not 0.0 <= eps <= MAX_EPS:
-            raise ValueError(f"ring embedding needs 0 <= eps <= {MAX_EPS}, got {eps}")
+        if bc == "open" and not 0.0 <= eps <= MAX_EPS:
+            raise ValueError(f"ring embedding of a chain needs 0 <= eps <= {MAX_EPS}, got {eps}")
         n = linear.shape[0]
         ring = ring_length(n_flagella)
-        links = cut_links(n_flagella, ring)
-        cut = np.array(sorted({f for link in links for f in link}), dtype=np.int64)
+        links = link_corrections(n_flagella, ring, bc)
+        cut = np.array(sorted({f for i, j, _ in links for f in (i, j)}), dtype=np.int64)
         position = {int(f): i for i, f in enumerate(cut)}
         F = len(cut)
         arg = 2.0 * np.pi * np.outer(cut, np.arange(ring)) / ring
@@ -115,55 +126,69 @@ class RingEmbedding:
         systems = [d * eye - b * linear for d in unique]
         factors = np.stack([banded_lu(m) for m in systems])[index]
         bands_t = interleave_bands(np.ascontiguousarray(factors))
+        if F == 0:  # a ring of a 7-smooth length: nothing to correct
+            return cls(n_flagella, True, ring, cut, np.zeros((0, ring)), bands_t,
+                       np.zeros((0, 0)))
         inverses = np.stack([np.linalg.inv(m) for m in systems])[index]  # (M, n, n)
         weights = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
         G = (weights @ inverses.reshape(ring, n * n)).reshape(F, F, n, n)
         G = G.transpose(0, 2, 1, 3).reshape(F * n, F * n)
         E = np.zeros((F, F))
-        for i, j in links:
-            E[position[i], position[j]] += 1.0
-            E[position[j], position[i]] += 1.0
+        for i, j, w in links:
+            E[position[i], position[j]] += w
+            E[position[j], position[i]] += w
         C = np.kron(a * eps * E, eye)
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
-        return cls(n_flagella, ring, cut, np.ascontiguousarray(cas_cut), bands_t,
-                   np.ascontiguousarray(correction))
+        return cls(n_flagella, bc == "periodic", ring, cut, np.ascontiguousarray(cas_cut),
+                   bands_t, np.ascontiguousarray(correction))
 
 
-#: Smallest open chain that the fused SBDF2 kernel solves inside a ring. Below it the chain's
-#: own (dense or folded) sine transform is faster; measured per sbdf2 step on the paper's grid:
-#: the two break even at N_c = 128, and the ring is 1.8x faster at N_c = 400.
-MIN_FLAGELLA = 128
+#: Smallest open chain that the fused SBDF2 kernel solves inside a ring. Measured per sbdf2
+#: step on the paper's grid: below it the chain's own dense or folded sine transform is
+#: faster; at N_c = 400 the ring is 2x faster (docs/benchmarks.md).
+MIN_CHAIN = 128
+#: Smallest ring of 7-smooth length stepped in physical space (no correction needed): from it
+#: the physical path (flagella last in memory) beats the modal Hartley-FFT path, 1.3x at 64.
+MIN_RING = 64
+#: Smallest ring of any length stepped in physical space inside a longer ring: below it the
+#: folded Hartley product is faster than the corrected solve (break-even at N_c = 199).
+MIN_RING_CORRECTED = 200
 
-#: Names of the physical state arrays of :class:`PhysicalChain` (its checkpoint keys).
+#: Names of the physical state arrays of :class:`PhysicalSBDF2` (its checkpoint keys).
 STATE_KEYS = ("h", "h_prev", "cubic_prev")
 
 
 def applies(model: ArrayModel) -> bool:
-    """Whether SBDF2 on ``model`` runs as :class:`PhysicalChain`: a nearest-neighbour open
-    chain (sine basis) of at least :data:`MIN_FLAGELLA` flagella with ``eps <= MAX_EPS``.
+    """Whether SBDF2 on ``model`` runs as :class:`PhysicalSBDF2`: a nearest-neighbour array
+    (Hartley or sine basis, coupling range 1) that is a chain of at least :data:`MIN_CHAIN`
+    flagella with ``eps <= MAX_EPS``, or a ring of at least :data:`MIN_RING` flagella if its
+    length is 7-smooth and :data:`MIN_RING_CORRECTED` otherwise.
 
     Depends only on the parameters, never on timings."""
     params = model.params
-    return (
-        type(model.basis) is SineBasis
-        and params.n_flagella >= MIN_FLAGELLA
-        and params.eps <= MAX_EPS
-    )
+    n = params.n_flagella
+    if params.coupling_range != 1:
+        return False
+    if params.bc == "open":
+        return type(model.basis) is SineBasis and n >= MIN_CHAIN and params.eps <= MAX_EPS
+    smooth = ring_length(n) == n
+    return type(model.basis) is HartleyBasis and n >= (MIN_RING if smooth
+                                                         else MIN_RING_CORRECTED)
 
 
-class PhysicalChain:
-    """SBDF2 on an open chain in physical space, each implicit solve done inside a ring.
+class PhysicalSBDF2:
+    """SBDF2 in physical space, each implicit solve done inside a ring (:class:`RingEmbedding`).
 
     Holds ``h^n``, ``h^{n-1}`` and the cubic term ``N^{n-1}``, each of shape
     ``(S, N_c, n)``, and advances them with the compiled
-    :func:`metachron.schemes.kernels.sbdf2_chain_advance`, whatever the chunking the same
+    :func:`metachron.schemes.kernels.sbdf2_physical_advance`, whatever the chunking the same
     arithmetic step after step.
     """
 
     def __init__(self, model: ArrayModel, dt: float) -> None:
         params = model.params
-        self.embedding = RingEmbedding.build(params.n_flagella, model.linear, params.eps,
-                                             3.0, 2.0 * dt)
+        self.embedding = RingEmbedding.build(params.n_flagella, params.bc, model.linear,
+                                             params.eps, 3.0, 2.0 * dt)
         self.eps = float(params.eps)
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2
@@ -186,5 +211,6 @@ class PhysicalChain:
         """Advance the state by ``n_steps`` SBDF2 steps."""
         emb = self.embedding
         a = self.arrays
-        sbdf2_chain_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.bands_t,
-                            emb.cas_cut, emb.correction, self.dt, self.inv_dx2, n_steps)
+        sbdf2_physical_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.periodic,
+                               emb.bands_t, emb.cas_cut, emb.correction, self.dt, self.inv_dx2,
+                               n_steps)

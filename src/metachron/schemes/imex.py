@@ -17,7 +17,7 @@ from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
 from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
-from metachron.schemes.embedding import PhysicalChain
+from metachron.schemes.embedding import PhysicalSBDF2
 from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands, sbdf2_advance
 
 FloatArray = NDArray[np.float64]
@@ -118,18 +118,19 @@ class SBDF2(_TwoStep):
     Its implicit part damps the stiff bending modes strongly (L-stable), so the step is limited
     only by the explicit cubic term.
 
-    On a long open chain (:func:`metachron.schemes.embedding.applies`) the steps after the
-    first run in physical space, each implicit solve done inside a periodic ring with a
-    low-rank correction for the cut links (:class:`metachron.schemes.embedding.PhysicalChain`):
-    linear in ``N_c`` where the chain's own sine transform is not. The state is then the
-    physical ``h, h_prev, cubic_prev`` (also in checkpoints); :attr:`u` is derived from it.
+    On a large nearest-neighbour array (:func:`metachron.schemes.embedding.applies`) the steps
+    after the first run in physical space, each implicit solve done inside a periodic ring of
+    FFT-friendly length with a low-rank correction for the links in which it differs from the
+    array (:class:`metachron.schemes.embedding.PhysicalSBDF2`): linear in ``N_c`` where the
+    array's own mode transform is not. The state is then the physical ``h, h_prev,
+    cubic_prev`` (also in checkpoints); :attr:`u` is derived from it.
 
     Parameters
     ----------
     model, dt, h0
         As for :class:`~metachron.schemes.base.Stepper`.
-    embed_chain
-        Allow the ring-embedded chain path (``False`` keeps every step in the mode basis).
+    embed
+        Allow the ring-embedded physical path (``False`` keeps every step in the mode basis).
     """
 
     order: ClassVar[int] = 2
@@ -137,9 +138,9 @@ class SBDF2(_TwoStep):
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
 
     def __init__(
-        self, model: ArrayModel, dt: float, h0: FloatArray, *, embed_chain: bool = True
+        self, model: ArrayModel, dt: float, h0: FloatArray, *, embed: bool = True
     ) -> None:
-        self._chain: PhysicalChain | None = None
+        self._ring: PhysicalSBDF2 | None = None
         super().__init__(model, dt, h0)
         self._shape = self._u.shape
         self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
@@ -148,65 +149,65 @@ class SBDF2(_TwoStep):
             (basis.transform_code, *basis.transform_matrices)
             if isinstance(basis, MatrixBasis) else None
         )
-        if embed_chain and embedding.applies(model):
-            self._chain = PhysicalChain(model, self.dt)
+        if embed and embedding.applies(model):
+            self._ring = PhysicalSBDF2(model, self.dt)
 
-    # -- the state: modal, or physical on the embedded chain path ----------------------------
-    def _started_chain(self) -> PhysicalChain | None:
-        """The embedded chain path, once it holds the state (after the start-up step)."""
-        chain = self._chain
-        return chain if chain is not None and chain.started else None
+    # -- the state: modal, or physical on the embedded path ----------------------------
+    def _started_ring(self) -> PhysicalSBDF2 | None:
+        """The embedded path, once it holds the state (after the start-up step)."""
+        ring = self._ring
+        return ring if ring is not None and ring.started else None
 
     @property
     def u(self) -> FloatArray:
-        """Modal state ``u = P h`` (computed from ``h`` on the embedded chain path)."""
-        if self._started_chain() is not None:
+        """Modal state ``u = P h`` (computed from ``h`` on the embedded path)."""
+        if self._started_ring() is not None:
             return self.model.basis.to_modes(self.h)
         return self._u
 
     @u.setter
     def u(self, value: FloatArray) -> None:
-        if self._chain is not None:
-            self._chain.arrays = {}
+        if self._ring is not None:
+            self._ring.arrays = {}
         self._u = value
 
     @property
     def h(self) -> FloatArray:
-        if (chain := self._started_chain()) is not None:
-            return chain.arrays["h"].reshape(self._shape).copy()
+        if (ring := self._started_ring()) is not None:
+            return ring.arrays["h"].reshape(self._shape).copy()
         return super().h
 
     def _enter_physical(self) -> None:
-        """Hand the modal state after the start-up step to the embedded chain path."""
-        assert self._chain is not None
+        """Hand the modal state after the start-up step to the embedded path."""
+        assert self._ring is not None
         assert self.u_prev is not None
         assert self.n_prev is not None
         basis = self.model.basis
         self._shape = self._u.shape
-        self._chain.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
+        self._ring.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
                          "cubic_prev": basis.from_modes(self.n_prev)})
         self.u_prev = self.n_prev = None
 
     def get_state(self) -> dict[str, FloatArray]:
-        if (chain := self._started_chain()) is not None:
-            return {k: v.reshape(self._shape).copy() for k, v in chain.arrays.items()}
+        if (ring := self._started_ring()) is not None:
+            return {k: v.reshape(self._shape).copy() for k, v in ring.arrays.items()}
         return super().get_state()
 
     def set_state(self, state: dict[str, FloatArray]) -> None:
         if embedding.STATE_KEYS[0] in state:
-            if self._chain is None:
-                raise ValueError("the state is of the embedded chain path, which this run "
+            if self._ring is None:
+                raise ValueError("the state is of the embedded path, which this run "
                                  "does not use")
             self._shape = np.shape(state[embedding.STATE_KEYS[0]])
-            self._chain.set(state)
+            self._ring.set(state)
             return
         super().set_state(state)
-        if self._chain is not None and self.u_prev is not None:
+        if self._ring is not None and self.u_prev is not None:
             self._enter_physical()
 
     def is_finite(self) -> bool:
-        if (chain := self._started_chain()) is not None:
-            return all(bool(np.isfinite(v).all()) for v in chain.arrays.values())
+        if (ring := self._started_ring()) is not None:
+            return all(bool(np.isfinite(v).all()) for v in ring.arrays.values())
         return super().is_finite()
 
     # -- stepping --------------------------------------------------------------------------
@@ -215,9 +216,9 @@ class SBDF2(_TwoStep):
         return self._solver.apply(rhs)
 
     def step(self) -> None:
-        if self._chain is not None:
-            if self._chain.started:
-                self._chain.advance(1)
+        if self._ring is not None:
+            if self._ring.started:
+                self._ring.advance(1)
                 return
             super().step()  # the start-up step, in the mode basis
             self._enter_physical()
@@ -228,17 +229,17 @@ class SBDF2(_TwoStep):
         """Advance ``n_steps`` steps with the fused compiled kernel.
 
         The kernel applies the basis's own mode transform (dense or folded product, or FFT, see
-        :attr:`metachron.coupling.MatrixBasis.transform_code`), or on the embedded chain path
+        :attr:`metachron.coupling.MatrixBasis.transform_code`), or on the embedded path
         the ring solve, so it is bit-identical to :meth:`step`, which it uses for the first
         (start-up) step.
         """
-        if n_steps > 0 and self.u_prev is None and self._started_chain() is None:
+        if n_steps > 0 and self.u_prev is None and self._started_ring() is None:
             self.step()
             n_steps -= 1
         if n_steps <= 0:
             return
-        if self._chain is not None:
-            self._chain.advance(n_steps)
+        if self._ring is not None:
+            self._ring.advance(n_steps)
             return
         if self._transform is None:
             super().advance(n_steps)
@@ -306,7 +307,7 @@ class SBDF3(_IMEXStepper):
         """One of the first two steps: ``startup_substeps`` SBDF2 sub-steps."""
         if self._sub is None:
             self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
-                              embed_chain=False)
+                              embed=False)
         self.u_hist = [self.u, *self.u_hist]
         self.n_hist = [self.modal_nonlinear(self.u), *self.n_hist]
         for _ in range(self.startup_substeps):
@@ -345,5 +346,5 @@ class SBDF3(_IMEXStepper):
         self._sub = None
         if "sub.u" in state:
             self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
-                              embed_chain=False)
+                              embed=False)
             self._sub.set_state({k[4:]: v for k, v in state.items() if k.startswith("sub.")})

@@ -4,8 +4,8 @@ Every implicit system ``M_k = a I - b dt g_k L`` is pentadiagonal (the bending s
 its ghost-point closures reach two points either side), so it is factorised once per mode as
 ``M_k = L_k U_k`` without pivoting and solved in ``O(n)`` per mode and step, all modes side by
 side (:func:`solve_modes`). :func:`sbdf2_advance` runs SBDF2 in the coupling's mode basis;
-:func:`sbdf2_chain_advance` runs it in physical space on an open chain, each solve done inside
-a periodic ring (:mod:`metachron.schemes.embedding`).
+:func:`sbdf2_physical_advance` runs it in physical space, each solve done inside a periodic
+ring of FFT-friendly length (:mod:`metachron.schemes.embedding`).
 """
 
 from __future__ import annotations
@@ -223,7 +223,7 @@ def embedded_solve(
     y: FloatArray,
     fix: FloatArray,
 ) -> None:
-    """Solve the chain's system inside its ring in place: ``x`` (shape ``(n, M)``, flagella
+    """Solve the array's system inside its ring in place: ``x`` (shape ``(n, M)``, flagella
     last, zero on the padding columns) becomes the solution; see
     :class:`metachron.schemes.embedding.RingEmbedding`.
 
@@ -235,6 +235,9 @@ def embedded_solve(
     F = cas_cut.shape[0]
     hartley_last(x, work)
     solve_modes(bands_t, work, y)  # y = B^{-1} r, in the ring's modes
+    if F == 0:  # the ring is the array
+        hartley_last(y, x)
+        return
     w = np.dot(y, cas_cut.T)  # w = U^T y, the solution on the cut flagella, as (n, F)
     z = np.dot(correction, w.T.copy().reshape(F * n)).reshape(F, n)
     np.dot(z.T.copy(), cas_cut, work)  # U z, in the ring's modes
@@ -246,11 +249,12 @@ def embedded_solve(
 
 
 @numba.njit(cache=True, nogil=True)
-def sbdf2_chain_advance(
+def sbdf2_physical_advance(
     h: FloatArray,
     h_prev: FloatArray,
     c_prev: FloatArray,
     eps: float,
+    periodic: bool,
     bands_t: FloatArray,
     cas_cut: FloatArray,
     correction: FloatArray,
@@ -258,7 +262,7 @@ def sbdf2_chain_advance(
     inv_dx2: float,
     n_steps: int,
 ) -> None:
-    """Advance SBDF2 on an open chain by ``n_steps`` steps in physical space, in place.
+    """Advance SBDF2 on a chain or ring by ``n_steps`` steps in physical space, in place.
 
     ``[3 (I - eps A) - 2 dt L] h^{n+1} = (I - eps A)(4 h^n - h^{n-1}) + 2 dt (2 N^n - N^{n-1})``
     (the mode form of :func:`sbdf2_advance` multiplied by ``1 / g_k``), solved by
@@ -292,11 +296,14 @@ def sbdf2_chain_advance(
             for i in range(n):
                 for j in range(N):
                     g[i, j] = 4.0 * ht[i, j] - hpt[i, j]
-                x[i, 0] = g[i, 0] - eps * g[i, 1] + two_dt * (2.0 * cubic[i, 0] - cpt[i, 0])
+                wrap_first = g[i, N - 1] if periodic else 0.0
+                wrap_last = g[i, 0] if periodic else 0.0
+                x[i, 0] = g[i, 0] - eps * (g[i, 1] + wrap_first) + two_dt * (
+                    2.0 * cubic[i, 0] - cpt[i, 0])
                 for j in range(1, N - 1):
                     x[i, j] = g[i, j] - eps * (g[i, j - 1] + g[i, j + 1]) + two_dt * (
                         2.0 * cubic[i, j] - cpt[i, j])
-                x[i, N - 1] = g[i, N - 1] - eps * g[i, N - 2] + two_dt * (
+                x[i, N - 1] = g[i, N - 1] - eps * (g[i, N - 2] + wrap_last) + two_dt * (
                     2.0 * cubic[i, N - 1] - cpt[i, N - 1])
             embedded_solve(bands_t, cas_cut, correction, x, work, y, fix)
             for i in range(n):
