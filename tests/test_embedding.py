@@ -73,7 +73,7 @@ def test_embedded_solve_equals_the_dense_solve(bc: str, n: int, ring: int, touch
     expected = np.linalg.solve(chain, r.ravel()).reshape(n, size)
     x = np.zeros((size, ring))
     x[:, :n] = r.T
-    work = [np.empty_like(x) for _ in range(3)]
+    work = [np.empty_like(x) for _ in range(2)]
     embedded_solve(emb.bands_t, emb.cas_cut, emb.correction, x, *work)
     scale = np.abs(expected).max()
     np.testing.assert_allclose(x[:, :n].T, expected, rtol=0, atol=1e-13 * scale,

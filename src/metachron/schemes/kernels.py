@@ -221,15 +221,14 @@ def embedded_solve(
     x: FloatArray,
     work: FloatArray,
     y: FloatArray,
-    fix: FloatArray,
 ) -> None:
     """Solve the array's system inside its ring in place: ``x`` (shape ``(n, M)``, flagella
     last, zero on the padding columns) becomes the solution; see
     :class:`metachron.schemes.embedding.RingEmbedding`.
 
     ``bands_t``: the ring's factors from :func:`interleave_bands`; ``cas_cut`` (``F x M``)
-    and ``correction`` (``F n x F n``) from the embedding; ``work, y, fix`` are work arrays
-    shaped like ``x``.
+    and ``correction`` (``F n x F n``) from the embedding; ``work, y`` are work arrays shaped
+    like ``x``.
     """
     n, M = x.shape
     F = cas_cut.shape[0]
@@ -241,10 +240,10 @@ def embedded_solve(
     w = np.dot(y, cas_cut.T)  # w = U^T y, the solution on the cut flagella, as (n, F)
     z = np.dot(correction, w.T.copy().reshape(F * n)).reshape(F, n)
     np.dot(z.T.copy(), cas_cut, work)  # U z, in the ring's modes
-    solve_modes(bands_t, work, fix)
+    solve_modes(bands_t, work, work)  # in place: each row is read before it is overwritten
     for i in range(n):  # x = y - B^{-1} U z
         for k in range(M):
-            y[i, k] -= fix[i, k]
+            y[i, k] -= work[i, k]
     hartley_last(y, x)
 
 
@@ -276,41 +275,44 @@ def sbdf2_physical_advance(
     x = np.zeros((n, M))
     work = np.empty((n, M))
     y = np.empty((n, M))
-    fix = np.empty((n, M))
-    cubic = np.empty((n, N))
-    g = np.empty((n, N))
+    cubic = np.empty(N)  # one row at a time: fewer arrays to keep in cache
+    g = np.empty(N)
     two_dt = 2.0 * dt
     for s in range(S):
         ht = h[s].T.copy()
         hpt = h_prev[s].T.copy()
         cpt = c_prev[s].T.copy()
         for _ in range(n_steps):
-            for j in range(N):
-                d = (ht[1, j] - 2.0 * ht[0, j]) * inv_dx2
-                cubic[0, j] = d * d * d
-                cubic[n - 1, j] = 0.0
-            for i in range(1, n - 1):
-                for j in range(N):
-                    d = (ht[i + 1, j] - 2.0 * ht[i, j] + ht[i - 1, j]) * inv_dx2
-                    cubic[i, j] = d * d * d
             for i in range(n):
+                if i == 0:
+                    for j in range(N):
+                        d = (ht[1, j] - 2.0 * ht[0, j]) * inv_dx2
+                        cubic[j] = d * d * d
+                elif i == n - 1:
+                    for j in range(N):
+                        cubic[j] = 0.0
+                else:
+                    for j in range(N):
+                        d = (ht[i + 1, j] - 2.0 * ht[i, j] + ht[i - 1, j]) * inv_dx2
+                        cubic[j] = d * d * d
                 for j in range(N):
-                    g[i, j] = 4.0 * ht[i, j] - hpt[i, j]
-                wrap_first = g[i, N - 1] if periodic else 0.0
-                wrap_last = g[i, 0] if periodic else 0.0
-                x[i, 0] = g[i, 0] - eps * (g[i, 1] + wrap_first) + two_dt * (
-                    2.0 * cubic[i, 0] - cpt[i, 0])
-                for j in range(1, N - 1):
-                    x[i, j] = g[i, j] - eps * (g[i, j - 1] + g[i, j + 1]) + two_dt * (
-                        2.0 * cubic[i, j] - cpt[i, j])
-                x[i, N - 1] = g[i, N - 1] - eps * (g[i, N - 2] + wrap_last) + two_dt * (
-                    2.0 * cubic[i, N - 1] - cpt[i, N - 1])
-            embedded_solve(bands_t, cas_cut, correction, x, work, y, fix)
-            for i in range(n):
-                for j in range(N):
+                    g[j] = 4.0 * ht[i, j] - hpt[i, j]
                     hpt[i, j] = ht[i, j]
+                wrap_first = g[N - 1] if periodic else 0.0
+                wrap_last = g[0] if periodic else 0.0
+                x[i, 0] = g[0] - eps * (g[1] + wrap_first) + two_dt * (
+                    2.0 * cubic[0] - cpt[i, 0])
+                for j in range(1, N - 1):
+                    x[i, j] = g[j] - eps * (g[j - 1] + g[j + 1]) + two_dt * (
+                        2.0 * cubic[j] - cpt[i, j])
+                x[i, N - 1] = g[N - 1] - eps * (g[N - 2] + wrap_last) + two_dt * (
+                    2.0 * cubic[N - 1] - cpt[i, N - 1])
+                for j in range(N):
+                    cpt[i, j] = cubic[j]
+            embedded_solve(bands_t, cas_cut, correction, x, work, y)
+            for i in range(n):
+                for j in range(N):
                     ht[i, j] = x[i, j]
-                    cpt[i, j] = cubic[i, j]
                 for j in range(N, M):
                     x[i, j] = 0.0
         h[s] = ht.T
