@@ -21,9 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from bench_paper_agreement import _same, run_subset  # benchmarks/ is on sys.path
+from bench_paper_agreement import print_comparison, run_subset  # benchmarks/ is on sys.path
 from metachron.ensemble import EnsembleSpec
 from metachron.ensemble.spec import SampleSpec, parse_bc_list, parse_int_list
 from metachron.schemes import embedding
@@ -62,24 +60,7 @@ def main() -> None:
     if any(p.wait() != 0 for p in procs):
         raise SystemExit("a path failed")
     ring, own = (run_subset(specs, args.out / p, workers=1) for p in PATHS)
-    print("| N_c | bc | sample | state (ring / own) | n or chevron | tau_s ring | tau_s own | "
-          "omega ring | omega own | wall ring / own (s) |")
-    print("|---:|---|---:|---|---|---:|---:|---:|---:|---:|")
-    same = 0
-    for key in ring.index:
-        r, s = ring.loc[key], own.loc[key]
-        same += int(r["state"] == s["state"] and _same(r["chevron_index"], s["chevron_index"])
-                    and _same(r["winding_number"], s["winding_number"]))
-        label = "winding_number" if key[1] == "periodic" else "chevron_index"
-        print(f"| {key[0]} | {key[1]} | {key[2]} | {r['state']} / {s['state']} | "
-              f"{r[label]} / {s[label]} | {r['tau_s']:.6f} | "
-              f"{s['tau_s']:.6f} | {r['omega']:.5f} | {s['omega']:.5f} | "
-              f"{r['wall_seconds']:.1f} / {s['wall_seconds']:.1f} |")
-    d_tau = np.abs(ring["tau_s"] - own["tau_s"]).max()
-    d_om = np.abs(ring["omega"] / own["omega"] - 1).max()
-    print(f"\nsame state, winding number and chevron index: {same} of {len(ring)}; max "
-          f"|delta tau_s| = {d_tau:.2e}; max relative delta omega = {d_om:.2e}; summed wall "
-          f"ring {ring['wall_seconds'].sum():.0f} s, own {own['wall_seconds'].sum():.0f} s")
+    print_comparison(ring, own, PATHS, walls=True)
 
 
 if __name__ == "__main__":

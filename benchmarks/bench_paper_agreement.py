@@ -80,29 +80,32 @@ def main() -> None:
         frames[scheme] = run_subset(specs, args.out / scheme, args.workers)
         print(f"{scheme}: {time.perf_counter() - start:.0f} s wall this call, "
               f"{frames[scheme]['wall_seconds'].sum():.0f} s summed over samples")
-    fast, paper = frames["sbdf2"], frames["paper"]
-    print(
-        "| N_c | bc | sample | state (sbdf2 / paper) | n | tau_s sbdf2 | tau_s paper | "
-        "omega sbdf2 | omega paper |"
-    )
-    print("|---:|---|---:|---|---|---:|---:|---:|---:|")
+    print_comparison(frames["sbdf2"], frames["paper"], ("sbdf2", "paper"))
+
+
+def print_comparison(a: pd.DataFrame, b: pd.DataFrame, names: tuple[str, str],
+                     walls: bool = False) -> None:
+    """Table of two summaries of the same samples, sample by sample, and the agreement."""
+    x, y = names
+    print(f"| N_c | bc | sample | state ({x} / {y}) | n or chevron | tau_s {x} | tau_s {y} | "
+          f"omega {x} | omega {y} |" + (f" wall {x} / {y} (s) |" if walls else ""))
+    print("|---:|---|---:|---|---|---:|---:|---:|---:|" + ("---:|" if walls else ""))
     same = 0
-    for key in fast.index:
-        f, p = fast.loc[key], paper.loc[key]
-        same += int(f["state"] == p["state"] and _same(f["winding_number"], p["winding_number"])
-                    and _same(f["chevron_index"], p["chevron_index"]))
-        label = (f"{f['winding_number']} / {p['winding_number']}" if key[1] == "periodic"
-                 else f"chevron {f['chevron_index']} / {p['chevron_index']}")
-        print(
-            f"| {key[0]} | {key[1]} | {key[2]} | {f['state']} / {p['state']} | {label} | "
-            f"{f['tau_s']:.5f} | {p['tau_s']:.5f} | {f['omega']:.4f} | {p['omega']:.4f} |"
-        )
-    d_tau = np.abs(fast["tau_s"] - paper["tau_s"]).max()
-    d_om = np.abs(fast["omega"] / paper["omega"] - 1).max()
-    print(
-        f"\nsame state, winding number and chevron index: {same} of {len(fast)}; "
-        f"max |delta tau_s| = {d_tau:.2e}; max relative delta omega = {d_om:.2e}"
-    )
+    for key in a.index:
+        r, s = a.loc[key], b.loc[key]
+        same += int(r["state"] == s["state"] and _same(r["winding_number"], s["winding_number"])
+                    and _same(r["chevron_index"], s["chevron_index"]))
+        label = "winding_number" if key[1] == "periodic" else "chevron_index"
+        print(f"| {key[0]} | {key[1]} | {key[2]} | {r['state']} / {s['state']} | "
+              f"{r[label]} / {s[label]} | {r['tau_s']:.6f} | {s['tau_s']:.6f} | "
+              f"{r['omega']:.5f} | {s['omega']:.5f} |"
+              + (f" {r['wall_seconds']:.1f} / {s['wall_seconds']:.1f} |" if walls else ""))
+    d_tau = np.abs(a["tau_s"] - b["tau_s"]).max()
+    d_om = np.abs(a["omega"] / b["omega"] - 1).max()
+    print(f"\nsame state, winding number and chevron index: {same} of {len(a)}; "
+          f"max |delta tau_s| = {d_tau:.2e}; max relative delta omega = {d_om:.2e}"
+          + (f"; summed wall {x} {a['wall_seconds'].sum():.0f} s, {y} "
+             f"{b['wall_seconds'].sum():.0f} s" if walls else ""))
 
 
 if __name__ == "__main__":

@@ -174,7 +174,9 @@ def test_embedded_path_is_independent_of_chunking_and_resumes_bit_identically(
     assert np.array_equal(pieces.h, whole.h)
     assert np.array_equal(resumed.h, whole.h)
     assert resumed.is_finite()
-    resumed._ring.arrays["h"][0, 3, 4] = np.nan  # type: ignore[union-attr]
+    broken = resumed.get_state()
+    broken["h"][3, 4] = np.nan
+    resumed.set_state(broken)
     assert not resumed.is_finite()
 
 
@@ -233,3 +235,16 @@ def test_uncoupled_chain_on_the_embedded_path_equals_single_flagella(small_chain
         single.advance(200)
         np.testing.assert_allclose(chain.h[j], single.h[0], rtol=0,
                                    atol=1e-11 * np.abs(h0).max(), equal_nan=False)
+
+
+def test_the_probe_and_the_run_share_one_embedding() -> None:
+    model = chain_model(130)
+    first = SBDF2(model, DT, model.initial_condition())._ring
+    second = SBDF2(model, DT, model.initial_condition())._ring
+    other_dt = SBDF2(model, 2 * DT, model.initial_condition())._ring
+    assert first is not None
+    assert second is not None
+    assert other_dt is not None
+    assert first.embedding is second.embedding
+    assert other_dt.embedding is not first.embedding
+    assert not first.embedding.correction.flags.writeable

@@ -28,6 +28,7 @@ whose own length is 7-smooth): linear in ``N_c``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -127,7 +128,7 @@ class RingEmbedding:
         factors = np.stack([banded_lu(m) for m in systems])[index]
         bands_t = interleave_bands(np.ascontiguousarray(factors))
         if F == 0:  # a ring of a 7-smooth length: nothing to correct
-            return cls(n_flagella, True, ring, cut, np.zeros((0, ring)), bands_t,
+            return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_t,
                        np.zeros((0, 0)))
         inverses = np.stack([np.linalg.inv(m) for m in systems])[index]  # (M, n, n)
         weights = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
@@ -141,6 +142,26 @@ class RingEmbedding:
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
         return cls(n_flagella, bc == "periodic", ring, cut, np.ascontiguousarray(cas_cut),
                    bands_t, np.ascontiguousarray(correction))
+
+
+def ring_embedding(n_flagella: int, bc: str, linear: FloatArray, eps: float, a: float,
+                   b: float) -> RingEmbedding:
+    """:meth:`RingEmbedding.build`, made once per set of arguments and shared (its arrays are
+    read-only): the start-up probe and the run, and the samples of an ensemble, use the same
+    one."""
+    n = linear.shape[0]
+    return _shared_embedding(n_flagella, bc, n, np.ascontiguousarray(linear, float).tobytes(),
+                             float(eps), float(a), float(b))
+
+
+@functools.lru_cache(maxsize=8)
+def _shared_embedding(n_flagella: int, bc: str, n: int, linear: bytes, eps: float, a: float,
+                      b: float) -> RingEmbedding:
+    embedding = RingEmbedding.build(n_flagella, bc, np.frombuffer(linear).reshape(n, n), eps,
+                                    a, b)
+    for array in (embedding.cut, embedding.cas_cut, embedding.bands_t, embedding.correction):
+        array.setflags(write=False)
+    return embedding
 
 
 #: Smallest open chain that the fused SBDF2 kernel solves inside a ring. Measured per sbdf2
@@ -179,38 +200,58 @@ def applies(model: ArrayModel) -> bool:
 class PhysicalSBDF2:
     """SBDF2 in physical space, each implicit solve done inside a ring (:class:`RingEmbedding`).
 
-    Holds ``h^n``, ``h^{n-1}`` and the cubic term ``N^{n-1}``, each of shape
-    ``(S, N_c, n)``, and advances them with the compiled
+    Holds ``h^n``, ``h^{n-1}`` and the cubic term ``N^{n-1}`` (:data:`STATE_KEYS`), each of
+    the state's shape ``(..., N_c, n)``, and advances them with the compiled
     :func:`metachron.schemes.kernels.sbdf2_physical_advance`, whatever the chunking the same
     arithmetic step after step.
     """
 
     def __init__(self, model: ArrayModel, dt: float) -> None:
         params = model.params
-        self.embedding = RingEmbedding.build(params.n_flagella, params.bc, model.linear,
-                                             params.eps, 3.0, 2.0 * dt)
+        self.embedding = ring_embedding(params.n_flagella, params.bc, model.linear, params.eps,
+                                        3.0, 2.0 * dt)
         self.eps = float(params.eps)
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2
-        self.arrays: dict[str, FloatArray] = {}
+        self.shape: tuple[int, ...] = ()
+        self._arrays: dict[str, FloatArray] = {}  # each (S, N_c, n), C-contiguous
 
     @property
     def started(self) -> bool:
         """Whether the physical state is set."""
-        return bool(self.arrays)
+        return bool(self._arrays)
+
+    def clear(self) -> None:
+        """Drop the state (the stepper went back to modal)."""
+        self._arrays = {}
 
     def set(self, arrays: dict[str, FloatArray]) -> None:
-        """Set the state from arrays of any shape ``(..., N_c, n)`` (copied)."""
-        first = np.shape(arrays[STATE_KEYS[0]])
-        self.arrays = {
-            key: np.ascontiguousarray(np.array(arrays[key], dtype=float).reshape(-1, *first[-2:]))
+        """Set the state from :data:`STATE_KEYS` arrays of one shape ``(..., N_c, n)``
+        (copied)."""
+        self.shape = np.shape(arrays[STATE_KEYS[0]])
+        self._arrays = {
+            key: np.ascontiguousarray(np.array(arrays[key], dtype=float).reshape(
+                -1, *self.shape[-2:]))
             for key in STATE_KEYS
         }
+
+    def get(self) -> dict[str, FloatArray]:
+        """Copies of the state arrays, in the state's shape."""
+        return {k: v.reshape(self.shape).copy() for k, v in self._arrays.items()}
+
+    @property
+    def h(self) -> FloatArray:
+        """A copy of ``h^n``."""
+        return self._arrays["h"].reshape(self.shape).copy()
+
+    def is_finite(self) -> bool:
+        """Whether the state holds no NaN or infinity."""
+        return all(bool(np.isfinite(v).all()) for v in self._arrays.values())
 
     def advance(self, n_steps: int) -> None:
         """Advance the state by ``n_steps`` SBDF2 steps."""
         emb = self.embedding
-        a = self.arrays
+        a = self._arrays
         sbdf2_physical_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.periodic,
                                emb.bands_t, emb.cas_cut, emb.correction, self.dt, self.inv_dx2,
                                n_steps)

@@ -142,7 +142,6 @@ class SBDF2(_TwoStep):
     ) -> None:
         self._ring: PhysicalSBDF2 | None = None
         super().__init__(model, dt, h0)
-        self._shape = self._u.shape
         self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
         basis = model.basis
         self._transform = (
@@ -168,13 +167,13 @@ class SBDF2(_TwoStep):
     @u.setter
     def u(self, value: FloatArray) -> None:
         if self._ring is not None:
-            self._ring.arrays = {}
+            self._ring.clear()
         self._u = value
 
     @property
     def h(self) -> FloatArray:
         if (ring := self._started_ring()) is not None:
-            return ring.arrays["h"].reshape(self._shape).copy()
+            return ring.h
         return super().h
 
     def _enter_physical(self) -> None:
@@ -183,14 +182,13 @@ class SBDF2(_TwoStep):
         assert self.u_prev is not None
         assert self.n_prev is not None
         basis = self.model.basis
-        self._shape = self._u.shape
         self._ring.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
                          "cubic_prev": basis.from_modes(self.n_prev)})
         self.u_prev = self.n_prev = None
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
-            return {k: v.reshape(self._shape).copy() for k, v in ring.arrays.items()}
+            return ring.get()
         return super().get_state()
 
     def set_state(self, state: dict[str, FloatArray]) -> None:
@@ -198,7 +196,6 @@ class SBDF2(_TwoStep):
             if self._ring is None:
                 raise ValueError("the state is of the embedded path, which this run "
                                  "does not use")
-            self._shape = np.shape(state[embedding.STATE_KEYS[0]])
             self._ring.set(state)
             return
         super().set_state(state)
@@ -207,7 +204,7 @@ class SBDF2(_TwoStep):
 
     def is_finite(self) -> bool:
         if (ring := self._started_ring()) is not None:
-            return all(bool(np.isfinite(v).all()) for v in ring.arrays.values())
+            return ring.is_finite()
         return super().is_finite()
 
     # -- stepping --------------------------------------------------------------------------
@@ -216,14 +213,12 @@ class SBDF2(_TwoStep):
         return self._solver.apply(rhs)
 
     def step(self) -> None:
-        if self._ring is not None:
-            if self._ring.started:
-                self._ring.advance(1)
-                return
-            super().step()  # the start-up step, in the mode basis
-            self._enter_physical()
+        if (ring := self._started_ring()) is not None:
+            ring.advance(1)
             return
-        super().step()
+        super().step()  # in the mode basis (on the embedded path: the start-up step)
+        if self._ring is not None:
+            self._enter_physical()
 
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` steps with the fused compiled kernel.

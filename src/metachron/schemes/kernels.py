@@ -185,14 +185,7 @@ def sbdf2_advance(
                 np.dot(second, u[s], h)
             else:
                 transform_rows(transform, first, second, u[s], h)
-            for j in range(K):
-                row = h[j]
-                d = (row[1] - 2.0 * row[0]) * inv_dx2
-                cubic[j, 0] = d * d * d
-                for i in range(1, n - 1):
-                    d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
-                    cubic[j, i] = d * d * d
-                cubic[j, n - 1] = 0.0
+            cubic_of_second_derivative(h.reshape(1, K, n), inv_dx2, cubic.reshape(1, K, n))
             if transform == DENSE:
                 np.dot(first, cubic, n_hat)
             else:
