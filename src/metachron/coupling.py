@@ -34,11 +34,9 @@ import dataclasses
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron import transforms
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 def kernel_weights(coupling_range: int, coupling_decay: float) -> FloatArray:

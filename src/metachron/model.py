@@ -14,14 +14,12 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.coupling import ModeBasis, mode_basis
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
 from metachron.seeding import initial_phases
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 class ArrayModel:

@@ -20,8 +20,7 @@ from numpy.typing import NDArray
 from metachron.errors import ParameterError, SimulationBlowUp
 from metachron.io import write_checkpoint
 from metachron.schemes.base import Stepper
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 @dataclasses.dataclass

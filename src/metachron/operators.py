@@ -20,9 +20,8 @@ import dataclasses
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Offset of unknown ``h_1`` in the extended vector ``[h_-1, h_0, h_1, ..., h_n, h_n+1, h_n+2]``.
 _OFFSET = 2

@@ -21,13 +21,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.errors import ParameterError
 from metachron.model import ArrayModel
 from metachron.schemes.base import Stepper
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Span of the probe in units of ``1 / g_max``, the e-folding time of the fastest linear mode
 #: (rate ``g_max * max_k (2 k^2 - k^4) = g_max``): physical growth within it is below e^0.2.

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from metachron import __version__
@@ -39,8 +38,7 @@ from metachron.runfile import RUN_FORMAT, RUN_FORMAT_VERSION
 from metachron.schemes import DEFAULT_SCHEME, get_scheme
 from metachron.schemes.base import Stepper
 from metachron.seeding import initial_phases
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Default recording interval (rounded to a multiple of dt): 20 frames per isolated period.
 DEFAULT_RECORD_EVERY = 0.05

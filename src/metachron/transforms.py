@@ -18,9 +18,8 @@ import numba
 import numpy as np
 import rocket_fft  # noqa: F401  (registers numpy.fft and scipy.fft with numba)
 import scipy.fft
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Codes of the mode transform used by the fused kernels: a dense product, the FFTs, and the
 #: dense products folded by the transforms' symmetry (half the multiply-adds).

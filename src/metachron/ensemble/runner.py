@@ -48,7 +48,6 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from numpy.typing import NDArray
 
 from metachron import __version__
 from metachron.ensemble.spec import AnalysisSettings, SampleSpec
@@ -65,8 +64,7 @@ from metachron.observers import Observer, RunContext
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
 from metachron.simulate import SimulationResult, simulate
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 SAMPLE_FORMAT = "metachron-sample"
 SAMPLE_FORMAT_VERSION = 1

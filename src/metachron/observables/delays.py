@@ -30,8 +30,8 @@ from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 #: Largest GEMM (multiply-adds) per pair and block. Small GEMMs run single-threaded in

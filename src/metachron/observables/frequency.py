@@ -12,12 +12,11 @@ periodic with at most ``K`` harmonics the fit is exact, however few periods are 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
 from metachron.errors import MetachronError, ParameterError
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Zero-padding factor of the coarse FFT.
 _PAD = 8

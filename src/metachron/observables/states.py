@@ -35,8 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
 from metachron.observables.delays import predicted_delay, winding_number
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 STATES: tuple[str, ...] = ("in-phase", "metachronal", "chevron", "unsynchronized")
 #: Default phase tolerance ``tol_phase`` (rad) below which a pair counts as in phase.

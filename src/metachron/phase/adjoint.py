@@ -19,12 +19,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.errors import NotConvergedError
 from metachron.phase.limit_cycle import LimitCycle, OscillatorSystem, spectral_derivative
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 def zero_mode(system: OscillatorSystem, cycle: LimitCycle) -> FloatArray:

@@ -24,11 +24,10 @@ import dataclasses
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from metachron.phase.coupling_function import CouplingFunction
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,11 +29,10 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from metachron.errors import ParameterError, RunFileError
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Names of the two coefficient variables in a Gamma netCDF file.
 COS_VARIABLE = "gamma_cos"

@@ -29,8 +29,7 @@ import scipy.linalg.lapack
 from numpy.typing import NDArray
 
 from metachron.errors import NotConvergedError
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 _S6 = math.sqrt(6.0)
 #: Radau IIA (3 stages, order 5) Butcher tableau (Hairer & Wanner, Solving ODEs II, IV.5).

@@ -29,8 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.seeding import derive_seed, initial_phases
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 BOUNDARIES = ("periodic", "open")
 
 #: Final-state labels of :func:`run_ensemble` (variable ``state``).

@@ -48,8 +48,8 @@ from metachron.phase.limit_cycle import (
     spectral_derivative,
 )
 from metachron.schemes import get_scheme
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 #: Fewest Radau IIA steps per period used for the flagellum's cycle (period converged to ~1e-11).

@@ -28,8 +28,8 @@ from scipy.optimize import brentq
 
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.phase.phase_model import check_model, links_from_theta
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 STABLE, MARGINAL, UNSTABLE = "stable", "marginal", "unstable"

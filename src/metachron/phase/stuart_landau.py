@@ -18,11 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from metachron.phase.limit_cycle import OscillatorSystem
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 def stuart_landau_system(

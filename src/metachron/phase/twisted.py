@@ -20,8 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from metachron.errors import ParameterError
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 def _support(k: float) -> NDArray[np.float64]:

@@ -23,15 +23,13 @@ import math
 
 import numpy as np
 import scipy.integrate
-from numpy.typing import NDArray
 
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.phase.limit_cycle import FourierInterpolant
 from metachron.phase.reduction import PhaseReduction
 from metachron.schemes import get_scheme
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 
 class PhaseProjector:

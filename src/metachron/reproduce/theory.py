@@ -63,8 +63,8 @@ from metachron.phase.stability import twisted_state_stability
 from metachron.phase.twisted import fit_discrete_gaussian
 from metachron.seeding import derive_seed, initial_phases
 from metachron.simulate import simulate
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 #: The paper's reported frequencies (Sec. III A): synchronized, and N_c = 50 at tau ~ 0.05.

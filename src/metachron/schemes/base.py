@@ -17,13 +17,11 @@ from collections.abc import Callable
 from typing import ClassVar, TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.errors import ParameterError
 from metachron.model import ArrayModel
 from metachron.schemes.kernels import cubic_of_second_derivative
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 _REGISTRY: dict[str, type[Stepper]] = {}
 S = TypeVar("S", bound="type[Stepper]")

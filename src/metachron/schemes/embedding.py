@@ -38,8 +38,8 @@ from metachron import transforms
 from metachron.coupling import HartleyBasis, SineBasis
 from metachron.model import ArrayModel
 from metachron.schemes.kernels import banded_lu, interleave_bands, sbdf2_physical_advance
+from metachron.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: Largest prime factor of a ring length (pocketfft has fast passes for 2, 3, 4, 5 and 7).

@@ -11,7 +11,6 @@ import math
 from typing import ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
@@ -19,9 +18,7 @@ from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.embedding import PhysicalSBDF2
 from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands, sbdf2_advance
-
-FloatArray = NDArray[np.float64]
-
+from metachron.types import FloatArray
 
 #: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
 #: stable; the explicit cubic term is not. Measured: SBDF2 stays bounded through saturated

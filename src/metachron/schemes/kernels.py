@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
 from metachron.transforms import DENSE, hartley_last, transform_rows
-
-FloatArray = NDArray[np.float64]
+from metachron.types import FloatArray
 
 #: Half bandwidth of the pentadiagonal systems.
 BANDWIDTH = 2
