@@ -27,12 +27,12 @@ from pathlib import Path
 import pandas as pd
 
 from metachron.ensemble import collect_summary, read_summary
+from metachron.phase.frequency import TheoryInputs
+from metachron.phase.linear_stage import linear_stage
 from metachron.phase.reduction import phase_reduce
 from metachron.reproduce.theory import (
     PAPER_N,
-    TheoryInputs,
     limit_cycle_start_runs,
-    linear_stage,
     phase_model_windings,
     theory_report,
     twisted_runs,

@@ -1,5 +1,7 @@
-"""metachron.reproduce.theory: frequency formulas, harmonic weights, the linear stage,
-selection tables and the report, on exact cases and a tiny synthetic summary."""
+"""The weak-coupling theory against the simulations: the frequency formulas and harmonic weights
+(metachron.phase.frequency), the linear stage (metachron.phase.linear_stage), and the drivers,
+tables and report of metachron.reproduce.theory, on exact cases, a tiny synthetic summary and the
+committed reproduction (docs/reproduction/summary.csv against docs/theory_data/*.csv)."""
 
 from __future__ import annotations
 
@@ -13,24 +15,25 @@ import pytest
 from metachron.errors import ParameterError
 from metachron.phase.continuum import collective_frequency
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
-from metachron.reproduce.theory import (
-    LinearStage,
+from metachron.phase.frequency import (
     TheoryInputs,
-    _wave_velocity,
     beat_harmonic_weights,
     frequency_predictions,
-    frequency_table,
     gain_frequency,
+    weighted_gain_frequency,
+)
+from metachron.phase.linear_stage import LinearStage, linear_stage_phases
+from metachron.phase.phase_model import run_ensemble
+from metachron.reproduce.theory import (
+    _wave_velocity,
+    frequency_table,
     limit_cycle_state,
-    linear_stage_phases,
     paper_numbers,
     periodic_states,
     phase_model_windings,
     sample_agreement,
     selection_table,
     theory_report,
-    weighted_gain_frequency,
 )
 
 OMEGA = 1.117935
@@ -67,7 +70,7 @@ def test_weighted_gain_reduces_to_gain_and_to_resummed_gamma() -> None:
     resummed = OMEGA / (1 - EPS * (GAMMA(psi) + GAMMA(-psi)))
     assert np.allclose(weighted_gain_frequency(OMEGA, psi, EPS, GAMMA.cos_coeffs[1:]),
                        resummed, rtol=1e-13)
-    # ... whose first order in eps is Eq. (collective-frequency)
+    # ... whose first order in eps is Eq. 46
     small = 1e-5
     diff = (weighted_gain_frequency(OMEGA, psi, small, GAMMA.cos_coeffs[1:])
             - collective_frequency(GAMMA, psi, small, OMEGA))
@@ -116,7 +119,7 @@ def test_wave_velocity_of_a_travelling_crest() -> None:
     psi0 = 2 * math.pi * n / nf
     t = np.arange(0.0, 4.0, 0.01)
     h = np.cos(big_omega * t[:, None] + psi0 * np.arange(nf)[None, :])
-    # Eq. (phase-velocity-1), d = 1: toward -nu for psi0 > 0
+    # Eq. 50, d = 1: toward -nu for psi0 > 0
     assert _wave_velocity(h, t, n, 1.0) == pytest.approx(-big_omega / psi0, rel=1e-10)
 
 
@@ -238,3 +241,35 @@ def test_theory_report_writes_tables_and_figures(tmp_path: Path) -> None:
     sel = pd.read_csv(tmp_path / "theory_data" / "selection.csv").set_index("n_flagella")
     assert sel.loc[10, "pm_meta"] == 1
     assert sel.loc[30, "sim_meta"] == 2
+
+
+def _csv_text(frame: pd.DataFrame) -> str:
+    text: str = frame.to_csv(index=False, float_format="%.10g")
+    return text
+
+
+def test_tables_from_the_committed_reproduction_match_docs_theory_data() -> None:
+    # docs/theory_data/*.csv were written by benchmarks/theory_vs_simulation.py on the committed
+    # ensemble; the tables that need only its summary and the phase reduction must come out
+    # byte-identical (the phase-model and twisted-start parts need long runs and are left out)
+    from metachron.ensemble import read_summary
+    from metachron.phase.reduction import phase_reduce
+
+    root = Path(__file__).resolve().parents[1] / "docs"
+    summary = read_summary(root / "reproduction" / "summary.csv")
+    theory = TheoryInputs.from_reduction(phase_reduce())
+    states = periodic_states(summary)
+    sync = states[states["n"] == 0]["omega"]
+    paper = paper_numbers(theory, float(sync.mean()))
+    assert _csv_text(paper) == (root / "theory_data" / "paper.csv").read_text()
+    committed = (root / "theory_data" / "frequencies.csv").read_text().splitlines()
+    ensemble_rows = [line for line in committed if line.startswith("ensemble,")]
+    assert len(ensemble_rows) == 18
+    got = _csv_text(frequency_table(states, theory)).splitlines()
+    assert got == committed[:1] + ensemble_rows
+    # the simulation's 13 columns of the selection table (no phase-model columns)
+    sim = selection_table(states, summary, {}, theory)
+    assert list(sim.columns)[-1] == "sim_k_err"
+    want = [",".join(line.split(",")[:13])
+            for line in (root / "theory_data" / "selection.csv").read_text().splitlines()]
+    assert _csv_text(sim).splitlines() == want

@@ -1,5 +1,7 @@
 """Figures of the phase-reduced theory (Sec. IV): growth rates, stable counts, continuum
-coefficients, collective frequency and wave velocity, winding-number histograms.
+coefficients, collective frequency and wave velocity, winding-number histograms, and the
+theory against the simulations (frequencies, their errors, the selection of twisted states;
+the figures of docs/theory.md).
 
 Every function returns a :class:`matplotlib.figure.Figure` built without pyplot, so no
 backend or global state is touched; save it with ``fig.savefig(path)``.
@@ -10,21 +12,37 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from metachron.phase.continuum import collective_frequency, continuum_coefficients, wave_velocity
 from metachron.phase.coupling_function import CouplingFunction
+from metachron.phase.frequency import (
+    FORMULAS,
+    PAPER_OMEGA_META,
+    PAPER_OMEGA_SYNC,
+    PAPER_TAU_META,
+    TheoryInputs,
+    frequency_predictions,
+    gain_frequency,
+)
 from metachron.phase.stability import StabilityAnalysis, stable_counts
 from metachron.phase.twisted import GaussianFit, discrete_gaussian_pmf
 
 _STYLE = {"stable": ("-", "tab:blue"), "marginal": (":", "tab:gray"),
           "unstable": ("--", "tab:red")}
+_COLORS = {10: "tab:blue", 20: "tab:olive", 30: "tab:orange", 50: "tab:green",
+           70: "tab:red", 100: "tab:purple"}
+
+
+def _color(n: int) -> str:
+    return _COLORS.get(n, "tab:gray")
 
 
 def plot_growth_rates(res: StabilityAnalysis) -> Figure:
-    """``Re Lambda`` versus ``q = 2 pi k / N_c`` for each winding number (Eq.
-    (linear-growth-rate-a)); stable states solid, marginal dotted, unstable dashed."""
+    """``Re Lambda`` versus ``q = 2 pi k / N_c`` for each winding number (Eq. 32);
+    stable states solid, marginal dotted, unstable dashed."""
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
     n = res.n_flagella
@@ -59,7 +77,7 @@ def plot_stable_counts(gamma: CouplingFunction, n_values: ArrayLike, eps: float 
 
 def plot_continuum_coefficients(gamma: CouplingFunction, eps: float = 0.4,
                                 omega: float = 1.1, d: float = 1.0) -> Figure:
-    """``V(psi)``, ``D(psi)``, ``S(psi)`` of Eq. (psi-continuum) on ``(-pi, pi]``."""
+    """``V(psi)``, ``D(psi)``, ``S(psi)`` of Eqs. 39-42 on ``(-pi, pi]``."""
     psi = np.linspace(-math.pi, math.pi, 361)
     c = continuum_coefficients(gamma, psi, eps, omega, d)
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
@@ -74,7 +92,7 @@ def plot_continuum_coefficients(gamma: CouplingFunction, eps: float = 0.4,
 
 def plot_collective_frequency(gamma: CouplingFunction, eps: float = 0.4, omega: float = 1.1,
                               d: float = 1.0) -> Figure:
-    """``Omega(psi_0)`` (Eq. (collective-frequency)) and ``v_m`` (Eq. (phase-velocity-2))."""
+    """``Omega(psi_0)`` (Eqs. 46-47) and ``v_m = -d Omega / psi_0`` (Eq. 51)."""
     psi = np.linspace(-math.pi, math.pi, 360)
     fig = Figure(figsize=(6.0, 6.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
@@ -105,4 +123,116 @@ def plot_winding_histogram(q: ArrayLike, fit: GaussianFit | None = None,
     ax.set_ylabel("probability")
     ax.set_title(title)
     ax.legend()
+    return fig
+
+
+def plot_frequency_comparison(theory: TheoryInputs, states: pd.DataFrame,
+                              twisted: pd.DataFrame | None = None) -> Figure:
+    """``omega`` against ``tau_s``: simulation points and the formulas as curves.
+
+    Every formula depends on ``psi_0`` only, so the curve ``(psi_0 / Omega(psi_0),
+    Omega(psi_0))`` is common to all ``N_c``; the allowed states of each ``N_c``
+    (``psi_0 = 2 pi n / N_c``) sit on it. Left: the full stable band ``|psi_0| < pi/2``;
+    right: the ensemble's range.
+
+    Parameters
+    ----------
+    theory
+        The reduction's numbers.
+    states
+        Simulated samples with ``n_flagella``, ``tau_s`` and ``omega`` (one point each).
+    twisted
+        Optional targeted runs (same columns), drawn as open diamonds.
+    """
+    psi = np.linspace(-0.5 * math.pi, 0.5 * math.pi, 721)
+    pred = frequency_predictions(theory, psi)
+    fig = Figure(figsize=(10.0, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, reach in zip(axes, (None, 0.075), strict=True):
+        for col, style in (("omega_weak", "k:"), ("omega_gain", "C0-"),
+                           ("omega_gain_gamma", "C3--")):
+            ax.plot(psi / pred[col], pred[col], style, lw=1.2, label=FORMULAS[col])
+        e = theory.eps
+        scaled = gain_frequency(PAPER_OMEGA_SYNC * (1 - 2 * e), psi, e)
+        ax.plot(psi / scaled, scaled, color="0.6", lw=0.8, label="gain scaled to 5.4 (paper)")
+        ax.plot([0.0, PAPER_TAU_META], [PAPER_OMEGA_SYNC, PAPER_OMEGA_META], "k*", ms=9,
+                label="paper: 5.4, 4.8 (N_c = 50)")
+        for nf in sorted(states["n_flagella"].unique()):
+            g = states[states["n_flagella"] == nf]
+            ax.plot(g["tau_s"], g["omega"], "o", ms=4, color=_color(int(nf)), alpha=0.6,
+                    label=f"ensemble N_c = {nf} ({len(g)})")
+        if twisted is not None and len(twisted):
+            ax.plot(twisted["tau_s"], twisted["omega"], "D", mfc="none", mec="k", ms=7,
+                    label="twisted starts (limit cycle)")
+        if reach is not None:
+            ax.set_xlim(-reach, reach)
+            ax.set_ylim(4.5, 5.8)
+        ax.set_xlabel(r"steady delay $\tau_s$")
+        ax.set_ylabel(r"beat frequency $\omega$")
+    axes[0].set_title(r"all $|\psi_0| < \pi/2$")
+    axes[1].set_title("ensemble range")
+    axes[1].legend(fontsize=6.5, loc="lower center")
+    return fig
+
+
+def plot_frequency_errors(table: pd.DataFrame) -> Figure:
+    """Relative error ``Omega_formula / omega_sim - 1`` of each gain formula against ``psi_0``.
+
+    ``table`` has the columns ``n``, ``psi0`` and ``err_gain*`` of
+    :func:`metachron.reproduce.theory.frequency_table`; in-phase rows (``n = 0``) are left out.
+    """
+    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    t = table[table["n"] != 0]
+    markers = {"gain": "o", "gain_gamma": "s", "gain_h0": "^", "gain_u0": "v"}
+    for key, mk in markers.items():
+        ax.plot(np.abs(t["psi0"]), 100 * t["err_" + key], mk, mfc="none",
+                label=FORMULAS["omega_" + key])
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel(r"$|\psi_0|$ (rad)")
+    ax.set_ylabel(r"$\Omega_{\rm formula}/\omega_{\rm sim} - 1$ (%)")
+    ax.set_title("gain formulas against the simulations (weak coupling: -60 % ... -10 %)")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def plot_selection(table: pd.DataFrame, labels: dict[str, str]) -> Figure:
+    """Share of metachronal samples (left) and the Gaussian ``k`` (right) against ``N_c``.
+
+    Parameters
+    ----------
+    table
+        One row per ``N_c`` with ``{label}_share``, ``{label}_low``, ``{label}_high`` (Wilson
+        interval), ``{label}_k`` and ``{label}_k_err`` for each label
+        (:func:`metachron.reproduce.theory.selection_table`).
+    labels
+        ``{label: legend text}``; labels without columns in ``table`` are skipped.
+    """
+    fig = Figure(figsize=(10.0, 4.0), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    n = table["n_flagella"].to_numpy(dtype=float)
+    for i, (label, text) in enumerate(labels.items()):
+        if f"{label}_share" not in table:
+            continue
+        x = n * (1 + 0.02 * (i - 1))
+        p = table[f"{label}_share"].to_numpy(dtype=float)
+        lo, hi = table[f"{label}_low"].to_numpy(float), table[f"{label}_high"].to_numpy(float)
+        has = np.isfinite(p)
+        bars = np.clip(np.vstack([p - lo, hi - p]), 0.0, None)
+        ax1.errorbar(x[has], 100 * p[has], yerr=100 * bars[:, has], fmt="o-", capsize=3,
+                     label=text)
+        k = table[f"{label}_k"].to_numpy(dtype=float)
+        err = table[f"{label}_k_err"].to_numpy(dtype=float)
+        ok = np.isfinite(k)
+        ax2.errorbar(x[ok], k[ok], yerr=err[ok], fmt="o-", capsize=3, label=text)
+    ax1.set_xlabel(r"$N_c$")
+    ax1.set_ylabel("metachronal samples (%)")
+    ax1.legend(fontsize=7)
+    ax2.set_xscale("log")
+    ax2.set_yscale("log")
+    ref = np.array([10.0, 100.0])
+    ax2.plot(ref, 10.0 / ref, "k:", lw=0.8, label=r"$\propto 1/N_c$")
+    ax2.set_xlabel(r"$N_c$")
+    ax2.set_ylabel(r"$k$ in $P(n) \propto e^{-k n^2}$")
+    ax2.legend(fontsize=7)
     return fig
