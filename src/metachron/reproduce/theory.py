@@ -38,6 +38,7 @@ from metachron.phase.frequency import (
     frequency_predictions,
     gain_frequency,
 )
+from metachron.phase.limit_cycle import FourierInterpolant
 from metachron.phase.linear_stage import LinearStage, linear_stage, linear_stage_phases
 from metachron.phase.phase_model import (
     integrate_phase_model,
@@ -147,16 +148,11 @@ def limit_cycle_state(cycle: ArrayLike, phases: ArrayLike) -> FloatArray:
     """``h_j = h_0(xi, theta_j)`` by trigonometric interpolation of the sampled cycle.
 
     ``cycle`` holds ``h_0`` at ``theta_k = 2 pi k / M`` (shape ``(M, n_xi)``); returns the
-    array state ``(N_c, n_xi)`` on the saturated limit cycle (instead of Eq. 4's tiny start).
+    array state ``(N_c, n_xi)`` on the saturated limit cycle (instead of Eq. 4's tiny start),
+    by :class:`metachron.phase.limit_cycle.FourierInterpolant`.
     """
-    h = np.asarray(cycle, dtype=float)
-    m_pts = h.shape[0]
-    coef = np.fft.rfft(h, axis=0) / m_pts
-    m = np.arange(coef.shape[0])
-    mult = np.where((m == 0) | ((m_pts % 2 == 0) & (m == m_pts // 2)), 1.0, 2.0)
-    th = np.asarray(phases, dtype=float).ravel()
-    out: FloatArray = np.real((np.exp(1j * np.outer(th, m)) * mult) @ coef)
-    return out
+    interp = FourierInterpolant(np.asarray(cycle, dtype=float))
+    return interp(np.asarray(phases, dtype=float).ravel())
 
 
 def _wave_velocity(h_end: FloatArray, times: FloatArray, n: int, t_from: float) -> float:
