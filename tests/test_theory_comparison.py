@@ -273,3 +273,20 @@ def test_tables_from_the_committed_reproduction_match_docs_theory_data() -> None
     want = [",".join(line.split(",")[:13])
             for line in (root / "theory_data" / "selection.csv").read_text().splitlines()]
     assert _csv_text(sim).splitlines() == want
+
+
+def test_theory_imports_flow_one_way() -> None:
+    # phase/ never imports reproduce/ or plotting/ (nor matplotlib); plotting never imports
+    # reproduce
+    import subprocess
+    import sys
+
+    code = ("import sys, metachron.phase.frequency, metachron.phase.linear_stage; "
+            "a = sorted(m for m in sys.modules if m.split('.')[:2] in "
+            "(['metachron', 'reproduce'], ['metachron', 'plotting']) or m == 'matplotlib'); "
+            "import metachron.plotting.theory; "
+            "b = sorted(m for m in sys.modules if m.startswith('metachron.reproduce')); "
+            "print(a, b)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[] []"
