@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from _common import output_dir
 from metachron.phase.continuum import continuum_coefficients, wave_velocity
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
+from metachron.phase.phase_model import run_phase_model_ensemble
 from metachron.phase.stability import twisted_state_stability
 from metachron.phase.twisted import winding_statistics
 
@@ -48,8 +48,8 @@ def main() -> None:
     for n in (10, 30):
         res = twisted_state_stability(gamma, n, EPS, OMEGA)
         print(f"N_c = {n}: stable winding numbers {res.stable}")
-        ensembles[n] = run_ensemble(n, SAMPLES, gamma, bc="periodic", eps=EPS, omega=OMEGA,
-                                    seed=1, t_max=5000.0)
+        ensembles[n] = run_phase_model_ensemble(n, SAMPLES, gamma, bc="periodic", eps=EPS,
+                                                omega=OMEGA, seed=1, t_max=5000.0)
         counts = Counter(ensembles[n]["winding"].values.tolist())
         print(f"  selected from {SAMPLES} random starts: {dict(sorted(counts.items()))}")
 

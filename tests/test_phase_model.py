@@ -16,7 +16,7 @@ from metachron.phase.phase_model import (
     phase_rates,
     psi_from_theta,
     psi_rates,
-    run_ensemble,
+    run_phase_model_ensemble,
     twisted_state,
     winding_number,
     wrap_phase,
@@ -64,7 +64,7 @@ def test_open_pair_obeys_two_oscillator_equation() -> None:
 
 
 def test_open_pair_ends_in_phase_for_sinusoidal_gamma() -> None:
-    ds = run_ensemble(2, 16, SIN, bc="open", seed=5, t_max=400.0, tol=1e-9)
+    ds = run_phase_model_ensemble(2, 16, SIN, bc="open", seed=5, t_max=400.0, tol=1e-9)
     assert bool(ds["converged"].all())
     np.testing.assert_allclose(ds["psi"].values, 0.0, atol=1e-8)
     assert set(ds["state"].values) == {"in-phase"}
@@ -87,10 +87,10 @@ def test_measured_frequency_equals_collective_frequency() -> None:
 
 def test_ensemble_reproducible_and_batch_independent() -> None:
     kw = {"bc": "periodic", "seed": 11, "t_max": 3000.0}
-    full = run_ensemble(12, 6, SIN, **kw)
-    again = run_ensemble(12, 6, SIN, **kw)
-    part_a = run_ensemble(12, 0, SIN, samples=[0, 1, 2], **kw)
-    part_b = run_ensemble(12, 0, SIN, samples=[5, 3, 4], **kw)
+    full = run_phase_model_ensemble(12, 6, SIN, **kw)
+    again = run_phase_model_ensemble(12, 6, SIN, **kw)
+    part_a = run_phase_model_ensemble(12, 0, SIN, samples=[0, 1, 2], **kw)
+    part_b = run_phase_model_ensemble(12, 0, SIN, samples=[5, 3, 4], **kw)
     np.testing.assert_array_equal(full["psi"].values, again["psi"].values)
     for part in (part_a, part_b):
         sub = full.sel(sample=part["sample"].values)
@@ -101,7 +101,7 @@ def test_ensemble_reproducible_and_batch_independent() -> None:
 
 
 def test_ensemble_states_are_twisted_and_consistent() -> None:
-    ds = run_ensemble(10, 20, SIN, seed=2, t_max=5000.0)
+    ds = run_phase_model_ensemble(10, 20, SIN, seed=2, t_max=5000.0)
     assert set(ds["state"].values) == {"twisted"}
     q = ds["winding"].values
     # only linearly stable states (|q| < N/4 = 2.5) can be reached
@@ -111,7 +111,7 @@ def test_ensemble_states_are_twisted_and_consistent() -> None:
 
 
 def test_initial_phases_come_from_seeding() -> None:
-    ds = run_ensemble(6, 1, SIN, seed=4, t_max=0.0, tol=0.0)
+    ds = run_phase_model_ensemble(6, 1, SIN, seed=4, t_max=0.0, tol=0.0)
     theta0 = initial_phases(derive_seed(4, 6, "periodic", 0), 6)
     np.testing.assert_allclose(ds["psi"].values[0], psi_from_theta(theta0, "periodic"))
 
@@ -126,7 +126,7 @@ def test_classify_chain() -> None:
 
 
 def test_open_chain_ends_in_chevron() -> None:
-    ds = run_ensemble(40, 4, SIN, bc="open", seed=1, t_max=3000.0)
+    ds = run_phase_model_ensemble(40, 4, SIN, bc="open", seed=1, t_max=3000.0)
     assert set(ds["state"].values) == {"chevron"}
     assert np.all(ds["left_sign"].values == 1)
     # far from the apex the end oscillators lock only if Gamma(psi) = 0 (left end) and
@@ -137,10 +137,37 @@ def test_open_chain_ends_in_chevron() -> None:
 
 def test_bad_parameters() -> None:
     with pytest.raises(ParameterError, match="n_flagella"):
-        run_ensemble(1, 3, SIN)
+        run_phase_model_ensemble(1, 3, SIN)
     with pytest.raises(ParameterError, match="bc"):
-        run_ensemble(4, 3, SIN, bc="closed")
+        run_phase_model_ensemble(4, 3, SIN, bc="closed")
     with pytest.raises(ParameterError, match="eps"):
-        run_ensemble(4, 3, SIN, eps=-0.1)
+        run_phase_model_ensemble(4, 3, SIN, eps=-0.1)
     with pytest.raises(ParameterError, match="n_samples"):
-        run_ensemble(4, 0, SIN)
+        run_phase_model_ensemble(4, 0, SIN)
+
+
+def test_states_map_onto_the_simulation_vocabulary() -> None:
+    from metachron.observables.states import STATES
+    from metachron.phase.phase_model import PHASE_MODEL_STATES, simulation_state
+
+    assert simulation_state("twisted", 2) == "metachronal"
+    assert simulation_state("twisted", -1) == "metachronal"
+    assert simulation_state("twisted", 0) == "in-phase"
+    assert simulation_state("in-phase") == "in-phase"
+    assert simulation_state("chevron") == "chevron"
+    assert simulation_state("uniform-sign") == "metachronal"
+    for extra in ("nonuniform", "other", "not-converged"):
+        assert simulation_state(extra) == "unsynchronized"
+    # the shared names mean the same state; every simulation state is reached
+    assert {simulation_state(s, q) for s in PHASE_MODEL_STATES for q in (0, 1)} == set(STATES)
+    with pytest.raises(ParameterError, match="state"):
+        simulation_state("metachronal")
+
+
+def test_deprecated_run_ensemble_alias_gives_the_same_dataset() -> None:
+    from metachron.phase.phase_model import run_ensemble
+
+    kw = {"seed": 7, "t_max": 200.0}
+    old = run_ensemble(6, 3, SIN, **kw)
+    new = run_phase_model_ensemble(6, 3, SIN, **kw)
+    assert old.identical(new)

@@ -13,7 +13,7 @@ import pytest
 from metachron.errors import ParameterError
 from metachron.phase.continuum import collective_frequency
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
+from metachron.phase.phase_model import run_phase_model_ensemble
 from metachron.reproduce.theory import (
     LinearStage,
     TheoryInputs,
@@ -210,7 +210,7 @@ def test_linear_stage_filter() -> None:
 def test_phase_model_windings_match_run_ensemble() -> None:
     theory = TheoryInputs(omega=1.1, gamma=CouplingFunction.sinusoidal(1.0, -0.3 * math.pi))
     mine = phase_model_windings(theory, 8, 6, seed=3, t_max=3000.0)
-    ref = run_ensemble(8, 6, theory.gamma, eps=0.4, omega=1.1, seed=3, t_max=3000.0)
+    ref = run_phase_model_ensemble(8, 6, theory.gamma, eps=0.4, omega=1.1, seed=3, t_max=3000.0)
     assert list(mine["winding"]) == list(ref["winding"].values)
     assert list(mine["state"]) == list(ref["state"].values)
     with pytest.raises(ParameterError, match="start"):

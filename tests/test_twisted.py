@@ -9,7 +9,7 @@ import pytest
 
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
+from metachron.phase.phase_model import run_phase_model_ensemble
 from metachron.phase.twisted import (
     discrete_gaussian_pmf,
     fit_discrete_gaussian,
@@ -77,7 +77,7 @@ def test_power_law_exponent() -> None:
 
 def test_winding_statistics_from_ensembles() -> None:
     g = CouplingFunction.sinusoidal(1.0, -0.3 * math.pi)
-    ens = {n: run_ensemble(n, 12, g, seed=3, t_max=4000.0) for n in (8, 16)}
+    ens = {n: run_phase_model_ensemble(n, 12, g, seed=3, t_max=4000.0) for n in (8, 16)}
     stats = winding_statistics(ens)
     assert list(stats["n_flagella"].values) == [8, 16]
     for n in (8, 16):

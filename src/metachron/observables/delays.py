@@ -29,6 +29,7 @@ import xarray as xr
 from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
+from metachron.angles import winding_number as ring_winding
 from metachron.errors import ParameterError
 from metachron.types import FloatArray
 
@@ -292,7 +293,7 @@ def delays_dataarray(
 
 
 def winding_number(tau: ArrayLike, omega: float) -> int:
-    """Winding number ``n`` of a periodic ring: ``sum_j omega tau_j = 2 pi n``, Eq. (7).
+    """Winding number ``n`` of a periodic ring: ``sum_j omega tau_j = 2 pi n``, Eq. 7.
 
     Parameters
     ----------
@@ -304,11 +305,10 @@ def winding_number(tau: ArrayLike, omega: float) -> int:
     Returns
     -------
     int
-        ``round(sum_j wrap(omega tau_j) / 2 pi)``, each phase wrapped into ``(-pi, pi]``.
+        :func:`metachron.angles.winding_number` of the phases ``omega tau_j``: each wrapped
+        into ``(-pi, pi]``, summed and divided by ``2 pi``, rounded.
     """
-    phase = omega * np.asarray(tau, dtype=float)
-    wrapped = np.pi - np.mod(np.pi - phase, 2.0 * np.pi)
-    return round(float(wrapped.sum()) / (2.0 * np.pi))
+    return int(ring_winding(omega * np.asarray(tau, dtype=float)))
 
 
 def predicted_delay(n: int, omega: float, n_flagella: int) -> float:

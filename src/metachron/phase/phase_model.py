@@ -21,27 +21,49 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
+from metachron.angles import winding_number, wrap_phase
 from metachron.errors import ParameterError
+from metachron.observables.states import STATES
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.seeding import derive_seed, initial_phases
 from metachron.types import FloatArray
 
 BOUNDARIES = ("periodic", "open")
 
-#: Final-state labels of :func:`run_ensemble` (variable ``state``).
-STATES = ("twisted", "nonuniform", "in-phase", "chevron", "uniform-sign", "other",
-          "not-converged")
+#: Final-state labels of :func:`run_phase_model_ensemble` (variable ``state``). They are the
+#: phase model's own output vocabulary, kept as it was: ``"in-phase"`` and ``"chevron"`` mean
+#: what they mean in the simulation's :data:`metachron.observables.states.STATES`; the others
+#: map onto that vocabulary by :func:`simulation_state`.
+PHASE_MODEL_STATES = ("twisted", "nonuniform", "in-phase", "chevron", "uniform-sign", "other",
+                      "not-converged")
 
 
-def wrap_phase(x: ArrayLike) -> FloatArray:
-    """Phase(s) wrapped into ``(-pi, pi]``."""
-    arr = np.asarray(x, dtype=float)
-    return math.pi - np.mod(math.pi - arr, 2.0 * math.pi)
+def simulation_state(state: str, winding: int = 0) -> str:
+    """The simulation's name (one of :data:`metachron.observables.states.STATES`) of a
+    phase-model final state.
+
+    ``"twisted"`` is ``"metachronal"`` for a winding number ``q != 0`` and ``"in-phase"`` for
+    ``q = 0``; an open chain's ``"uniform-sign"`` (one domain) is ``"metachronal"``;
+    ``"in-phase"`` and ``"chevron"`` keep their names; ``"nonuniform"``, ``"other"`` and
+    ``"not-converged"`` are ``"unsynchronized"``.
+    """
+    if state not in PHASE_MODEL_STATES:
+        raise ParameterError("state", state, f"one of {', '.join(PHASE_MODEL_STATES)}")
+    if state == "twisted":
+        name = "metachronal" if winding != 0 else "in-phase"
+    else:
+        name = _SIMULATION_NAMES.get(state, "unsynchronized")
+    assert name in STATES
+    return name
+
+
+_SIMULATION_NAMES = {"in-phase": "in-phase", "chevron": "chevron", "uniform-sign": "metachronal"}
 
 
 def check_model(n_flagella: int, bc: str, eps: float, omega: float) -> None:
@@ -218,12 +240,6 @@ def integrate_phase_model(
     return PhaseModelRun(phi=phi, t=t, converged=done, max_psi_rate=rate, dt=step)
 
 
-def winding_number(psi: ArrayLike) -> NDArray[np.int64]:
-    """``q = round(sum_j wrap(psi_j) / 2 pi)`` of a ring, along the last axis."""
-    total = np.sum(wrap_phase(psi), axis=-1)
-    return np.rint(total / (2.0 * math.pi)).astype(np.int64)
-
-
 def twisted_deviation(psi: ArrayLike, winding: ArrayLike) -> FloatArray:
     """``max_j |wrap(psi_j - 2 pi q / N_c)|``: 0 for an exact twisted state."""
     p = np.asarray(psi, dtype=float)
@@ -276,7 +292,7 @@ def _classify_batch(
             "chevron_position": position, "left_sign": left}
 
 
-def run_ensemble(
+def run_phase_model_ensemble(
     n_flagella: int,
     n_samples: int,
     gamma: CouplingFunction,
@@ -312,9 +328,9 @@ def run_ensemble(
     -------
     xarray.Dataset
         Dims ``sample`` and ``link``; variables ``psi`` (final wrapped ``psi_j``),
-        ``winding`` (ring: ``q``; chain: 0), ``state`` (see :data:`STATES`), ``deviation``,
-        ``chevron_position``, ``left_sign``, ``converged``, ``t_final``, ``max_psi_rate``,
-        ``seed``; attrs hold the parameters.
+        ``winding`` (ring: ``q``; chain: 0), ``state`` (see :data:`PHASE_MODEL_STATES`),
+        ``deviation``, ``chevron_position``, ``left_sign``, ``converged``, ``t_final``,
+        ``max_psi_rate``, ``seed``; attrs hold the parameters.
     """
     check_model(n_flagella, bc, eps, omega)
     if samples is None:
@@ -344,3 +360,12 @@ def run_ensemble(
              "gamma_sin": np.asarray(gamma.sin_coeffs),
              "reference": "Wakahara & Uchida, Eq. (phase-main-2)"}
     return xr.Dataset(data, coords={"sample": ks}, attrs=attrs)
+
+
+def run_ensemble(*args: Any, **kwargs: Any) -> xr.Dataset:
+    """Deprecated alias of :func:`run_phase_model_ensemble` (kept for one release).
+
+    The simulation's ensembles are :func:`metachron.ensemble.run_ensemble`; this name is
+    about to go so that the package has one ``run_ensemble``.
+    """
+    return run_phase_model_ensemble(*args, **kwargs)

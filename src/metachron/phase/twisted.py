@@ -103,7 +103,7 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054
 
 
 def winding_statistics(ensembles: dict[int, xr.Dataset] | list[xr.Dataset]) -> xr.Dataset:
-    """Per-``N_c`` statistics of ring ensembles (from ``phase_model.run_ensemble``).
+    """Per-``N_c`` statistics of ring ensembles (from ``phase_model.run_phase_model_ensemble``).
 
     Only samples whose ``state`` is ``"twisted"`` enter the fit and the shares. Returns a
     Dataset on dim ``n_flagella`` with ``n_samples``, ``n_used``, ``share_nonzero`` and its

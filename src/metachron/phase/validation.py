@@ -24,6 +24,7 @@ import math
 import numpy as np
 import scipy.integrate
 
+from metachron.angles import wrap_phase
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.phase.limit_cycle import FourierInterpolant
@@ -94,11 +95,6 @@ class PairDrift:
         )
 
 
-def _wrap(x: FloatArray) -> FloatArray:
-    result: FloatArray = np.mod(x + np.pi, 2.0 * np.pi) - np.pi
-    return result
-
-
 def predicted_increment(
     reduction: PhaseReduction, eps: float, psi0: FloatArray, t: float
 ) -> FloatArray:
@@ -160,16 +156,17 @@ def pair_drift(
     theta = np.stack(phases, axis=-1)  # (n_psi0, 2, n_periods + 1)
     psi = psi0[:, None] + np.cumsum(
         np.concatenate(
-            [np.zeros((psi0.size, 1)), _wrap(np.diff(theta[:, 1] - theta[:, 0], axis=1))], axis=1
+            [np.zeros((psi0.size, 1)), wrap_phase(np.diff(theta[:, 1] - theta[:, 0], axis=1))],
+            axis=1,
         ),
         axis=1,
     )
-    psi = psi + (_wrap(theta[:, 1, :1] - theta[:, 0, :1]) - psi0[:, None])
+    psi = psi + (wrap_phase(theta[:, 1, :1] - theta[:, 0, :1]) - psi0[:, None])
     T = reduction.period
     measured = np.diff(psi, axis=1)[:, skip:] / T
     starts = psi[:, skip:-1]
     predicted = predicted_increment(reduction, eps, starts.ravel(), T).reshape(starts.shape) / T
-    mid = _wrap(0.5 * (psi[:, skip:-1] + psi[:, skip + 1 :]))
+    mid = wrap_phase(0.5 * (psi[:, skip:-1] + psi[:, skip + 1 :]))
     return PairDrift(eps=eps, psi=psi, measured=measured, predicted=predicted, psi_mid=mid)
 
 
