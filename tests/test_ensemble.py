@@ -280,7 +280,7 @@ def test_summary_keeps_winding_number_minus_one() -> None:
 def test_wilson_interval_contains_the_share_exactly(k: int, n: int) -> None:
     # the reproduction of Fig. 3d once crashed on a round-off: k = 0 of 100 gave a lower
     # bound of 1e-17 > 0, hence a negative error bar
-    from metachron.ensemble.statistics import wilson_interval
+    from metachron.statistics import wilson_interval
 
     low, high = wilson_interval(k, n)
     assert low <= k / n <= high

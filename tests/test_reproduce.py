@@ -11,9 +11,9 @@ import pytest
 
 from metachron.cli.main import main
 from metachron.ensemble import read_summary
-from metachron.ensemble.statistics import mean_and_error, sign_balance_p, wilson_interval
 from metachron.errors import ParameterError
 from metachron.reproduce.report import ROWS, report_rows
+from metachron.statistics import mean_and_error, sign_balance_p, wilson_interval
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "REFERENCE.md"
 

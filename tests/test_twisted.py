@@ -15,7 +15,6 @@ from metachron.phase.twisted import (
     fit_discrete_gaussian,
     fit_power_law,
     sample_discrete_gaussian,
-    wilson_interval,
     winding_statistics,
 )
 
@@ -54,16 +53,6 @@ def test_fit_degenerate_and_bad_input() -> None:
         fit_discrete_gaussian([0.5, 1.0])
     with pytest.raises(ParameterError, match="q"):
         fit_discrete_gaussian([])
-
-
-def test_wilson_interval_known_values() -> None:
-    lo, hi = wilson_interval(50, 100)
-    # textbook value for 50/100 at 95 %: (0.4038, 0.5962)
-    assert lo == pytest.approx(0.40383, abs=1e-5)
-    assert hi == pytest.approx(0.59617, abs=1e-5)
-    lo0, hi0 = wilson_interval(0, 20)
-    assert lo0 == 0.0
-    assert hi0 == pytest.approx(0.16113, abs=1e-5)
 
 
 def test_power_law_exponent() -> None:

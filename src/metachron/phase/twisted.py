@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 from metachron.errors import ParameterError
+from metachron.statistics import wilson_interval
 from metachron.types import FloatArray
 
 
@@ -90,18 +91,6 @@ def fit_discrete_gaussian(q: ArrayLike) -> GaussianFit:
     return GaussianFit(k, 1.0 / math.sqrt(n * var) if var > 0 else math.nan, n, m2)
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054
-                    ) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (default 95 %)."""
-    if trials <= 0:
-        return math.nan, math.nan
-    p = successes / trials
-    denom = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denom
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def winding_statistics(ensembles: dict[int, xr.Dataset] | list[xr.Dataset]) -> xr.Dataset:
     """Per-``N_c`` statistics of ring ensembles (from ``phase_model.run_phase_model_ensemble``).
 
@@ -115,7 +104,7 @@ def winding_statistics(ensembles: dict[int, xr.Dataset] | list[xr.Dataset]) -> x
         q = ds["winding"].values[ds["state"].values == "twisted"]
         fit = fit_discrete_gaussian(q) if q.size else GaussianFit(math.nan, math.nan, 0, math.nan)
         nonzero = int(np.count_nonzero(q))
-        lo, hi = wilson_interval(nonzero, int(q.size))
+        lo, hi = wilson_interval(nonzero, int(q.size)) if q.size else (math.nan, math.nan)
         n = int(ds.attrs["n_flagella"])
         share = nonzero / q.size if q.size else math.nan
         rows.append((n, ds.sizes["sample"], q.size, share, lo, hi, fit.k, fit.k_stderr))

@@ -12,8 +12,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from numpy.typing import ArrayLike
 
-from metachron.ensemble.statistics import wilson_interval
 from metachron.observables import predicted_delay
+from metachron.statistics import wilson_interval
 
 
 def plot_tau_histogram(

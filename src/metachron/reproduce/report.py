@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 
 from metachron import __version__
-from metachron.ensemble.statistics import mean_and_error, sign_balance_p, wilson_interval
 from metachron.io import atomic_path
+from metachron.statistics import mean_and_error, sign_balance_p, wilson_interval
 
 #: Paper's synchronized beat frequency.
 OMEGA_SYNC_PAPER = 5.4
