@@ -1,18 +1,18 @@
-"""The phase model Eq. (phase-main-2): stability of twisted states and their selection.
+"""The phase model Eq. 24: stability of twisted states and their selection.
 
     python examples/phase_model.py [OUT_DIR] [GAMMA.nc]
 
 With the paper's sinusoidal coupling Gamma = -A sin(psi + alpha), A = 1, alpha = -0.3 pi
-(Eq. (sin-approx)) - or with a coupling function written by examples/phase_reduction.py or
+(Eq. 26) - or with a coupling function written by examples/phase_reduction.py or
 `metachron phase-reduce --out` - this script
 
 1. lists the linearly stable twisted states of rings of N_c = 10 and 30 (Eq.
-   (linear-growth-rate-a): exactly -N_c/4 < n < N_c/4 for the sinusoid),
+   32: exactly -N_c/4 < n < N_c/4 for the sinusoid),
 2. runs 40 random initial conditions of each ring and counts the selected winding numbers
    (the phase-model counterpart of Fig. 3), with the share of metachronal waves and its 95 %
    Wilson interval,
-3. evaluates the continuum coefficients V, D, S (Eq. (psi-continuum)) and the wave velocity
-   (Eq. (phase-velocity-1)) of the n = 1 wave of the 30-ring,
+3. evaluates the continuum coefficients V, D, S (Eq. 39) and the wave velocity
+   (Eq. 50) of the n = 1 wave of the 30-ring,
 
 and writes OUT_DIR/phase_model.nc and OUT_DIR/winding.png. Takes about 10 s.
 """

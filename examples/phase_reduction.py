@@ -4,8 +4,8 @@
 
 Computes the limit cycle h0(xi, theta) on the simulation's grid (L = 12, c = 1.5, dx = 0.15),
 the Floquet zero mode U0 = dh0/dtheta, the adjoint zero mode U0* normalised by
-Eq. (normalization), and the coupling function Gamma(psi) of Eq. (phase-main-2) with its
-sinusoidal part -A sin(psi + alpha) (Eq. (sin-approx)). Checks the invariant Gamma(0) = 1 and
+Eq. 17, and the coupling function Gamma(psi) of Eq. 24 with its
+sinusoidal part -A sin(psi + alpha) (Eq. 26). Checks the invariant Gamma(0) = 1 and
 the pair's stability (only in-phase synchrony, Sec. IV B), and writes OUT_DIR/gamma.nc (readable
 by `metachron stability --gamma`) and OUT_DIR/gamma.png. Takes about 10 s.
 """
@@ -27,7 +27,7 @@ def main() -> None:
     red = phase_reduce(n_theta=128)  # default parameters: the paper's grid with L = 12
     print(f"omega = {red.omega:.5f} (paper: 1.1), A = {red.A:.4f}, "
           f"alpha = {red.alpha:.4f} rad = {red.alpha / math.pi:.4f} pi (paper: about -0.3 pi)")
-    print(f"Gamma(0) = {red.gamma0:.12f} (exactly 1 by Eq. (normalization)); "
+    print(f"Gamma(0) = {red.gamma0:.12f} (exactly 1 by Eq. 17); "
           f"first-harmonic share {red.first_harmonic_share:.6f}")
     print("leading Floquet multipliers |mu|:", np.round(np.abs(red.floquet_multipliers[:4]), 6))
 

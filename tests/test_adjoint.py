@@ -1,4 +1,4 @@
-"""Adjoint zero mode U0* (Appendix A, Eq. normalization) on Stuart-Landau and the flagellum."""
+"""Adjoint zero mode U0* (Appendix A, Eq. 17) on Stuart-Landau and the flagellum."""
 
 from __future__ import annotations
 

@@ -53,7 +53,7 @@ def test_diffusion_positive_iff_stable(gamma: CouplingFunction) -> None:
 @pytest.mark.parametrize("psi0", [0.0, 0.4, -1.1])
 def test_continuum_matches_discrete_for_slow_perturbation(gamma: CouplingFunction,
                                                           psi0: float) -> None:
-    # psi_j = psi0 + a sin(kappa j d): Eq. (psi-evolution) minus Eq. (psi-continuum) is O(kappa^3)
+    # psi_j = psi0 + a sin(kappa j d): Eq. 25 minus Eq. 39 is O(kappa^3)
     d, a, n = 1.0, 0.3, 512
     errors = []
     for mode in (2, 4, 8):

@@ -1,4 +1,4 @@
-"""Tests of the coupling function Gamma (Eq. (sin-approx), Fourier series, file format)."""
+"""Tests of the coupling function Gamma (Eq. 26, Fourier series, file format)."""
 
 from __future__ import annotations
 

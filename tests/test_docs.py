@@ -86,11 +86,44 @@ def test_every_example_is_listed_on_the_home_page() -> None:
         ("guide/observables.md", [r"\tau_s = \frac{2\pi n}{\omega N_c}", "t_converged"]),
         ("guide/schemes.md", ["1.28e-5", "sbdf3", "imex-euler"]),
         ("guide/ensembles.md", ["dask scheduler", "dask worker", "--scheduler tcp://"]),
-        ("guide/phase-model.md", [r"\Lambda_k", "psi-continuum"]),
-        ("guide/phase-reduction.md", ["Eq. (normalization)", r"\Gamma(0) = 1"]),
+        ("guide/phase-model.md", [r"\Lambda_k", "Eq. 39"]),
+        ("guide/phase-reduction.md", ["Eq. 17", r"\Gamma(0) = 1"]),
     ],
 )
 def test_guide_pages_state_the_equations(page: str, needles: list[str]) -> None:
     text = (DOCS / page).read_text()
     for needle in needles:
         assert needle in text, (page, needle)
+
+
+#: The paper's equation labels (its LaTeX source); a reader of the paper sees numbers.
+LATEX_LABELS = ("multi-flagella", "single-flagella-main", "steady-state-main", "phase-main",
+                "psi-evolution", "sin-approx", "theta-difference-evolution", "linear-growth-rate",
+                "metachronal-stability", "psi-continuum", "metachronal-ansatz",
+                "collective-frequency", "phase-velocity", "sync-flagella", "p-tau")
+#: Files of concurrent branches (issue 14, other helpers) still to be converted; drop each
+#: entry when its branch lands.
+NOT_YET_CONVERTED = {
+    "src/metachron/model.py", "src/metachron/phase/reduction.py",
+    "src/metachron/phase/limit_cycle.py", "src/metachron/schemes/explicit.py",
+    "src/metachron/observables/states.py", "src/metachron/reproduce/theory.py",
+    "src/metachron/plotting/theory.py", "src/metachron/cli/phase_model.py",
+    "src/metachron/cli/phase_reduce.py", "src/metachron/cli/stability.py",
+}
+
+
+def _shipped_text_files() -> list[Path]:
+    files = sorted((ROOT / "src" / "metachron").rglob("*.py"))
+    files += sorted(p for p in DOCS.rglob("*.md") if "theory_data" not in p.parts)
+    return [p for p in files if str(p.relative_to(ROOT)) not in NOT_YET_CONVERTED]
+
+
+def test_docs_and_docstrings_stand_alone() -> None:
+    """Nothing shipped points to the paper's LaTeX labels or to files outside the project."""
+    label = re.compile(r"Eqs?\.\s*\(?(" + "|".join(LATEX_LABELS) + r")")
+    offenders = []
+    for path in _shipped_text_files():
+        text = path.read_text()
+        if "REFERENCE.md" in text or "shared/" in text or label.search(text):
+            offenders.append(str(path.relative_to(ROOT)))
+    assert offenders == []

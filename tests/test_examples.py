@@ -59,7 +59,7 @@ def test_single_run(tmp_path: Path) -> None:
 
 def test_phase_model(tmp_path: Path) -> None:
     out = run_example("phase_model.py", tmp_path)
-    # Eq. (metachronal-stability-b): -N_c/4 < n < N_c/4 for the sinusoidal coupling
+    # Eq. 35: -N_c/4 < n < N_c/4 for the sinusoidal coupling
     assert "N_c = 10: stable winding numbers [-2, -1, 0, 1, 2]" in out
     assert f"N_c = 30: stable winding numbers {list(range(-7, 8))}" in out
     assert re.search(r"D = \+[\d.]+ \(> 0: stable\)", out)
@@ -70,7 +70,7 @@ def test_phase_model(tmp_path: Path) -> None:
 
 def test_phase_reduction(tmp_path: Path) -> None:
     out = run_example("phase_reduction.py", tmp_path)
-    assert "Gamma(0) = 1.0000000000" in out  # Eq. (normalization) makes Gamma(0) = 1 exactly
+    assert "Gamma(0) = 1.0000000000" in out  # Eq. 17 makes Gamma(0) = 1 exactly
     with xr.open_dataset(tmp_path / "gamma.nc") as ds:
         assert {"gamma_cos", "gamma_sin", "Gamma", "U0", "U0_star"} <= set(ds.variables)
         assert float(ds.attrs["gamma0"]) == pytest.approx(1.0, abs=1e-9)

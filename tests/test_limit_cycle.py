@@ -1,4 +1,4 @@
-"""Limit cycle by Radau IIA shooting (metachron.phase.limit_cycle), Eq. (steady-state-main)."""
+"""Limit cycle by Radau IIA shooting (metachron.phase.limit_cycle), Eq. 13."""
 
 from __future__ import annotations
 

@@ -41,7 +41,7 @@ def test_nonlinear_and_single_rhs_equal_the_matrix_form(model: ArrayModel) -> No
     g = model.grid
     curv = h @ g.d2.T
     np.testing.assert_allclose(model.nonlinear(h), curv**3, rtol=1e-12, atol=1e-12)
-    expected = h @ model.linear.T + curv**3  # Eq. (single-flagella-main)
+    expected = h @ model.linear.T + curv**3  # Eq. 9
     np.testing.assert_allclose(model.single_rhs(h), expected, rtol=1e-12, atol=1e-9)
 
 

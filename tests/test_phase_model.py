@@ -1,4 +1,4 @@
-"""Tests of the phase model Eq. (phase-main-2) and its ensembles."""
+"""Tests of the phase model Eq. 24 and its ensembles."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ def test_psi_rates_equal_difference_of_theta_rates() -> None:
 
 
 def test_open_pair_obeys_two_oscillator_equation() -> None:
-    # d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)] (REFERENCE.md)
+    # d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)] (Eq. 24 for two oscillators)
     psi = np.linspace(-3, 3, 13)
     theta = np.stack([np.zeros_like(psi), psi], axis=1)
     rates = phase_rates(theta, GENERAL, EPS, OMEGA, "open")

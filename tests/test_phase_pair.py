@@ -1,6 +1,6 @@
 """Phase reduction against direct simulation of two weakly coupled flagella (Eq. 1, N_c = 2).
 
-Theory (REFERENCE.md, Eq. (phase-main-2) with one neighbour): d psi/dt = eps omega
+Theory (Eq. 24 with one neighbour): d psi/dt = eps omega
 [Gamma(psi) - Gamma(-psi)], psi = theta_2 - theta_1. The reduction is first order in eps: the
 simulated rate differs by O(eps^2), i.e. the *relative* error is c eps with an O(1) constant c
 (not known a priori; it comes from the O(eps) deformation of the waveform, which relaxes only

@@ -57,7 +57,7 @@ def red() -> PhaseReduction:
 
 
 def test_gamma_at_zero_is_one(red: PhaseReduction) -> None:
-    """H(theta, theta) = 1 (Eq. normalization) => Gamma(0) = 1 exactly."""
+    """H(theta, theta) = 1 (Eq. 17) => Gamma(0) = 1 exactly."""
     assert red.gamma0 == pytest.approx(1.0, abs=1e-10)
     assert float(red.gamma(np.array(0.0))) == pytest.approx(1.0, abs=1e-10)
     weights = np.full(red.xi.size, 0.15)
@@ -129,7 +129,7 @@ def test_dictionary_has_the_documented_keys(red: PhaseReduction) -> None:
 
 
 def test_short_flagellum_does_not_beat() -> None:
-    """L = 6: h = 0 is linearly stable (REFERENCE.md), so there is no cycle to reduce."""
+    """L = 6: h = 0 is linearly stable (docs/guide/model.md), so there is no cycle to reduce."""
     with pytest.raises(NoLimitCycleError, match="does not beat"):
         phase_reduce((6.0, 1.5, 0.15))
     assert issubclass(NoLimitCycleError, NotConvergedError)

@@ -15,13 +15,16 @@ from metachron.errors import ParameterError
 from metachron.reproduce.report import ROWS, report_rows
 from metachron.statistics import mean_and_error, sign_balance_p, wilson_interval
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "REFERENCE.md"
+FIGURES_PAGE = Path(__file__).resolve().parents[1] / "docs" / "guide" / "figures.md"
 
 
-def _reference_quantities() -> list[str]:
-    text = REFERENCE.read_text()
-    table = text[text.index("| quantity | paper | where |"):].split("\n\n")[0].splitlines()
-    return [line.split("|")[1].strip() for line in table[2:] if line.startswith("|")]
+def _documented_rows() -> list[list[str]]:
+    """(quantity, paper, where) of the docs' table "The paper's numbers"."""
+    text = FIGURES_PAGE.read_text()
+    section = text[text.index("## The paper's numbers"):]
+    table = section[section.index("| quantity | paper | where |"):].split("\n\n")[0]
+    lines = table.strip().splitlines()[2:]
+    return [[cell.strip() for cell in line.split("|")[1:4]] for line in lines]
 
 
 def _summary(rows: list[dict[str, object]]) -> pd.DataFrame:
@@ -31,10 +34,10 @@ def _summary(rows: list[dict[str, object]]) -> pd.DataFrame:
     return pd.DataFrame([{**base, **r} for r in rows])
 
 
-def test_report_has_every_reference_row() -> None:
-    if not REFERENCE.exists():
-        pytest.skip("shared/REFERENCE.md not available")
-    assert [q for q, *_ in ROWS] == _reference_quantities()
+def test_report_has_every_documented_row() -> None:
+    documented = _documented_rows()
+    assert len(documented) == 16
+    assert [[q, paper, where] for q, paper, where, _ in ROWS] == documented
 
 
 def test_wilson_interval_known_values() -> None:

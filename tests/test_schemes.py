@@ -168,7 +168,7 @@ def test_stability_limit_matches_the_spectrum(params: ModelParams) -> None:
 
 
 def test_paper_dt_is_just_below_the_limit_on_the_papers_grid() -> None:
-    # the ring's in-phase gain 1/(1 - 2 eps) = 5 puts the limit at 1.28e-5 (REFERENCE.md)
+    # the ring's in-phase gain 1/(1 - 2 eps) = 5 puts the limit at 1.28e-5 (docs/guide/model.md)
     limit = ExplicitEuler.stability_limit(ArrayModel(ModelParams(n_flagella=30)))
     assert 1e-5 < limit < 1.4e-5
     isolated = ExplicitEuler.stability_limit(ArrayModel(ModelParams(n_flagella=1, bc="open")))

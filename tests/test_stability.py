@@ -1,4 +1,4 @@
-"""Tests of the linear stability of twisted states (Eq. (linear-growth-rate-a))."""
+"""Tests of the linear stability of twisted states (Eq. 32)."""
 
 from __future__ import annotations
 

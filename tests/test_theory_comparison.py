@@ -67,7 +67,7 @@ def test_weighted_gain_reduces_to_gain_and_to_resummed_gamma() -> None:
     resummed = OMEGA / (1 - EPS * (GAMMA(psi) + GAMMA(-psi)))
     assert np.allclose(weighted_gain_frequency(OMEGA, psi, EPS, GAMMA.cos_coeffs[1:]),
                        resummed, rtol=1e-13)
-    # ... whose first order in eps is Eq. (collective-frequency)
+    # ... whose first order in eps is Eq. 47
     small = 1e-5
     diff = (weighted_gain_frequency(OMEGA, psi, small, GAMMA.cos_coeffs[1:])
             - collective_frequency(GAMMA, psi, small, OMEGA))
@@ -116,7 +116,7 @@ def test_wave_velocity_of_a_travelling_crest() -> None:
     psi0 = 2 * math.pi * n / nf
     t = np.arange(0.0, 4.0, 0.01)
     h = np.cos(big_omega * t[:, None] + psi0 * np.arange(nf)[None, :])
-    # Eq. (phase-velocity-1), d = 1: toward -nu for psi0 > 0
+    # Eq. 50, d = 1: toward -nu for psi0 > 0
     assert _wave_velocity(h, t, n, 1.0) == pytest.approx(-big_omega / psi0, rel=1e-10)
 
 

@@ -7,7 +7,8 @@ operators of :mod:`metachron.operators` along ``xi``, so the two commute and eve
 ``A`` (eigenvalue ``lambda_k``) evolves on its own with the *gain* ``g_k = 1/(1 - eps lambda_k)``.
 
 The mode transforms are real and orthonormal, so the field stays real (no stray imaginary parts
-to grow, see REFERENCE.md):
+to grow: the complex-basis round-off trap of docs/guide/model.md, "Choices the paper leaves
+open"):
 
 * periodic ring: the discrete Hartley transform ``cas(2 pi j k / N) / sqrt(N)``, which
   diagonalises every symmetric circulant (``lambda_k = 2 cos(2 pi k / N)``); via one FFT;

@@ -1,8 +1,9 @@
-"""Validated, frozen parameters of the flagellar-array model, Eq. (1).
+"""Validated, frozen parameters of the flagellar-array model, Eq. 1.
 
 Defaults are the paper's (Sec. III): ``c = 1.5``, ``eps = 0.4``, ``dx = 0.15``, initial amplitude
 ``A = 1e-8`` (Eq. 4). The flagellum length is not stated in the paper; ``L = 12`` (80 grid
-intervals) is the choice argued for in ``shared/REFERENCE.md``.
+intervals), for the four reasons given in docs/guide/model.md ("Choices the paper leaves
+open").
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Floquet zero mode ``U_0`` and adjoint zero mode ``U_0^*`` along a limit cycle (Appendix A).
 
 With ``L(theta) = J(theta) - omega d/dtheta`` the Floquet operator of Appendix A, the zero mode
-is ``U_0 = d h_0/d theta = f(h_0)/omega`` (Eq. steady-state-main differentiated), and the
+is ``U_0 = d h_0/d theta = f(h_0)/omega`` (Eq. 13 differentiated), and the
 adjoint zero mode solves ``L^* U_0^* = omega dU_0^*/dtheta + J^*(theta) U_0^* = 0`` with
 ``J^* = W^{-1} J^T W`` the adjoint in the *same* weighted inner product ``<u, v> = u^T W v``
-that defines the normalisation ``<U_0^*, U_0> = 1`` (Eq. normalization; ``W`` = trapezoid
+that defines the normalisation ``<U_0^*, U_0> = 1`` (Eq. 17; ``W`` = trapezoid
 weights in ``xi`` for the flagellum).
 
 Discretely, ``U_0^*`` is the adjoint of the step maps ``Phi_k`` of the converged cycle
@@ -80,10 +80,10 @@ class AdjointZeroMode:
     ----------
     u0, u0_star
         ``U_0(theta_k)`` and ``U_0^*(theta_k)``, shape ``(M, dim)``; ``<U_0^*, U_0> = 1`` at every
-        sample (Eq. normalization), enforced pointwise after the diagnostics below.
+        sample (Eq. 17), enforced pointwise after the diagnostics below.
     normalization_deviation
         ``max_k |<Z_k, U_0(theta_k)> - 1|`` of the adjoint before pointwise rescaling, with
-        ``Z`` scaled so that the ``theta``-average is 1 (Eq. normalization_2): how constant the
+        ``Z`` scaled so that the ``theta``-average is 1 (Eq. 18): how constant the
         invariant ``<U_0^*, U_0>`` is along the computed cycle.
     periodicity_error
         Relative mismatch of one backward sweep, ``|v_0 - M^T v_0| / |v_0|``.
@@ -114,7 +114,7 @@ def adjoint_residual(system: OscillatorSystem, cycle: LimitCycle, u0_star: Float
 
 
 def adjoint_zero_mode(system: OscillatorSystem, cycle: LimitCycle) -> AdjointZeroMode:
-    """Compute ``U_0`` and ``U_0^*`` on the converged cycle (Appendix A, Eq. normalization).
+    """Compute ``U_0`` and ``U_0^*`` on the converged cycle (Appendix A, Eq. 17).
 
     Raises
     ------

@@ -1,7 +1,7 @@
 """Continuum limit of the phase-difference dynamics (Sec. IV C) and wave velocity (Sec. IV D).
 
-Taylor-expanding ``psi_{j +- 1} = psi +- d psi_nu + (d^2/2) psi_nunu`` in Eq. (psi-evolution)
-to ``O(d^2)`` gives Eq. (psi-continuum),
+Taylor-expanding ``psi_{j +- 1} = psi +- d psi_nu + (d^2/2) psi_nunu`` in Eq. 25
+to ``O(d^2)`` gives Eq. 39,
 ``psi_t = -V(psi) psi_nu + D(psi) psi_nunu + S(psi) psi_nu^2``, with, for any ``Gamma``,
 
 * ``V(psi) = eps omega d [Gamma'(-psi) - Gamma'(psi)]``
@@ -14,8 +14,8 @@ For ``Gamma = -A sin(psi + alpha)`` these are exactly the paper's
 ``D(psi_0) > 0`` exactly where the twisted state is linearly stable.
 
 A twisted state ``theta_j = Omega t + j psi_0`` rotates at ``Omega = omega + eps omega
-[Gamma(psi_0) + Gamma(-psi_0)]`` (Eq. (collective-frequency)); its phase travels at
-``v_m = -d Omega / psi_0`` (Eq. (phase-velocity-1)), toward ``-nu`` for ``psi_0 > 0``.
+[Gamma(psi_0) + Gamma(-psi_0)]`` (Eq. 47); its phase travels at
+``v_m = -d Omega / psi_0`` (Eq. 50), toward ``-nu`` for ``psi_0 > 0``.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from metachron.types import FloatArray
 
 @dataclasses.dataclass(frozen=True)
 class ContinuumCoefficients:
-    """``V``, ``D``, ``S`` of Eq. (psi-continuum) evaluated at ``psi``."""
+    """``V``, ``D``, ``S`` of Eq. 39 evaluated at ``psi``."""
 
     psi: FloatArray
     V: FloatArray
@@ -75,7 +75,7 @@ def sinusoidal_continuum_coefficients(
 def continuum_rate(
     coeffs: ContinuumCoefficients, psi_nu: ArrayLike, psi_nunu: ArrayLike
 ) -> FloatArray:
-    """Right-hand side of Eq. (psi-continuum) given the field's derivatives."""
+    """Right-hand side of Eq. 39 given the field's derivatives."""
     g1 = np.asarray(psi_nu, dtype=float)
     g2 = np.asarray(psi_nunu, dtype=float)
     return np.asarray(-coeffs.V * g1 + coeffs.D * g2 + coeffs.S * g1**2)
@@ -86,7 +86,7 @@ def collective_frequency(
 ) -> FloatArray:
     """``Omega(psi_0) = omega + eps omega [Gamma(psi_0) + Gamma(-psi_0)]``.
 
-    Eq. (collective-frequency); for the sinusoidal ``Gamma`` it is
+    Eq. 47; for the sinusoidal ``Gamma`` it is
     ``omega - 2 A eps omega sin(alpha) cos(psi_0)``.
     """
     p = np.asarray(psi0, dtype=float)
@@ -97,7 +97,7 @@ def wave_velocity(
     gamma: CouplingFunction, psi0: ArrayLike, eps: float = 0.4, omega: float = 1.1,
     d: float = 1.0,
 ) -> FloatArray:
-    """Phase velocity ``v_m = -d Omega(psi_0) / psi_0``, Eq. (phase-velocity-2).
+    """Phase velocity ``v_m = -d Omega(psi_0) / psi_0``, Eq. 51.
 
     Negative (toward ``-nu``) for ``psi_0 > 0`` when ``Omega > 0``; ``NaN`` at ``psi_0 = 0``
     (the in-phase state has no travelling wave).

@@ -1,7 +1,7 @@
 """The phase-coupling function Gamma(psi) as a real Fourier series.
 
 ``Gamma(psi) = a_0 + sum_{m=1}^{M} [a_m cos(m psi) + b_m sin(m psi)]`` is the period-averaged
-interaction function of Eq. (phase-main-2). The paper approximates it by Eq. (sin-approx),
+interaction function of Eq. 24. The paper approximates it by Eq. 26,
 ``Gamma(psi) = -A sin(psi + alpha)`` with ``A > 0`` and ``alpha ~ -0.3 pi``, i.e.
 ``a_1 = -A sin(alpha)``, ``b_1 = -A cos(alpha)``.
 
@@ -60,7 +60,7 @@ def _coefficients(name: str, values: ArrayLike) -> tuple[float, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class CouplingFunction:
-    """A 2 pi-periodic real coupling function ``Gamma`` (Eq. (phase-main-2)).
+    """A 2 pi-periodic real coupling function ``Gamma`` (Eq. 24).
 
     Parameters
     ----------
@@ -89,11 +89,11 @@ class CouplingFunction:
     # ----------------------------------------------------------------- constructors
     @classmethod
     def sinusoidal(cls, A: float, alpha: float) -> CouplingFunction:
-        """``Gamma(psi) = -A sin(psi + alpha)``, Eq. (sin-approx); ``A > 0``, ``alpha`` in rad."""
+        """``Gamma(psi) = -A sin(psi + alpha)``, Eq. 26; ``A > 0``, ``alpha`` in rad."""
         A = _finite("A", A)
         alpha = _finite("alpha", alpha)
         if A <= 0.0:
-            raise ParameterError("A", A, "the coupling amplitude must be > 0 (Eq. (sin-approx))")
+            raise ParameterError("A", A, "the coupling amplitude must be > 0 (Eq. 26)")
         return cls(
             (0.0, -A * math.sin(alpha)),
             (0.0, -A * math.cos(alpha)),
@@ -224,6 +224,6 @@ class CouplingFunction:
             attrs={
                 "name": self.name,
                 "definition": definition,
-                "reference": "Wakahara & Uchida, Eq. (phase-main-2)",
+                "reference": "Wakahara & Uchida, Eq. 24",
             },
         )

@@ -1,8 +1,8 @@
-"""The nearest-neighbour phase model of the array, Eq. (phase-main-2), and its ensembles.
+"""The nearest-neighbour phase model of the array, Eq. 24, and its ensembles.
 
 ``d theta_j/dt = omega + eps omega [Gamma(theta_j - theta_{j-1}) + Gamma(theta_j - theta_{j+1})]``
 on a periodic ring (``theta_N = theta_0``) or an open chain (an end oscillator has one
-neighbour). The phase differences ``psi_j = theta_{j+1} - theta_j`` obey Eq. (psi-evolution).
+neighbour). The phase differences ``psi_j = theta_{j+1} - theta_j`` obey Eq. 25.
 
 Sign convention. The paper's delay ``tau_j`` between flagella ``j`` and ``j+1`` (Eq. 5) is
 ``tau_j = psi_j / omega`` for ``h_j = h_0(theta_j)``, so a periodic array's twisted state
@@ -112,7 +112,7 @@ def _coupling_sums(psi: FloatArray, gamma: CouplingFunction, bc: str) -> FloatAr
 def phase_rates(
     theta: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str
 ) -> FloatArray:
-    """``d theta_j/dt - omega`` of Eq. (phase-main-2) (the rotating-frame velocity)."""
+    """``d theta_j/dt - omega`` of Eq. 24 (the rotating-frame velocity)."""
     psi = links_from_theta(theta, bc)
     return (eps * omega) * _coupling_sums(psi, gamma, bc)
 
@@ -120,7 +120,7 @@ def phase_rates(
 def psi_rates(
     psi: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str
 ) -> FloatArray:
-    """``d psi_j/dt`` of Eq. (psi-evolution) for a field of phase differences ``psi``.
+    """``d psi_j/dt`` of Eq. 25 for a field of phase differences ``psi``.
 
     For a ring ``psi`` has ``N_c`` entries and is treated periodically; for a chain it has
     ``N_c - 1`` entries and the end oscillators have a single neighbour.
@@ -133,7 +133,7 @@ def psi_rates(
 
 
 def twisted_state(n_flagella: int, winding: int) -> FloatArray:
-    """``theta_j = j psi_0`` with ``psi_0 = 2 pi q / N_c`` (Eq. (metachronal-ansatz), t = 0)."""
+    """``theta_j = j psi_0`` with ``psi_0 = 2 pi q / N_c`` (Eq. 45, t = 0)."""
     return np.arange(n_flagella, dtype=float) * (2.0 * math.pi * winding / n_flagella)
 
 
@@ -194,7 +194,7 @@ def integrate_phase_model(
     dt: float | None = None,
     check_every: int = 10,
 ) -> PhaseModelRun:
-    """Integrate Eq. (phase-main-2) for a batch of initial phases until convergence.
+    """Integrate Eq. 24 for a batch of initial phases until convergence.
 
     Parameters
     ----------
@@ -358,7 +358,7 @@ def run_phase_model_ensemble(
              "uniform_tol": uniform_tol, "gamma_name": gamma.name,
              "gamma_cos": np.asarray(gamma.cos_coeffs),
              "gamma_sin": np.asarray(gamma.sin_coeffs),
-             "reference": "Wakahara & Uchida, Eq. (phase-main-2)"}
+             "reference": "Wakahara & Uchida, Eq. 24"}
     return xr.Dataset(data, coords={"sample": ks}, attrs=attrs)
 
 

@@ -1,15 +1,15 @@
 """Linear stability of twisted (metachronal-wave) states of the phase model (Sec. IV B).
 
-Linearising Eq. (psi-evolution) about ``psi_j = psi_0`` with ``psi_j = psi_0 + B e^{i q j +
+Linearising Eq. 25 about ``psi_j = psi_0`` with ``psi_j = psi_0 + B e^{i q j +
 Lambda t}`` gives, for any coupling function (``g_+ = Gamma'(psi_0)``, ``g_- =
 Gamma'(-psi_0)``),
 
 ``Lambda(q) = eps omega [ (g_+ + g_-) (1 - cos q) + i (g_+ - g_-) sin q ]``,
 
-so ``Re Lambda = eps omega (1 - cos q) [Gamma'(psi_0) + Gamma'(-psi_0)]`` (the sign in
-``shared/REFERENCE.md``). For ``Gamma = -A sin(psi + alpha)`` this is the paper's Eq.
-(linear-growth-rate-a) with ``q = 2 pi k / N_c``. The same numbers are the eigenvalues of the
-Jacobian of Eq. (phase-main-2) at the twisted state (``q = 0`` is the neutral phase shift).
+so ``Re Lambda = eps omega (1 - cos q) [Gamma'(psi_0) + Gamma'(-psi_0)]`` (negative,
+i.e. stable, where ``Gamma'(psi_0) + Gamma'(-psi_0) < 0``). For ``Gamma = -A sin(psi +
+alpha)`` this is the paper's Eq. 32 with ``q = 2 pi k / N_c``. The same numbers are the
+eigenvalues of the Jacobian of Eq. 24 at the twisted state (``q = 0`` is the neutral phase shift).
 
 A ring's twisted state ``psi_0 = 2 pi n / N_c``, ``n in (-N_c/2, N_c/2]``, is *stable* if
 ``max_{q != 0} Re Lambda < -tol``, *marginal* if ``|max Re Lambda| <= tol`` and *unstable*
@@ -55,7 +55,7 @@ def growth_rate_sinusoidal(
     A: float, alpha: float, psi0: ArrayLike, k: ArrayLike, n_flagella: int, eps: float,
     omega: float,
 ) -> ComplexArray:
-    """The paper's closed form, Eq. (linear-growth-rate-a), for ``Gamma = -A sin(psi+alpha)``.
+    """The paper's closed form, Eq. 32, for ``Gamma = -A sin(psi+alpha)``.
 
     ``Lambda_k = -2 A eps omega [cos psi_0 cos alpha (1 - cos(2 pi k/N_c))
     - i sin psi_0 sin alpha sin(2 pi k/N_c)]``.
@@ -75,7 +75,7 @@ def winding_numbers(n_flagella: int) -> NDArray[np.int64]:
 def phase_model_jacobian(
     theta: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str = "periodic"
 ) -> FloatArray:
-    """Analytic Jacobian ``d(theta_dot_j)/d theta_l`` of Eq. (phase-main-2) at phases ``theta``.
+    """Analytic Jacobian ``d(theta_dot_j)/d theta_l`` of Eq. 24 at phases ``theta``.
 
     Row ``j`` has ``eps omega Gamma'(theta_j - theta_l)`` at each neighbour ``l`` (with a minus
     sign) and their sum on the diagonal.
@@ -197,7 +197,7 @@ def twisted_state_stability(
     gamma: CouplingFunction, n_flagella: int, eps: float = 0.4, omega: float = 1.1,
     rtol: float = 1e-9,
 ) -> StabilityAnalysis:
-    """Stability of every twisted state of a periodic ring (Eq. (metachronal-stability-b))."""
+    """Stability of every twisted state of a periodic ring (Eq. 35)."""
     check_model(n_flagella, "periodic", eps, omega)
     tol = stability_tolerance(gamma, eps, omega, rtol)
     k = np.arange(1, n_flagella)
@@ -229,7 +229,7 @@ def pair_fixed_points(
 ) -> list[tuple[float, float, str]]:
     """Phase-locked states of two coupled oscillators (an open chain of ``N_c = 2``).
 
-    ``d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)]`` (REFERENCE.md); returns
+    ``d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)]`` (Eq. 24 for two oscillators); returns
     ``(psi*, rate, status)`` for each root ``psi*`` in ``(-pi, pi]`` with linear rate
     ``eps omega [Gamma'(psi*) + Gamma'(-psi*)]``. ``0`` and ``pi`` are always roots.
     """

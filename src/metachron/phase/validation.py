@@ -2,11 +2,11 @@
 
 Two flagella in an open array (``N_c = 2``) obey Eq. (1), ``(I - eps A) dh/dt = N(h)``, i.e.
 ``dh_1/dt = N(h_1) + eps dh_2/dt``. To first order in ``eps`` the neighbour's velocity is
-``omega U_0(theta_2)`` (Eq. (multi-flagella-b)), and projecting on ``U_0^*(theta_1)`` gives
+``omega U_0(theta_2)`` (Eq. 19), and projecting on ``U_0^*(theta_1)`` gives
 ``dtheta_1/dt = omega + eps omega Gamma(theta_1 - theta_2)`` after averaging (Eq.
-(phase-main-2) with a single neighbour). Hence ``psi = theta_2 - theta_1`` obeys
+24 with a single neighbour). Hence ``psi = theta_2 - theta_1`` obeys
 
-    d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)]                      (REFERENCE.md)
+    d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)] .
 
 This module starts both flagella *on* the computed cycle, ``h_1 = h_0(theta_a)``,
 ``h_2 = h_0(theta_a + psi_0)``, integrates Eq. (1) with the simulation's ``sbdf2`` scheme, reads

@@ -3,7 +3,7 @@
 
 The snapshot draws every flagellum ``j`` as the curve ``(nu, xi) = (j d + h_j(xi, t), xi)``,
 from the hinged end ``xi = 0`` (``h = 0``) to the free end ``xi = L``, with the display
-spacing ``d`` (2.8 by default: Fig. 4 puts ``j = 25`` at ``nu = 70``, REFERENCE.md). The
+spacing ``d`` (2.8 by default: Fig. 4 puts ``j = 25`` at ``nu = 70``, see docs/guide/model.md). The
 kymograph is the image of ``tau_j(t)`` (Eq. 5), time horizontal and pair ``j`` vertical, on a
 diverging colour map centred on zero.
 """

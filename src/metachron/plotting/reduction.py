@@ -1,6 +1,6 @@
 """Figures of the numerical phase reduction (Sec. IV A): the limit cycle ``h_0(xi, theta)``,
 the adjoint zero mode ``U_0^*(xi, theta)`` and ``Gamma(psi)`` with its sinusoidal fit
-(Eq. (sin-approx)). Built on :class:`matplotlib.figure.Figure` (no pyplot, no backend state).
+(Eq. 26). Built on :class:`matplotlib.figure.Figure` (no pyplot, no backend state).
 """
 
 from __future__ import annotations
@@ -54,12 +54,12 @@ def plot_cycle(red: PhaseReduction, n_snapshots: int = 8) -> Figure:
 
 
 def plot_adjoint(red: PhaseReduction) -> Figure:
-    """The adjoint zero mode ``U_0^*(xi, theta)`` (Appendix A); Eq. (normalization)."""
+    """The adjoint zero mode ``U_0^*(xi, theta)`` (Appendix A); Eq. 17."""
     return _field(red, red.u0_star, r"adjoint zero mode $U_0^*(\xi, \theta)$", r"$U_0^*$")
 
 
 def plot_gamma(red: PhaseReduction, n_psi: int = 400) -> Figure:
-    """``Gamma(psi)`` (all harmonics) and ``-A sin(psi + alpha)`` (Eq. (sin-approx))."""
+    """``Gamma(psi)`` (all harmonics) and ``-A sin(psi + alpha)`` (Eq. 26)."""
     psi = np.linspace(-math.pi, math.pi, n_psi)
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.add_subplot()

@@ -1,4 +1,6 @@
-"""``report.md``: every row of REFERENCE.md's table of the paper's numbers beside metachron's.
+"""``report.md``: every one of the paper's numbers beside metachron's.
+
+The rows are the table "The paper's numbers" of docs/guide/figures.md, in its order.
 
 Each row states the measured value, the samples it rests on, its uncertainty (Wilson 95 %
 intervals for percentages, standard errors for means) and a verdict, ``agree``,
@@ -289,7 +291,7 @@ ROWS: tuple[tuple[str, str, str, Callable[[_Rows, Row], None]], ...] = (
     ("periodic, N_c = 10", "in-phase only: 0 % metachronal", "Fig. 3a", _Rows.periodic10),
     ("periodic, share of metachronal states", "grows monotonically with N_c", "Fig. 3d",
      _Rows.share),
-    ("periodic, tau_s values", "2 pi n / (omega N_c), omega = 5.4, n integer", "Eq. (7), Fig. 3",
+    ("periodic, tau_s values", "2 pi n / (omega N_c), omega = 5.4, n integer", "Eq. 7, Fig. 3",
      _Rows.tau_values),
     ("periodic, sign of tau_s", "+ and - about equally likely", "Sec. III A", _Rows.tau_sign),
     ("open, every N_c", "every sample ends in a chevron", "Sec. III B", _Rows.open_all),
@@ -301,7 +303,7 @@ ROWS: tuple[tuple[str, str, str, Callable[[_Rows, Row], None]], ...] = (
     ("coupling phase shift alpha (from Kawamura & Tsubaki's plot)", "about -0.3 pi",
      "Sec. IV B", _Rows.alpha),
     ("pair of flagella", "only in-phase synchrony is stable", "Sec. IV B", _Rows.pair_row),
-    ("stable twisted states, sinusoidal Gamma", "-N_c/4 < n < N_c/4", "Eq. after Lambda_k",
+    ("stable twisted states, sinusoidal Gamma", "-N_c/4 < n < N_c/4", "Eq. 35",
      _Rows.twisted),
     ("metachronal wave direction", "psi_0 > 0 travels toward -nu", "Sec. IV D", _Rows.direction),
 )
@@ -309,7 +311,7 @@ ROWS: tuple[tuple[str, str, str, Callable[[_Rows, Row], None]], ...] = (
 
 def report_rows(summary: pd.DataFrame, pair: pd.DataFrame, isolated: dict[str, float],
                 runs: dict[str, Any] | None = None) -> list[Row]:
-    """The report's rows (one per REFERENCE.md table row)."""
+    """The report's rows (one per row of the paper's numbers, :data:`ROWS`)."""
     ctx = _Rows(summary, pair, isolated, runs or {})
     rows = []
     for quantity, paper, where, fill in ROWS:
@@ -341,6 +343,8 @@ def write_report(out: Path, preset: Any, summary: pd.DataFrame, pair: pd.DataFra
         f" failed, {int((done['converged'] == False).sum())} not converged by t_max)",  # noqa: E712
         "- convergence criterion: every period-averaged tau_j stays in a band of 2e-3 T for "
         "10 T (metachron.observables.states); unconverged samples count as 'unsynchronized'",
+        "",
+        "## The paper's numbers beside metachron's",
         "",
         "| quantity | paper | where | metachron | samples | uncertainty | verdict | rule |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
