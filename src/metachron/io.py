@@ -6,8 +6,10 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
 * coordinates ``time`` (uniform, the recording interval apart), ``flagellum`` (``1..N_c``),
   ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored);
 * variable ``theta0`` (flagellum): the initial phases of Eq. (4), when known;
-* attributes: every :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``,
-  ``record_every``, ``t_end``, ``steps``, ``metachron_version``, ``created``.
+* attributes: ``format``, ``format_version``, ``metachron_version``, every
+  :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``, ``record_every``,
+  ``t_end``, ``steps``, ``initial_condition``, ``stop_reason`` (no wall-clock value: the same
+  command writes the same file).
 
 Checkpoints are ``.npz`` archives holding the scheme's full state, the frames recorded so far
 and a JSON header; a run resumed from one ends bit-identical to an uninterrupted run.

@@ -242,7 +242,7 @@ def delays_dataarray(
     Parameters
     ----------
     ds
-        A run-file dataset (see :mod:`metachron.observables.runfile`).
+        A run-file dataset (see :mod:`metachron.runfile` and :mod:`metachron.io`).
     period
         Beat period ``T``; ``tau`` is searched in ``(-T/2, T/2]``.
     stride, half_stencil, shift_phase_step

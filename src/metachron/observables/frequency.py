@@ -58,7 +58,7 @@ def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
     -------
     float
         The peak's angular frequency on a grid ``2 pi / (8 n_time dt)`` (zero-padding 8);
-        peaks below one cycle per record are ignored.
+        peaks below two cycles per record (the mean and any slow drift) are ignored.
     """
     data = np.asarray(x, dtype=float)
     data = data.reshape(data.shape[0], -1)
