@@ -33,8 +33,6 @@ WILD = st.sampled_from([NAN, INF, -INF, 0.0, -1.0, 1e308, -1e308, 1e-300])
 FIELD_NAMES = {f.name for f in dataclasses.fields(ModelParams)} | {
     f.name for f in dataclasses.fields(RunSettings)} | {"initial_state"}
 STEPS = 12
-#: Whether each example was accepted (checked by the last test: the draws must exercise both).
-OUTCOMES: list[bool] = []
 
 
 VALID: dict[str, st.SearchStrategy[Any]] = {
@@ -102,18 +100,11 @@ def _build(model: dict[str, Any]) -> ModelParams:
     return ModelParams(**fields, eps=eps)
 
 
-@settings(max_examples=150, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(user_input())
-@example(({"n_flagella": 2, "bc": "open", "length": 12.0, "dx": 0.15, "eps": 0.5, "c": 1.5,
-           "seed": 0, "coupling_range": 1, "amplitude": 1e-3},
-          {"scheme": "paper", "dt": 1e-5, "t_end": 1.0}))
-@example(({"n_flagella": 3, "bc": "periodic", "length": 12.0, "dx": 0.15, "eps": 0.9, "c": 1.5,
-           "seed": 0, "coupling_range": 1, "amplitude": 1e3},
-          {"scheme": "sbdf3", "dt": None, "t_end": 1.0}))
-def test_accepted_input_runs_without_nan_or_is_refused_up_front(
-    case: tuple[dict[str, Any], dict[str, Any]]
-) -> None:
+def _check_case(case: tuple[dict[str, Any], dict[str, Any]]) -> bool:
+    """Run one drawn input: refused with a one-line error naming a field, or finite.
+
+    Returns whether the input was accepted.
+    """
     model, run = case
     try:
         params = _build(model)
@@ -125,15 +116,39 @@ def test_accepted_input_runs_without_nan_or_is_refused_up_front(
         refused: ParameterError | None = exc
     else:
         refused = None
-    OUTCOMES.append(refused is None)
     if refused is not None:
         assert refused.name.strip("[]").split(".")[-1] in FIELD_NAMES | {"t_end"}, refused
         assert "\n" not in str(refused)
         assert str(refused).startswith(f"{refused.name} = ")
-        return
+        return False
     assert result.steps == STEPS
     assert result.h.shape == (STEPS + 1, params.n_flagella, params.n_intervals)
     assert np.isfinite(result.h).all()
+    return True
+
+
+def test_accepted_input_runs_without_nan_or_is_refused_up_front() -> None:
+    """The property over 150 derandomized draws (plus two examples), which must exercise both
+    outcomes: between 10 % and 90 % of them accepted. Self-contained: the outcomes are
+    collected in this test, so it holds in any order and under ``-k`` selection."""
+    outcomes: list[bool] = []
+
+    @settings(max_examples=150, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(user_input())
+    @example(({"n_flagella": 2, "bc": "open", "length": 12.0, "dx": 0.15, "eps": 0.5,
+               "c": 1.5, "seed": 0, "coupling_range": 1, "amplitude": 1e-3},
+              {"scheme": "paper", "dt": 1e-5, "t_end": 1.0}))
+    @example(({"n_flagella": 3, "bc": "periodic", "length": 12.0, "dx": 0.15, "eps": 0.9,
+               "c": 1.5, "seed": 0, "coupling_range": 1, "amplitude": 1e3},
+              {"scheme": "sbdf3", "dt": None, "t_end": 1.0}))
+    def check(case: tuple[dict[str, Any], dict[str, Any]]) -> None:
+        outcomes.append(_check_case(case))
+
+    check()
+    assert len(outcomes) >= 100
+    share = sum(outcomes) / len(outcomes)
+    assert 0.1 < share < 0.9, share
 
 
 @settings(max_examples=40, deadline=None, derandomize=True,
@@ -183,10 +198,3 @@ def test_large_accepted_amplitude_is_refused_up_front(scheme: str, expected: flo
     # and twice the bound is refused (the bisection brackets it within a factor 2^(1/4))
     with pytest.raises(ParameterError):
         simulate(params.replace(amplitude=2 * bound), steps * dt, scheme=scheme, dt=dt)
-
-
-def test_the_draws_exercise_both_outcomes() -> None:
-    if len(OUTCOMES) < 100:  # the property test did not run first (e.g. -k selection)
-        pytest.skip("needs test_accepted_input_runs_without_nan_or_is_refused_up_front")
-    share = sum(OUTCOMES) / len(OUTCOMES)
-    assert 0.1 < share < 0.9, share
