@@ -34,30 +34,22 @@ def _make(tmp_path: Path, bin_dir: Path, *args: str) -> subprocess.CompletedProc
         env={"PATH": str(bin_dir)}, capture_output=True, text=True, timeout=60, check=False)
 
 
-def test_prefers_python311(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("on_path", "chosen"),
+    [
+        ({"python3.11": True, "python3": True}, "python3.11"),  # python3.11 first
+        ({"python3": True}, "python3"),  # the fallback when it is new enough
+        ({"python3": False, "python3.12": True}, "python3.12"),  # an old python3 is skipped
+    ],
+)
+def test_picks_the_first_new_enough_python(tmp_path: Path, on_path: dict[str, bool],
+                                           chosen: str) -> None:
     bin_dir = tmp_path / "bin"
-    _fake_python(bin_dir, "python3.11", new_enough=True)
-    _fake_python(bin_dir, "python3", new_enough=True)
+    for name, new_enough in on_path.items():
+        _fake_python(bin_dir, name, new_enough=new_enough)
     done = _make(tmp_path, bin_dir)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith("make: using python3.11 (Python 3.")
-
-
-def test_falls_back_to_python3_when_new_enough(tmp_path: Path) -> None:
-    bin_dir = tmp_path / "bin"
-    _fake_python(bin_dir, "python3", new_enough=True)
-    done = _make(tmp_path, bin_dir)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith("make: using python3 (Python 3.")
-
-
-def test_skips_an_old_python3(tmp_path: Path) -> None:
-    bin_dir = tmp_path / "bin"
-    _fake_python(bin_dir, "python3", new_enough=False)
-    _fake_python(bin_dir, "python3.12", new_enough=True)
-    done = _make(tmp_path, bin_dir)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith("make: using python3.12 ")
+    assert done.stdout.startswith(f"make: using {chosen} (Python 3.")
 
 
 def test_no_new_enough_python_is_one_line_and_fails(tmp_path: Path) -> None:
