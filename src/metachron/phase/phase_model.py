@@ -29,7 +29,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.angles import winding_number, wrap_phase
 from metachron.errors import ParameterError
-from metachron.observables.states import STATES
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.seeding import derive_seed, initial_phases
 from metachron.types import FloatArray
@@ -53,6 +52,9 @@ def simulation_state(state: str, winding: int = 0) -> str:
     ``"in-phase"`` and ``"chevron"`` keep their names; ``"nonuniform"``, ``"other"`` and
     ``"not-converged"`` are ``"unsynchronized"``.
     """
+    # imported here: the observables package loads scipy, which the phase model does not need
+    from metachron.observables.states import STATES
+
     if state not in PHASE_MODEL_STATES:
         raise ParameterError("state", state, f"one of {', '.join(PHASE_MODEL_STATES)}")
     if state == "twisted":
