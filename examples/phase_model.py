@@ -1,18 +1,18 @@
-"""The phase model Eq. (phase-main-2): stability of twisted states and their selection.
+"""The phase model Eq. 24: stability of twisted states and their selection.
 
     python examples/phase_model.py [OUT_DIR] [GAMMA.nc]
 
 With the paper's sinusoidal coupling Gamma = -A sin(psi + alpha), A = 1, alpha = -0.3 pi
-(Eq. (sin-approx)) - or with a coupling function written by examples/phase_reduction.py or
+(Eq. 26) - or with a coupling function written by examples/phase_reduction.py or
 `metachron phase-reduce --out` - this script
 
 1. lists the linearly stable twisted states of rings of N_c = 10 and 30 (Eq.
-   (linear-growth-rate-a): exactly -N_c/4 < n < N_c/4 for the sinusoid),
+   32: exactly -N_c/4 < n < N_c/4 for the sinusoid),
 2. runs 40 random initial conditions of each ring and counts the selected winding numbers
    (the phase-model counterpart of Fig. 3), with the share of metachronal waves and its 95 %
    Wilson interval,
-3. evaluates the continuum coefficients V, D, S (Eq. (psi-continuum)) and the wave velocity
-   (Eq. (phase-velocity-1)) of the n = 1 wave of the 30-ring,
+3. evaluates the continuum coefficients V, D, S (Eq. 39) and the wave velocity
+   (Eq. 50) of the n = 1 wave of the 30-ring,
 
 and writes OUT_DIR/phase_model.nc and OUT_DIR/winding.png. Takes about 10 s.
 """
@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from _common import output_dir
 from metachron.phase.continuum import continuum_coefficients, wave_velocity
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
+from metachron.phase.phase_model import run_phase_model_ensemble
 from metachron.phase.stability import twisted_state_stability
 from metachron.phase.twisted import winding_statistics
 
@@ -48,8 +48,8 @@ def main() -> None:
     for n in (10, 30):
         res = twisted_state_stability(gamma, n, EPS, OMEGA)
         print(f"N_c = {n}: stable winding numbers {res.stable}")
-        ensembles[n] = run_ensemble(n, SAMPLES, gamma, bc="periodic", eps=EPS, omega=OMEGA,
-                                    seed=1, t_max=5000.0)
+        ensembles[n] = run_phase_model_ensemble(n, SAMPLES, gamma, bc="periodic", eps=EPS,
+                                                omega=OMEGA, seed=1, t_max=5000.0)
         counts = Counter(ensembles[n]["winding"].values.tolist())
         print(f"  selected from {SAMPLES} random starts: {dict(sorted(counts.items()))}")
 

@@ -9,13 +9,12 @@ import pytest
 
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import run_ensemble
+from metachron.phase.phase_model import run_phase_model_ensemble
 from metachron.phase.twisted import (
     discrete_gaussian_pmf,
     fit_discrete_gaussian,
     fit_power_law,
     sample_discrete_gaussian,
-    wilson_interval,
     winding_statistics,
 )
 
@@ -56,16 +55,6 @@ def test_fit_degenerate_and_bad_input() -> None:
         fit_discrete_gaussian([])
 
 
-def test_wilson_interval_known_values() -> None:
-    lo, hi = wilson_interval(50, 100)
-    # textbook value for 50/100 at 95 %: (0.4038, 0.5962)
-    assert lo == pytest.approx(0.40383, abs=1e-5)
-    assert hi == pytest.approx(0.59617, abs=1e-5)
-    lo0, hi0 = wilson_interval(0, 20)
-    assert lo0 == 0.0
-    assert hi0 == pytest.approx(0.16113, abs=1e-5)
-
-
 def test_power_law_exponent() -> None:
     n = np.array([10.0, 20.0, 40.0, 80.0])
     k = 3.0 / n
@@ -77,7 +66,7 @@ def test_power_law_exponent() -> None:
 
 def test_winding_statistics_from_ensembles() -> None:
     g = CouplingFunction.sinusoidal(1.0, -0.3 * math.pi)
-    ens = {n: run_ensemble(n, 12, g, seed=3, t_max=4000.0) for n in (8, 16)}
+    ens = {n: run_phase_model_ensemble(n, 12, g, seed=3, t_max=4000.0) for n in (8, 16)}
     stats = winding_statistics(ens)
     assert list(stats["n_flagella"].values) == [8, 16]
     for n in (8, 16):

@@ -1,8 +1,8 @@
-"""The nearest-neighbour phase model of the array, Eq. (phase-main-2), and its ensembles.
+"""The nearest-neighbour phase model of the array, Eq. 24, and its ensembles.
 
 ``d theta_j/dt = omega + eps omega [Gamma(theta_j - theta_{j-1}) + Gamma(theta_j - theta_{j+1})]``
 on a periodic ring (``theta_N = theta_0``) or an open chain (an end oscillator has one
-neighbour). The phase differences ``psi_j = theta_{j+1} - theta_j`` obey Eq. (psi-evolution).
+neighbour). The phase differences ``psi_j = theta_{j+1} - theta_j`` obey Eq. 25.
 
 Sign convention. The paper's delay ``tau_j`` between flagella ``j`` and ``j+1`` (Eq. 5) is
 ``tau_j = psi_j / omega`` for ``h_j = h_0(theta_j)``, so a periodic array's twisted state
@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
+from metachron.angles import winding_number, wrap_phase
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.seeding import derive_seed, initial_phases
@@ -33,15 +35,37 @@ from metachron.types import FloatArray
 
 BOUNDARIES = ("periodic", "open")
 
-#: Final-state labels of :func:`run_ensemble` (variable ``state``).
-STATES = ("twisted", "nonuniform", "in-phase", "chevron", "uniform-sign", "other",
-          "not-converged")
+#: Final-state labels of :func:`run_phase_model_ensemble` (variable ``state``). They are the
+#: phase model's own output vocabulary, kept as it was: ``"in-phase"`` and ``"chevron"`` mean
+#: what they mean in the simulation's :data:`metachron.observables.states.STATES`; the others
+#: map onto that vocabulary by :func:`simulation_state`.
+PHASE_MODEL_STATES = ("twisted", "nonuniform", "in-phase", "chevron", "uniform-sign", "other",
+                      "not-converged")
 
 
-def wrap_phase(x: ArrayLike) -> FloatArray:
-    """Phase(s) wrapped into ``(-pi, pi]``."""
-    arr = np.asarray(x, dtype=float)
-    return math.pi - np.mod(math.pi - arr, 2.0 * math.pi)
+def simulation_state(state: str, winding: int = 0) -> str:
+    """The simulation's name (one of :data:`metachron.observables.states.STATES`) of a
+    phase-model final state.
+
+    ``"twisted"`` is ``"metachronal"`` for a winding number ``q != 0`` and ``"in-phase"`` for
+    ``q = 0``; an open chain's ``"uniform-sign"`` (one domain) is ``"metachronal"``;
+    ``"in-phase"`` and ``"chevron"`` keep their names; ``"nonuniform"``, ``"other"`` and
+    ``"not-converged"`` are ``"unsynchronized"``.
+    """
+    # imported here: the observables package loads scipy, which the phase model does not need
+    from metachron.observables.states import STATES
+
+    if state not in PHASE_MODEL_STATES:
+        raise ParameterError("state", state, f"one of {', '.join(PHASE_MODEL_STATES)}")
+    if state == "twisted":
+        name = "metachronal" if winding != 0 else "in-phase"
+    else:
+        name = _SIMULATION_NAMES.get(state, "unsynchronized")
+    assert name in STATES
+    return name
+
+
+_SIMULATION_NAMES = {"in-phase": "in-phase", "chevron": "chevron", "uniform-sign": "metachronal"}
 
 
 def check_model(n_flagella: int, bc: str, eps: float, omega: float) -> None:
@@ -90,7 +114,7 @@ def _coupling_sums(psi: FloatArray, gamma: CouplingFunction, bc: str) -> FloatAr
 def phase_rates(
     theta: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str
 ) -> FloatArray:
-    """``d theta_j/dt - omega`` of Eq. (phase-main-2) (the rotating-frame velocity)."""
+    """``d theta_j/dt - omega`` of Eq. 24 (the rotating-frame velocity)."""
     psi = links_from_theta(theta, bc)
     return (eps * omega) * _coupling_sums(psi, gamma, bc)
 
@@ -98,7 +122,7 @@ def phase_rates(
 def psi_rates(
     psi: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str
 ) -> FloatArray:
-    """``d psi_j/dt`` of Eq. (psi-evolution) for a field of phase differences ``psi``.
+    """``d psi_j/dt`` of Eq. 25 for a field of phase differences ``psi``.
 
     For a ring ``psi`` has ``N_c`` entries and is treated periodically; for a chain it has
     ``N_c - 1`` entries and the end oscillators have a single neighbour.
@@ -111,7 +135,7 @@ def psi_rates(
 
 
 def twisted_state(n_flagella: int, winding: int) -> FloatArray:
-    """``theta_j = j psi_0`` with ``psi_0 = 2 pi q / N_c`` (Eq. (metachronal-ansatz), t = 0)."""
+    """``theta_j = j psi_0`` with ``psi_0 = 2 pi q / N_c`` (Eq. 45, t = 0)."""
     return np.arange(n_flagella, dtype=float) * (2.0 * math.pi * winding / n_flagella)
 
 
@@ -172,7 +196,7 @@ def integrate_phase_model(
     dt: float | None = None,
     check_every: int = 10,
 ) -> PhaseModelRun:
-    """Integrate Eq. (phase-main-2) for a batch of initial phases until convergence.
+    """Integrate Eq. 24 for a batch of initial phases until convergence.
 
     Parameters
     ----------
@@ -216,12 +240,6 @@ def integrate_phase_model(
         phi[active] = _rk4(phi[active], step, gamma, eps, omega, bc)
     rate = _max_psi_rate(phi, gamma, eps, omega, bc)
     return PhaseModelRun(phi=phi, t=t, converged=done, max_psi_rate=rate, dt=step)
-
-
-def winding_number(psi: ArrayLike) -> NDArray[np.int64]:
-    """``q = round(sum_j wrap(psi_j) / 2 pi)`` of a ring, along the last axis."""
-    total = np.sum(wrap_phase(psi), axis=-1)
-    return np.rint(total / (2.0 * math.pi)).astype(np.int64)
 
 
 def twisted_deviation(psi: ArrayLike, winding: ArrayLike) -> FloatArray:
@@ -276,7 +294,7 @@ def _classify_batch(
             "chevron_position": position, "left_sign": left}
 
 
-def run_ensemble(
+def run_phase_model_ensemble(
     n_flagella: int,
     n_samples: int,
     gamma: CouplingFunction,
@@ -312,9 +330,9 @@ def run_ensemble(
     -------
     xarray.Dataset
         Dims ``sample`` and ``link``; variables ``psi`` (final wrapped ``psi_j``),
-        ``winding`` (ring: ``q``; chain: 0), ``state`` (see :data:`STATES`), ``deviation``,
-        ``chevron_position``, ``left_sign``, ``converged``, ``t_final``, ``max_psi_rate``,
-        ``seed``; attrs hold the parameters.
+        ``winding`` (ring: ``q``; chain: 0), ``state`` (see :data:`PHASE_MODEL_STATES`),
+        ``deviation``, ``chevron_position``, ``left_sign``, ``converged``, ``t_final``,
+        ``max_psi_rate``, ``seed``; attrs hold the parameters.
     """
     check_model(n_flagella, bc, eps, omega)
     if samples is None:
@@ -342,5 +360,14 @@ def run_ensemble(
              "uniform_tol": uniform_tol, "gamma_name": gamma.name,
              "gamma_cos": np.asarray(gamma.cos_coeffs),
              "gamma_sin": np.asarray(gamma.sin_coeffs),
-             "reference": "Wakahara & Uchida, Eq. (phase-main-2)"}
+             "reference": "Wakahara & Uchida, Eq. 24"}
     return xr.Dataset(data, coords={"sample": ks}, attrs=attrs)
+
+
+def run_ensemble(*args: Any, **kwargs: Any) -> xr.Dataset:
+    """Deprecated alias of :func:`run_phase_model_ensemble` (kept for one release).
+
+    The simulation's ensembles are :func:`metachron.ensemble.run_ensemble`; this name is
+    about to go so that the package has one ``run_ensemble``.
+    """
+    return run_phase_model_ensemble(*args, **kwargs)
