@@ -81,6 +81,11 @@ def machine() -> str:
             f"numpy {np.__version__}, scipy {scipy.__version__}")
 
 
+def ratio(x: float) -> str:
+    """A ratio to two decimals below 10, to the unit above."""
+    return f"{x:.2f}" if x < 10 else f"{x:.0f}"
+
+
 def rel_error(h: FloatArray, ref: FloatArray) -> float:
     """``max |h - h_ref| / max |h_ref|``."""
     return float(np.max(np.abs(h - ref)) / np.max(np.abs(ref)))
@@ -188,7 +193,7 @@ def full_model(n_c: int, spin_up: float, span: float, repeats: int) -> None:
             err = rel_error(sol.y[:, -1].reshape(model.shape), ref)
             matched = " (matched)" if err <= err_sbdf2 else ""
             print(f"| {method} | rtol = {rtol:g}{matched} | {wall:.2f} | {err:.1e} | "
-                  f"{sol.nfev} | {sol.njev} | {wall / wall_sbdf2:.0f} |", flush=True)
+                  f"{sol.nfev} | {sol.njev} | {ratio(wall / wall_sbdf2)} |", flush=True)
             if err <= err_sbdf2:
                 break
     short = min(span, 0.5)
@@ -205,7 +210,7 @@ def full_model(n_c: int, spin_up: float, span: float, repeats: int) -> None:
     print(f"| paper (explicit Euler) | dt = {PAPER_DT:g}, {per_step * 1e6:.1f} us/step | "
           f"{wall_paper:.1f} (extrapolated) | {err_short:.1e} at t = {short:g} "
           f"(sbdf2: {err_sbdf2_short:.1e}) | {round(span / PAPER_DT)} | 0 | "
-          f"{wall_paper / wall_sbdf2:.0f} |", flush=True)
+          f"{ratio(wall_paper / wall_sbdf2)} |", flush=True)
 
 
 #: Largest ring on which the kuramoto package runs its whole span here: one of its
@@ -265,7 +270,7 @@ def phase_models(sizes: list[int], t_spans: dict[int, float], repeats: int) -> N
             wall_k = per_eval * evals
             diff = "(not run)"
         print(f"| {n_c} | {t_end:.1f} | {wall_m:.3f} | {k_text} | {evals} | "
-              f"{wall_k / wall_m:.0f} | {diff} |", flush=True)
+              f"{ratio(wall_k / wall_m)} | {diff} |", flush=True)
 
 
 def main() -> None:
