@@ -20,8 +20,8 @@ on arrays of the step's shapes, in a compiled loop (no Python call per repetitio
 
 Beside them: the transforms alone as numpy would do them from Python, ``np.fft.rfft`` and
 ``np.fft.irfft`` of the ``80 x N_c`` field (call overhead included). Every number is the best
-of seven (:func:`bench_schemes.time_advance`, the whole step timed the same way), in us
-per flagellum-step.
+of 3 x 7 short intervals (:data:`ROUNDS` calls of :func:`bench_schemes.time_advance`, the
+whole step timed the same way), in us per flagellum-step.
 """
 
 from __future__ import annotations
@@ -47,6 +47,9 @@ DT = 4e-3
 #: Flagellum-steps per timed interval: a few milliseconds each, so that the best of seven has
 #: a chance to miss the other jobs' time slices on this shared machine.
 REPS_FLAGELLA = 4000
+#: Calls of :func:`time_advance` per number (one after another): the best of
+#: 3 x 7 intervals.
+ROUNDS = 3
 
 
 class Piece:
@@ -136,9 +139,8 @@ def profile(n_c: int, bc: str) -> dict[str, float | str]:
     assert isinstance(stepper, SBDF2)
     n = model.grid.n
     reps = max(3, REPS_FLAGELLA // n_c)
-    t = lambda run: us(time_advance(Piece(run), reps), n_c)  # noqa: E731
-    row: dict[str, float | str] = {"path": path_name(params),
-                                   "step": us(time_advance(stepper, reps), n_c)}
+    t = lambda run: us(min(time_advance(Piece(run), reps) for _ in range(ROUNDS)), n_c)  # noqa: E731
+    row: dict[str, float | str] = {"path": path_name(params), "step": t(stepper.advance)}
     row["numpy_fft"] = t(numpy_ffts(rng.standard_normal((n, n_c))))
     ring = stepper._ring
     if ring is None:  # the modal path
@@ -181,7 +183,7 @@ def main() -> None:
     parser.add_argument("--bc", default="periodic,open")
     args = parser.parse_args()
     print(f"machine: {machine()}")
-    print("us per flagellum-step, sbdf2 dt = 4e-3, 80 grid points, best of seven")
+    print("us per flagellum-step, sbdf2 dt = 4e-3, 80 grid points, best of 3 x 7 short intervals")
     print("| N_c | bc | path | whole step | transforms | banded sweeps | cubic | correction "
           "| rest (by difference) | rest is | sum of timed parts | numpy rfft+irfft alone |")
     print("|---:|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|")
