@@ -50,6 +50,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     g.add_argument("--dx", type=float, default=d.dx, help=f"grid spacing (default {d.dx})")
     g.add_argument("--amplitude", type=float, default=d.amplitude,
                    help=f"initial amplitude A of Eq. (4) (default {d.amplitude:g})")
+    g.add_argument("--coupling-range", type=int, default=d.coupling_range, metavar="R",
+                   help="beyond the paper: couple flagella up to R apart (default "
+                   f"{d.coupling_range}, nearest neighbours)")
+    g.add_argument("--coupling-decay", type=float, default=d.coupling_decay, metavar="P",
+                   help="decay exponent p of the coupling weights r^-p for R > 1 (default "
+                   f"{d.coupling_decay})")
     r = p.add_argument_group("run")
     r.add_argument("--t-max", type=float, default=200.0,
                    help="final time of a sample that has not converged (time units; default 200)")
@@ -82,13 +88,18 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
     ns = parse_int_list("--n-flagella", args.n_flagella)
     if args.samples is None or args.samples < 1:
         raise ParameterError("--samples", args.samples, "a positive integer")
-    model = MODEL_DEFAULTS.replace(eps=args.eps, c=args.c, length=args.length, dx=args.dx,
-                                   amplitude=args.amplitude)
+    bcs = parse_bc_list(args.bc)
+    # validated against the first array asked for (EnsembleSpec checks every one), not the
+    # default ring of 30
+    model = MODEL_DEFAULTS.replace(n_flagella=ns[0], bc=bcs[0], eps=args.eps, c=args.c,
+                                   length=args.length, dx=args.dx, amplitude=args.amplitude,
+                                   coupling_range=args.coupling_range,
+                                   coupling_decay=args.coupling_decay)
     analysis = AnalysisSettings(record_every=args.record_every,
                                 window_periods=args.window_periods,
                                 tol_period_fraction=args.tol_period_fraction,
                                 stop_on_convergence=not args.no_stop)
-    return EnsembleSpec(n_flagella=ns, bcs=parse_bc_list(args.bc), samples=args.samples,
+    return EnsembleSpec(n_flagella=ns, bcs=bcs, samples=args.samples,
                         master_seed=args.seed, model=model, t_max=args.t_max,
                         scheme=args.scheme, dt=args.dt, analysis=analysis)
 

@@ -8,12 +8,16 @@ draws its initial phases from the seed ``derive_seed(master_seed, N_c, bc, k)``
 same result on any number of workers and in any order.
 
 Manifest ``DIR/ensemble.json`` (``format = "metachron-ensemble"``, ``format_version = 1``):
-a JSON object holding ``model`` (the :class:`~metachron.params.ModelParams` fields except
-``n_flagella``, ``bc`` and ``seed``), ``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
+a JSON object holding ``model`` (every :class:`~metachron.params.ModelParams` field except
+the per-sample ``n_flagella``, ``bc`` and ``seed``: :data:`SHARED_MODEL_FIELDS`),
+``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
 ``samples``, ``t_max``, ``scheme``, ``dt``, ``analysis`` (the online-analysis and convergence
 settings of :class:`AnalysisSettings`), ``metachron_version`` and ``manifest_hash`` (the first
-16 hex digits of the SHA-256 of the canonical JSON of everything except the version). A rerun
-into the same folder must have the same parameters (same hash): it then resumes.
+16 hex digits of the SHA-256 of the canonical JSON of everything except the version; a model
+field added after format version 1, such as ``coupling_range``, enters the hash only when it
+differs from its default, so that ensembles made before it keep their hash). A rerun into the
+same folder must have the same parameters (same hash): it then resumes; a manifest written
+before a model field existed reads that field as its default.
 """
 
 from __future__ import annotations
@@ -40,8 +44,17 @@ MANIFEST_FORMAT_VERSION = 1
 SAMPLES_DIRNAME = "samples"
 #: Largest number of samples per (N_c, bc) accepted (a guard against typos).
 MAX_SAMPLES = 1_000_000
-#: Model fields shared by all samples (``n_flagella``, ``bc`` and ``seed`` vary per sample).
-SHARED_MODEL_FIELDS: tuple[str, ...] = ("c", "eps", "length", "dx", "amplitude")
+#: Model fields that vary per sample: its identity ``(N_c, bc)`` and its derived seed.
+PER_SAMPLE_FIELDS: tuple[str, ...] = ("n_flagella", "bc", "seed")
+#: Model fields shared by all samples: every :class:`ModelParams` field but the per-sample ones
+#: (derived from the dataclass, so that a new model field reaches every sample and the hash).
+SHARED_MODEL_FIELDS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(ModelParams) if f.name not in PER_SAMPLE_FIELDS
+)
+#: The shared fields of format version 1's hash; any other field enters the manifest hash only
+#: when it differs from its default, so that the hash of an ensemble made before it is kept.
+_HASHED_V1_FIELDS: tuple[str, ...] = ("c", "eps", "length", "dx", "amplitude")
+_MODEL_DEFAULTS = ModelParams()
 
 
 def _is_multiple(name: str, value: float, unit: float, unit_name: str) -> None:
@@ -146,7 +159,7 @@ class SampleSpec:
     sample: int
     seed: int
     master_seed: int
-    model: tuple[tuple[str, float], ...]
+    model: tuple[tuple[str, Any], ...]
     t_max: float
     scheme: str
     dt: float
@@ -259,7 +272,7 @@ class EnsembleSpec:
 
     def sample_specs(self) -> list[SampleSpec]:
         """All samples, ordered by ``bc``, then ``N_c``, then ``k``."""
-        model = tuple((k, float(getattr(self.model, k))) for k in SHARED_MODEL_FIELDS)
+        model = tuple((k, getattr(self.model, k)) for k in SHARED_MODEL_FIELDS)
         digest = self.manifest_hash()
         return [
             SampleSpec(
@@ -277,7 +290,7 @@ class EnsembleSpec:
     def parameters(self) -> dict[str, Any]:
         """The manifest's parameters (everything that determines the results)."""
         return {
-            "model": {k: getattr(self.model, k) for k in SHARED_MODEL_FIELDS},
+            "model": shared_model(self.model),
             "master_seed": self.master_seed,
             "n_flagella": list(self.n_flagella),
             "bcs": list(self.bcs),
@@ -290,7 +303,10 @@ class EnsembleSpec:
 
     def manifest_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of :meth:`parameters`."""
-        text = json.dumps(self.parameters(), sort_keys=True, separators=(",", ":"))
+        hashed = self.parameters()
+        hashed["model"] = {k: v for k, v in hashed["model"].items()
+                           if k in _HASHED_V1_FIELDS or v != getattr(_MODEL_DEFAULTS, k)}
+        text = json.dumps(hashed, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def manifest(self) -> dict[str, Any]:
@@ -319,6 +335,17 @@ class EnsembleSpec:
             )
         except (KeyError, TypeError) as exc:
             raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc
+
+
+def shared_model(model: ModelParams | Mapping[str, Any]) -> dict[str, Any]:
+    """The shared model fields (:data:`SHARED_MODEL_FIELDS`) of ``model``.
+
+    A mapping (a manifest's ``model``) may lack fields added after it was written: they read
+    as their defaults (its other keys are kept, so that a comparison shows them).
+    """
+    if isinstance(model, ModelParams):
+        return {k: getattr(model, k) for k in SHARED_MODEL_FIELDS}
+    return {**shared_model(_MODEL_DEFAULTS), **model}
 
 
 def read_manifest(out_dir: str | Path) -> EnsembleSpec:
@@ -368,6 +395,8 @@ def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
         if not isinstance(old, dict) or old.get("format") != MANIFEST_FORMAT:
             raise MetachronError(f"{str(manifest_path)!r} is not a metachron ensemble manifest")
         skip = ("metachron_version", "manifest_hash")
+        if isinstance(old.get("model"), Mapping):
+            old["model"] = shared_model(old["model"])
         diff = _differences({k: v for k, v in old.items() if k not in skip},
                             {k: v for k, v in spec.manifest().items() if k not in skip})
         if diff:
