@@ -53,13 +53,8 @@ from metachron import __version__
 from metachron.ensemble.spec import AnalysisSettings, SampleSpec
 from metachron.errors import MetachronError, ParameterError, RunFileError
 from metachron.io import open_dataset, write_dataset
-from metachron.observables import (
-    beat_frequency,
-    classify_state,
-    convergence,
-    pair_indices,
-    time_delays,
-)
+from metachron.observables import beat_frequency, pair_indices, time_delays
+from metachron.observables.states import SteadyState, steady_state
 from metachron.observers import Observer, RunContext
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
@@ -183,27 +178,28 @@ class OnlineAnalysis(Observer):
         self.tau_times.extend(float(g) * ri for g in targets)
         self.tau_rows.extend(rows)
         self.next_output = int(targets[-1]) + self.stride
-        if omega is None:
+        verdict = self.verdict(omega) if omega is not None else None
+        if verdict is None:
             return
-        conv = self.check(period)
-        self.converged, self.t_converged, self.spread = conv
+        self.converged, self.t_converged = verdict.converged, verdict.t_converged
+        self.spread = verdict.spread
         if self.converged and run is not None and self.settings.stop_on_convergence:
             run.request_stop("converged")
 
-    def check(self, period: float) -> tuple[bool, float | None, float]:
-        """The observables' convergence criterion on the history, for beat period ``period``."""
+    def verdict(self, omega: float) -> SteadyState | None:
+        """Convergence, steady delays and state of the history so far, for beat ``omega``.
+
+        The observables' one rule (:func:`metachron.observables.states.steady_state`), as
+        :func:`metachron.observables.analyze` applies it; None before any delay is measured.
+        """
         s = self.settings
-        tau = np.asarray(self.tau_rows)
-        bad = np.flatnonzero(~np.isfinite(tau).all(axis=1))
-        first = int(bad[-1]) + 1 if bad.size else 0  # the criterion needs NaN-free rows
-        if tau.shape[0] - first < 2:
-            return False, None, math.nan
-        conv = convergence(
-            np.asarray(self.tau_times)[first:], tau[first:], window=s.window_periods * period,
-            tol=s.tol_period_fraction * period,
-            average_frames=max(1, round(period / s.tau_every)),
-        )
-        return conv.converged, conv.t_converged, conv.spread
+        times, tau = self.delays()
+        if not np.isfinite(tau).all(axis=1).any():
+            return None
+        period = 2.0 * math.pi / omega
+        return steady_state(times, tau, omega, self.params.bc, step=s.tau_every,
+                            window=s.window_periods * period,
+                            tol=s.tol_period_fraction * period, tol_phase=s.tol_phase)
 
     def delays(self) -> tuple[FloatArray, FloatArray]:
         """The ``tau_j(t)`` history: times ``(T,)`` and delays ``(T, n_pairs)``."""
@@ -220,27 +216,20 @@ class SampleOutcome:
     result: SimulationResult | None = None
 
 
-def _steady_results(obs: OnlineAnalysis, omega: float, spec: SampleSpec) -> dict[str, Any]:
+def _steady_results(obs: OnlineAnalysis, omega: float) -> dict[str, Any]:
     """Steps 3-5 of :func:`metachron.observables.analyze` on the online history."""
-    s = spec.analysis
-    period = 2.0 * math.pi / omega
-    times, tau = obs.delays()
-    converged, t_conv, spread = obs.check(period)
-    window = s.window_periods * period
-    valid = np.isfinite(tau).all(axis=1)
-    if not valid.any():
+    verdict = obs.verdict(omega)
+    if verdict is None:
+        times = obs.delays()[0]
         raise MetachronError(
             f"no time delay could be measured by t = {times[-1] if times.size else 0:g}; "
             "increase t_max"
         )
-    start = t_conv if t_conv is not None else times[valid][-1] - window
-    with np.errstate(invalid="ignore"):
-        steady = np.nanmean(tau[valid & (times >= start)], axis=0)
-    info = classify_state(steady, omega, spec.bc, converged=converged, tol_phase=s.tol_phase)
+    info, steady = verdict.info, verdict.steady_delays
     return {
         "state": info.state,
         "omega": omega,
-        "period": period,
+        "period": 2.0 * math.pi / omega,
         "tau_s": float(np.mean(steady)),
         "tau_std": float(np.std(steady)),
         "winding_number": -1 if info.winding_number is None else int(info.winding_number),
@@ -249,9 +238,9 @@ def _steady_results(obs: OnlineAnalysis, omega: float, spec: SampleSpec) -> dict
         "n_positive": info.n_positive,
         "n_negative": info.n_negative,
         "n_neutral": info.n_neutral,
-        "converged": int(converged),
-        "t_converged": math.nan if t_conv is None else float(t_conv),
-        "spread": float(spread),
+        "converged": int(verdict.converged),
+        "t_converged": math.nan if verdict.t_converged is None else float(verdict.t_converged),
+        "spread": float(verdict.spread),
         "steady": steady,
     }
 
@@ -328,7 +317,7 @@ def simulate_sample(
     omega = obs.current_omega()
     if omega is None:
         raise MetachronError(f"no beating by t = {result.steps * spec.dt:g}; increase t_max")
-    res = _steady_results(obs, omega, spec)
+    res = _steady_results(obs, omega)
     wall = time.perf_counter() - wall
     steady = res.pop("steady")
     times, tau = obs.delays()

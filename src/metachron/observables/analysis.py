@@ -14,6 +14,9 @@ The steps (Sec. III of the paper):
    ``tau_std = std_j tau_bar_j``;
 5. the state (:func:`~metachron.observables.states.classify_state`), with the winding number
    and the prediction ``2 pi n / (omega N_c)`` of Eq. (7) for periodic arrays.
+
+Steps 3-5 are :func:`~metachron.observables.states.steady_state`, the function the
+ensemble's online analysis decides with too, so that both agree on the same delays.
 """
 
 from __future__ import annotations
@@ -32,8 +35,7 @@ from metachron.observables.states import (
     TOL_PERIOD_FRACTION,
     TOL_PHASE,
     WINDOW_PERIODS,
-    classify_state,
-    convergence,
+    steady_state,
 )
 from metachron.runfile import validate_run_dataset
 
@@ -197,19 +199,10 @@ def analyze(
     delays = delays_dataarray(ds, period, stride=stride)
     t_delay = np.asarray(delays["time"].values)
     tau = delays.values
-    step = record_interval * stride
-    conv = convergence(
-        t_delay,
-        tau,
-        window=window,
-        tol=tol,
-        average_frames=max(1, round(period / step)),
-        average_passes=2,
-    )
-    start_time = conv.t_converged if conv.t_converged is not None else t_delay[-1] - window
-    steady = np.nanmean(tau[t_delay >= start_time], axis=0)
     bc = str(ds.attrs["bc"])
-    info = classify_state(steady, omega, bc, converged=conv.converged, tol_phase=tol_phase)
+    verdict = steady_state(t_delay, tau, omega, bc, step=record_interval * stride,
+                           window=window, tol=tol, tol_phase=tol_phase)
+    info, steady = verdict.info, verdict.steady_delays
     return Analysis(
         omega=omega,
         period=period,
@@ -218,9 +211,9 @@ def analyze(
         state=info.state,
         winding_number=info.winding_number,
         predicted_tau_s=info.predicted_tau_s,
-        converged=conv.converged,
-        t_converged=conv.t_converged,
-        spread=conv.spread,
+        converged=verdict.converged,
+        t_converged=verdict.t_converged,
+        spread=verdict.spread,
         chevron_index=info.chevron_index,
         n_positive=info.n_positive,
         n_negative=info.n_negative,

@@ -33,7 +33,7 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from metachron.errors import ParameterError
+from metachron.errors import MetachronError, ParameterError
 from metachron.observables.delays import predicted_delay, winding_number
 from metachron.types import FloatArray
 
@@ -44,6 +44,8 @@ TOL_PHASE = 0.02
 TOL_PERIOD_FRACTION = 2e-3
 #: Default stationary window, in beat periods.
 WINDOW_PERIODS = 10.0
+#: Period averages the convergence criterion applies (module docstring).
+AVERAGE_PASSES = 2
 
 
 def _moving_average(data: FloatArray, frames: int) -> FloatArray:
@@ -257,3 +259,97 @@ def classify_state(
     else:
         state = "unsynchronized"
     return StateInfo(state, None, None, chevron_index, *counts)
+
+
+@dataclasses.dataclass(frozen=True)
+class SteadyState:
+    """Result of :func:`steady_state`: the verdict on a ``tau_j(t)`` history.
+
+    Attributes
+    ----------
+    converged, t_converged, spread
+        As in :class:`Convergence`.
+    steady_delays
+        ``tau_bar_j``: the mean of ``tau_j`` from ``t_converged`` on (over the last ``window``
+        if not converged), shape ``(n_pairs,)``.
+    info
+        The state (:func:`classify_state` of ``steady_delays``).
+    """
+
+    converged: bool
+    t_converged: float | None
+    spread: float
+    steady_delays: FloatArray
+    info: StateInfo
+
+
+def steady_state(
+    times: ArrayLike,
+    tau: ArrayLike,
+    omega: float,
+    bc: str,
+    *,
+    step: float,
+    window: float,
+    tol: float,
+    tol_phase: float = TOL_PHASE,
+) -> SteadyState:
+    """Convergence, steady delays and state of a ``tau_j(t)`` history: the one rule.
+
+    Both :func:`metachron.observables.analyze` (a run file) and the ensemble's online
+    analysis (a sample) decide with this function, so that they agree. The criterion of the
+    module docstring (:data:`AVERAGE_PASSES` period averages of ``round(T / step)`` samples,
+    ``T = 2 pi / omega``) is applied to the last stretch of NaN-free rows (the edges of a
+    record, or times before the beat was measurable, have no delays); the steady delays are
+    the mean of ``tau_j`` over that stretch from ``t_converged`` on, or over its last
+    ``window`` if it did not converge.
+
+    Parameters
+    ----------
+    times
+        Increasing times, shape ``(n_time,)``, spaced ``step``.
+    tau
+        Delays ``tau_j(t)``, shape ``(n_time, n_pairs)``; rows with NaN are not measured.
+    omega
+        Beat angular frequency (sets the averaging length ``T``).
+    bc
+        ``"periodic"`` or ``"open"`` (:func:`classify_state`).
+    step
+        Spacing of ``times``.
+    window, tol
+        Stationary window and band width of the criterion (time units).
+    tol_phase
+        Phase (rad) below which ``|omega tau_j|`` counts as zero.
+
+    Returns
+    -------
+    SteadyState
+
+    Raises
+    ------
+    MetachronError
+        If no row of ``tau`` is free of NaN.
+    """
+    t = np.asarray(times, dtype=float)
+    delays = np.asarray(tau, dtype=float).reshape(t.size, -1)
+    valid = np.isfinite(delays).all(axis=1)
+    if not valid.any():
+        raise MetachronError(
+            f"no time delay could be measured by t = {t[-1] if t.size else 0.0:g}; "
+            "run longer"
+        )
+    last = int(np.flatnonzero(valid)[-1])
+    gaps = np.flatnonzero(~valid[:last])
+    first = int(gaps[-1]) + 1 if gaps.size else 0
+    t, delays = t[first : last + 1], delays[first : last + 1]
+    period = 2.0 * np.pi / omega
+    if t.size >= 2:
+        conv = convergence(t, delays, window=window, tol=tol,
+                           average_frames=max(1, round(period / step)),
+                           average_passes=AVERAGE_PASSES)
+    else:
+        conv = Convergence(False, None, float("nan"))
+    start = conv.t_converged if conv.t_converged is not None else t[-1] - window
+    steady = delays[t >= start].mean(axis=0)
+    info = classify_state(steady, omega, bc, converged=conv.converged, tol_phase=tol_phase)
+    return SteadyState(conv.converged, conv.t_converged, conv.spread, steady, info)
