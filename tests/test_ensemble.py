@@ -12,6 +12,7 @@ import netCDF4
 import numpy as np
 import pandas as pd
 import pytest
+import xarray as xr
 
 import metachron.ensemble.runner as runner
 from metachron.cli.main import main
@@ -27,6 +28,7 @@ from metachron.ensemble import (
     simulate_sample,
     summary_dataset,
 )
+from metachron.ensemble.summary import summary_frame
 from metachron.errors import MetachronError, ParameterError, SimulationBlowUp
 from metachron.observables import analyze
 from metachron.seeding import derive_seed
@@ -261,19 +263,46 @@ def test_cli_runs_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert os.path.exists(tmp_path / "e" / "summary.csv")
 
 
-def test_summary_keeps_winding_number_minus_one() -> None:
-    # -1 is the sample file's "undefined" marker only for open arrays (no winding number) and
-    # for chevron indices (which start at 1); on a ring n = -1 is a metachronal wave.
+def _sample_file(tmp_path: Path, name: str, version: int, **attrs: object) -> Path:
+    ds = xr.Dataset({"steady_tau": (("pair",), np.zeros(3))},
+                    attrs={"format": "metachron-sample", "format_version": version,
+                           "status": "done", **attrs})
+    return runner.write_sample(runner._with_checksum(ds), tmp_path / f"{name}.nc")
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_undefined_winding_number_and_chevron_index_read_as_missing(tmp_path: Path,
+                                                                    version: int) -> None:
+    """NaN marks an undefined number (version 2); a version-1 file's -1 still reads so.
+
+    On a ring n = -1 is a real metachronal wave, in either version; version 1 wrote -1 for
+    the winding number of every open array and for the chevron index of every non-chevron.
+    """
     from metachron.ensemble.summary import summary_row
 
-    ring = {"bc": "periodic", "status": "done", "state": "metachronal",
-            "winding_number": np.int64(-1), "chevron_index": np.int64(-1)}
-    chain = {"bc": "open", "status": "done", "state": "chevron",
-             "winding_number": np.int64(-1), "chevron_index": np.int64(7)}
-    assert summary_row(ring)["winding_number"] == -1
-    assert math.isnan(summary_row(ring)["chevron_index"])
-    assert math.isnan(summary_row(chain)["winding_number"])
-    assert summary_row(chain)["chevron_index"] == 7
+    missing = -1 if version == 1 else math.nan
+    ring = runner.read_sample(_sample_file(tmp_path, "ring", version, bc="periodic",
+                                           state="metachronal", winding_number=-1,
+                                           chevron_index=missing))
+    chain = runner.read_sample(_sample_file(tmp_path, "chain", version, bc="open",
+                                            state="chevron", winding_number=missing,
+                                            chevron_index=7))
+    assert ring.attrs["winding_number"] == -1
+    assert math.isnan(ring.attrs["chevron_index"])
+    assert math.isnan(chain.attrs["winding_number"])
+    assert chain.attrs["chevron_index"] == 7
+    frame = summary_frame([summary_row(ring.attrs), summary_row(chain.attrs)])
+    assert frame.loc[frame["bc"] == "periodic", "winding_number"].tolist() == [-1]
+    assert frame.loc[frame["bc"] == "open", "winding_number"].isna().all()
+    assert frame.loc[frame["bc"] == "periodic", "chevron_index"].isna().all()
+    assert frame.loc[frame["bc"] == "open", "chevron_index"].tolist() == [7]
+
+
+def test_new_sample_files_write_nan_for_undefined_numbers(tiny: Path) -> None:
+    ds = read_sample(tiny / "samples" / "N6_periodic_0000.nc")
+    assert ds.attrs["format_version"] == 2
+    assert ds.attrs["winding_number"] == 0
+    assert math.isnan(ds.attrs["chevron_index"])  # an in-phase ring has no chevron
 
 
 @pytest.mark.parametrize(("k", "n"), [(0, 100), (100, 100), (0, 1), (7, 9)])

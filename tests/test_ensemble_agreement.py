@@ -39,9 +39,12 @@ def test_analyze_of_a_sample_agrees_with_its_summary_row(bc: str, k: int, state:
     assert same.winding_number == expected_n
     assert same.chevron_index == expected_chevron
     if bc == "periodic":
-        assert same.winding_number == -1  # a real winding number -1
+        assert same.winding_number == -1  # a real winding number -1, kept in the file
+        assert stored.attrs["winding_number"] == -1
+        assert math.isnan(stored.attrs["chevron_index"])
     else:
         assert same.chevron_index == 9
+        assert math.isnan(stored.attrs["winding_number"])  # a chain has none: missing
     # analyze's own omega (the run's last quarter) differs by ~1e-5 relative from the sample's
     # (its last 6 time units): the verdict is the same, t_converged within one tau_j sample
     own = analyze(run)

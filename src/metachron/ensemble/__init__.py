@@ -31,6 +31,7 @@ from metachron.ensemble.runner import (
     SampleOutcome,
     compute_sample,
     compute_samples,
+    optional_int,
     read_sample,
     run_sample,
     simulate_sample,
@@ -153,9 +154,9 @@ def current_state(ds: xr.Dataset, tol_phase: float) -> dict[str, Any]:
                           converged=bool(attrs["converged"]), tol_phase=tol_phase)
     return {
         "state": info.state,
-        "winding_number": -1 if info.winding_number is None else info.winding_number,
+        "winding_number": optional_int(info.winding_number),
         "predicted_tau_s": math.nan if info.predicted_tau_s is None else info.predicted_tau_s,
-        "chevron_index": -1 if info.chevron_index is None else info.chevron_index,
+        "chevron_index": optional_int(info.chevron_index),
     }
 
 

@@ -17,7 +17,7 @@ The end of a sample follows :func:`metachron.observables.analyze`: steady delays
 :func:`metachron.observables.classify_state`; ``omega`` is measured on the final buffer.
 
 Sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (netCDF4, ``format = "metachron-sample"``,
-``format_version = 1``), written atomically:
+``format_version = 2``), written atomically:
 
 * ``tau`` ``(time, pair)``: ``tau_j(t)`` every ``tau_every`` (NaN where not measurable);
 * ``omega_history`` ``(analysis_time,)``: ``omega`` at every analysis;
@@ -26,11 +26,11 @@ Sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (netCDF4, ``format = "metachr
 * attributes: ``status`` (``"done"``/``"failed"``), ``error``, the identity ``n_flagella``,
   ``bc``, ``sample``, ``seed``, ``master_seed``, ``manifest_hash``, the model fields,
   ``scheme``, ``dt``, ``t_max``, results ``state``, ``omega``, ``period``, ``tau_s``,
-  ``tau_std``, ``winding_number`` (``-1`` for open arrays, which have none),
-  ``predicted_tau_s``, ``chevron_index`` (``-1``/NaN when not
-  defined), ``converged``, ``t_converged`` (NaN if not), ``spread``, ``t_end``, ``steps``,
-  ``stop_reason``, ``wall_seconds``, and ``checksum`` (SHA-256 of the data and of every other
-  attribute, so that a damaged or edited file is detected and recomputed).
+  ``tau_std``, ``winding_number`` (NaN for open arrays, which have none),
+  ``predicted_tau_s``, ``chevron_index`` (NaN unless a chevron), ``converged``,
+  ``t_converged`` (NaN if not), ``spread``, ``t_end``, ``steps``, ``stop_reason``,
+  ``wall_seconds``, and ``checksum`` (SHA-256 of the data and of every other attribute, so
+  that a damaged or edited file is detected and recomputed).
 """
 
 from __future__ import annotations
@@ -62,11 +62,29 @@ from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
 
 SAMPLE_FORMAT = "metachron-sample"
-SAMPLE_FORMAT_VERSION = 1
+#: 2: an undefined ``winding_number``/``chevron_index`` is NaN (version 1 wrote ``-1``).
+SAMPLE_FORMAT_VERSION = 2
 #: Half-width ``q`` of the sub-frame refinement of ``tau`` (the observables' default).
 _HALF_STENCIL = 3
-#: Integer attributes for which ``-1`` means "not defined".
-_OPTIONAL_INTS = ("winding_number", "chevron_index")
+
+
+def optional_int(value: int | None) -> float | int:
+    """An integer result as a netCDF attribute / summary value: NaN when undefined (None)."""
+    return math.nan if value is None else int(value)
+
+
+def _legacy_missing(attrs: dict[str, Any]) -> None:
+    """Version-1 sample files marked an undefined integer with ``-1``: make it NaN.
+
+    ``chevron_index`` starts at 1, so ``-1`` was always the marker; ``winding_number`` was
+    ``-1`` for every open array (which has none) and is a real ``n = -1`` on a ring.
+    """
+    if int(_plain(attrs.get("format_version", 1))) >= 2:
+        return
+    if _plain(attrs.get("chevron_index")) == -1:
+        attrs["chevron_index"] = math.nan
+    if attrs.get("bc") == "open" and _plain(attrs.get("winding_number")) == -1:
+        attrs["winding_number"] = math.nan
 
 
 @functools.lru_cache(maxsize=256)
@@ -232,9 +250,9 @@ def _steady_results(obs: OnlineAnalysis, omega: float) -> dict[str, Any]:
         "period": 2.0 * math.pi / omega,
         "tau_s": float(np.mean(steady)),
         "tau_std": float(np.std(steady)),
-        "winding_number": -1 if info.winding_number is None else int(info.winding_number),
+        "winding_number": optional_int(info.winding_number),
         "predicted_tau_s": math.nan if info.predicted_tau_s is None else info.predicted_tau_s,
-        "chevron_index": -1 if info.chevron_index is None else int(info.chevron_index),
+        "chevron_index": optional_int(info.chevron_index),
         "n_positive": info.n_positive,
         "n_negative": info.n_negative,
         "n_neutral": info.n_neutral,
@@ -418,6 +436,9 @@ def write_sample(ds: xr.Dataset, path: str | Path) -> Path:
 def read_sample(path: str | Path, spec: SampleSpec | None = None) -> xr.Dataset:
     """Read and verify a sample file; raise :class:`RunFileError` if it is damaged or foreign.
 
+    An undefined ``winding_number`` or ``chevron_index`` reads as NaN, also from a version-1
+    file, which wrote ``-1`` for it (after the checksum is verified).
+
     Parameters
     ----------
     path
@@ -439,6 +460,7 @@ def read_sample(path: str | Path, spec: SampleSpec | None = None) -> xr.Dataset:
                     f"sample file {str(path)!r} has {key} = {ds.attrs.get(key)!r}, expected "
                     f"{value!r}"
                 )
+    _legacy_missing(ds.attrs)
     return ds
 
 

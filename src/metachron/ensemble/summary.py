@@ -36,10 +36,6 @@ def _value(attrs: Mapping[str, Any], key: str) -> Any:
     value = attrs.get(key, math.nan)
     if isinstance(value, np.generic):
         value = value.item()
-    if key == "chevron_index" and value == -1:  # -1: no chevron (indices start at 1)
-        return math.nan
-    if key == "winding_number" and attrs.get("bc") == "open":
-        return math.nan  # only rings have a winding number; on a ring -1 is a real one
     if key == "converged" and not isinstance(value, float):
         return bool(value)
     return value
