@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from metachron.ensemble import EnsembleSpec, compute_sample, simulate_sample
+from metachron.ensemble.runner import delay_margin
 from metachron.ensemble.summary import summary_row
-from metachron.observables import analyze
+from metachron.errors import ParameterError
+from metachron.observables import analyze, time_delays
 from metachron.observables.states import AVERAGE_PASSES, convergence, steady_state
 
 
@@ -80,3 +82,22 @@ def test_steady_state_averages_twice_and_skips_rows_before_a_gap() -> None:
     later = steady_state(t, gapped, omega, "open", step=step, window=10 * period, tol=1e-4)
     assert later.t_converged is not None
     assert later.t_converged > t[600]
+
+
+def _margin_by_search(record_interval: float, period: float) -> int:
+    """The former ``delay_margin``: ``time_delays`` on ever longer all-zero records."""
+    n = 2 * (math.ceil(period / record_interval) + 16 * 3) + 1
+    while True:
+        try:
+            frames, _ = time_delays(np.zeros((n, 2, 1)), np.ones(1), record_interval, period,
+                                    "open", half_stencil=3)
+            return int(frames[0])
+        except ParameterError:
+            n *= 2
+
+
+@pytest.mark.parametrize("record_interval", [0.002, 0.004, 0.02, 0.03, 0.05, 0.1, 0.25])
+@pytest.mark.parametrize("period", [0.3, 2 * math.pi / 5.4, 1.124, 1.2, 2 * math.pi / 1.1, 20.0])
+def test_delay_margin_in_closed_form_equals_the_search(record_interval: float,
+                                                       period: float) -> None:
+    assert delay_margin(record_interval, period) == _margin_by_search(record_interval, period)

@@ -36,8 +36,8 @@ Sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (netCDF4, ``format = "metachr
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
+import inspect
 import json
 import math
 import time
@@ -51,9 +51,10 @@ import xarray as xr
 
 from metachron import __version__
 from metachron.ensemble.spec import AnalysisSettings, SampleSpec
-from metachron.errors import MetachronError, ParameterError, RunFileError
+from metachron.errors import MetachronError, RunFileError
 from metachron.io import open_dataset, write_dataset
 from metachron.observables import beat_frequency, pair_indices, time_delays
+from metachron.observables.delays import _shift_step
 from metachron.observables.states import SteadyState, steady_state
 from metachron.observers import Observer, RunContext
 from metachron.operators import FlagellumGrid
@@ -64,8 +65,10 @@ from metachron.types import FloatArray
 SAMPLE_FORMAT = "metachron-sample"
 #: 2: an undefined ``winding_number``/``chevron_index`` is NaN (version 1 wrote ``-1``).
 SAMPLE_FORMAT_VERSION = 2
-#: Half-width ``q`` of the sub-frame refinement of ``tau`` (the observables' default).
-_HALF_STENCIL = 3
+#: Half-width ``q`` of the sub-frame refinement of ``tau`` and the phase step of its search
+#: grid: the observables' defaults.
+_HALF_STENCIL: int = inspect.signature(time_delays).parameters["half_stencil"].default
+_SHIFT_PHASE_STEP: float = inspect.signature(time_delays).parameters["shift_phase_step"].default
 
 
 def optional_int(value: int | None) -> float | int:
@@ -87,21 +90,17 @@ def _legacy_missing(attrs: dict[str, Any]) -> None:
         attrs["winding_number"] = math.nan
 
 
-@functools.lru_cache(maxsize=256)
 def delay_margin(record_interval: float, period: float) -> int:
     """Frames that :func:`~metachron.observables.time_delays` needs on each side of an output.
 
-    Measured through the public function on a tiny all-zero record (its delays are NaN, its
-    output frames are not), so that it follows the observables' search window exactly.
+    Its first output frame, in closed form from the quantities it uses: the search-grid step
+    of ``c`` frames (``omega c dt <= shift_phase_step``), the half window
+    ``w = max(1, floor(T / (2 c dt)))`` and the refinement stencil ``q``:
+    ``c (w + q) + c - 1``.
     """
-    n = 2 * (math.ceil(period / record_interval) + 16 * _HALF_STENCIL) + 1
-    while True:
-        try:
-            frames, _ = time_delays(np.zeros((n, 2, 1)), np.ones(1), record_interval, period,
-                                    "open", half_stencil=_HALF_STENCIL)
-            return int(frames[0])
-        except ParameterError:
-            n *= 2
+    c = _shift_step(record_interval, period, _SHIFT_PHASE_STEP)
+    half_window = max(1, int(np.floor(0.5 * period / (c * record_interval))))
+    return c * (half_window + _HALF_STENCIL) + c - 1
 
 
 class OnlineAnalysis(Observer):
