@@ -37,9 +37,8 @@ def run_subset(specs: list[SampleSpec], out: Path, workers: int) -> pd.DataFrame
             read_sample(s.path(out), s)
         except (RunFileError, FileNotFoundError, OSError):
             todo.append(s)
-    for task, datasets in execute([[s] for s in todo], workers=workers):
-        for s, ds in zip(task, datasets, strict=True):
-            write_sample(ds, s.path(out))
+    for s, ds in execute(todo, workers=workers):
+        write_sample(ds, s.path(out))
     rows = []
     for s in specs:
         ds = read_sample(s.path(out), s)

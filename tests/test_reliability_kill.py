@@ -234,18 +234,17 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
         def __exit__(self, *exc: object) -> None:
             pass
 
-        def submit(self, fn: object, task: list[SampleSpec]) -> cf.Future[object]:
-            submitted.append(task[0].sample)
+        def submit(self, fn: object, spec: SampleSpec) -> cf.Future[object]:
+            submitted.append(spec.sample)
             fut: cf.Future[object] = cf.Future()
             fut.set_exception(BrokenProcessPool("a worker died"))
             return fut
 
     monkeypatch.setattr(executors.cf, "ProcessPoolExecutor", DeadPool)
     spec = EnsembleSpec(n_flagella=(4,), samples=3, t_max=4.0)
-    tasks = [[s] for s in spec.sample_specs()]
-    results = list(executors.run_local(tasks, workers=2))
-    assert sorted(task[0].sample for task, _ in results) == [0, 1, 2]
+    results = list(executors.run_local(spec.sample_specs(), workers=2))
+    assert sorted(s.sample for s, _ in results) == [0, 1, 2]
     assert sorted(submitted) == sorted([0, 1, 2] * (1 + executors.MAX_TASK_RETRIES))
-    for _, datasets in results:
-        assert datasets[0].attrs["status"] == "failed"
-        assert datasets[0].attrs["error"].startswith("worker failure: BrokenProcessPool")
+    for _, dataset in results:
+        assert dataset.attrs["status"] == "failed"
+        assert dataset.attrs["error"].startswith("worker failure: BrokenProcessPool")

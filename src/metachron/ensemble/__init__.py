@@ -257,17 +257,15 @@ def run_ensemble(
               disable=not enabled) as bar:
         bar.set_postfix(done=skipped, failed=0)
         done = skipped
-        tasks = [[s] for s in todo]
-        for task, datasets in execute(tasks, workers=workers, scheduler=scheduler,
-                                      timeout=connect_timeout):
-            for s, ds in zip(task, datasets, strict=True):
-                write_sample(ds, s.path(out))
-                if ds.attrs.get("status") == "failed":
-                    failed_now += 1
-                else:
-                    done += 1
-                bar.update(1)
-                bar.set_postfix(done=done, failed=failed_now)
+        for s, ds in execute(todo, workers=workers, scheduler=scheduler,
+                             timeout=connect_timeout):
+            write_sample(ds, s.path(out))
+            if ds.attrs.get("status") == "failed":
+                failed_now += 1
+            else:
+                done += 1
+            bar.update(1)
+            bar.set_postfix(done=done, failed=failed_now)
     summary = collect_summary(out, spec)
     write_summary(summary, out / SUMMARY_NAME)
     failed_total = int((summary["status"] == "failed").sum()) if len(summary) else 0

@@ -1,13 +1,11 @@
-"""Executors of ensemble tasks: a local process pool (default) or a Dask distributed cluster.
+"""Executors of ensemble samples: a local process pool (default) or a Dask distributed cluster.
 
-A *task* is a list of :class:`~metachron.ensemble.spec.SampleSpec` (today one sample per task;
-batching samples of one ``(N_c, bc)`` into one array can change the task size without
-changing this module). Every executor runs the same pure function
-:func:`~metachron.ensemble.runner.compute_samples` and yields ``(task, datasets)`` as tasks
-finish; the caller writes the sample files, so workers need no shared file system. A sample
-that fails inside the function comes back as a ``failed`` dataset; a task whose worker dies
-is run again (a new local pool, or Dask's own rescheduling), and reported as ``failed`` only
-if that keeps happening.
+Every executor runs the same pure function :func:`~metachron.ensemble.runner.compute_sample`
+on one :class:`~metachron.ensemble.spec.SampleSpec` at a time and yields ``(spec, dataset)``
+as samples finish; the caller writes the sample files, so workers need no shared file
+system. A sample that fails inside the function comes back as a ``failed`` dataset; a sample
+whose worker dies is run again (a new local pool, or Dask's own rescheduling), and reported as
+``failed`` only if that keeps happening.
 """
 
 from __future__ import annotations
@@ -22,12 +20,11 @@ from typing import Any
 
 import xarray as xr
 
-from metachron.ensemble.runner import compute_samples, failed_dataset
+from metachron.ensemble.runner import compute_sample, failed_dataset
 from metachron.ensemble.spec import SampleSpec
 from metachron.errors import MetachronError, ParameterError
 
-Task = list[SampleSpec]
-#: Times a task whose worker process died is run again in a new local pool.
+#: Times a sample whose worker process died is run again in a new local pool.
 MAX_TASK_RETRIES = 3
 #: Seconds to wait for a Dask scheduler before giving up.
 DEFAULT_CONNECT_TIMEOUT = 10.0
@@ -36,9 +33,8 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                 "NUMBA_NUM_THREADS")
 
 
-def _failed_task(task: Task, exc: BaseException) -> list[xr.Dataset]:
-    text = f"worker failure: {type(exc).__name__}: {exc}"
-    return [failed_dataset(spec, text) for spec in task]
+def _failed(spec: SampleSpec, exc: BaseException) -> xr.Dataset:
+    return failed_dataset(spec, f"worker failure: {type(exc).__name__}: {exc}")
 
 
 def default_workers() -> int:
@@ -54,48 +50,48 @@ def check_workers(workers: int | None) -> int:
     return n
 
 
-def run_local(tasks: Sequence[Task], workers: int | None = None) -> Iterator[tuple[Task,
-                                                                                  list[xr.Dataset]]]:
-    """Run tasks on a local process pool of ``workers`` processes (default all cores).
+def run_local(specs: Sequence[SampleSpec],
+              workers: int | None = None) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
+    """Run samples on a local process pool of ``workers`` processes (default all cores).
 
     ``workers = 1`` runs them in this process, one after the other. Worker processes are
     started with ``spawn`` and one thread per numerical library, so that results do not
     depend on the number of workers. A worker that dies (OOM killer, SIGKILL) breaks a
-    ``ProcessPoolExecutor``; the tasks it took down with it are then run again in a new pool,
+    ``ProcessPoolExecutor``; the samples it took down with it are then run again in a new pool,
     each up to :data:`MAX_TASK_RETRIES` times, before they are reported as failed.
     """
     n = check_workers(workers)
-    if n == 1 or len(tasks) <= 1:
-        for task in tasks:
-            yield task, compute_samples(task)
+    if n == 1 or len(specs) <= 1:
+        for spec in specs:
+            yield spec, compute_sample(spec)
         return
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in _THREAD_VARS:
         os.environ.setdefault(k, "1")
     try:
         ctx = multiprocessing.get_context("spawn")
-        retries = [0] * len(tasks)
-        pending = list(range(len(tasks)))
+        retries = [0] * len(specs)
+        pending = list(range(len(specs)))
         while pending:
             lost: list[int] = []
             with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)),
                                         mp_context=ctx) as pool:
-                futures = {pool.submit(compute_samples, tasks[i]): i for i in pending}
+                futures = {pool.submit(compute_sample, specs[i]): i for i in pending}
                 try:
                     for fut in cf.as_completed(futures):
                         i = futures[fut]
                         try:
-                            datasets = fut.result()
+                            dataset = fut.result()
                         except BrokenProcessPool as exc:  # a worker died: this pool is lost
                             if retries[i] < MAX_TASK_RETRIES:
                                 retries[i] += 1
                                 lost.append(i)
                             else:
-                                yield tasks[i], _failed_task(tasks[i], exc)
+                                yield specs[i], _failed(specs[i], exc)
                         except Exception as exc:  # pickling, or an error outside the sample
-                            yield tasks[i], _failed_task(tasks[i], exc)
+                            yield specs[i], _failed(specs[i], exc)
                         else:
-                            yield tasks[i], datasets
+                            yield specs[i], dataset
                 finally:
                     for fut in futures:
                         fut.cancel()
@@ -124,9 +120,9 @@ def connect(address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Any:
         ) from exc
 
 
-def run_dask(tasks: Sequence[Task], address: str,
-             timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[Task, list[xr.Dataset]]]:
-    """Run tasks on the Dask distributed cluster whose scheduler is at ``address``.
+def run_dask(specs: Sequence[SampleSpec], address: str,
+             timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
+    """Run samples on the Dask distributed cluster whose scheduler is at ``address``.
 
     The workers must be able to import ``metachron`` (same version); they return the sample
     datasets to this process, which writes them.
@@ -136,15 +132,15 @@ def run_dask(tasks: Sequence[Task], address: str,
     client = connect(address, timeout)
     try:
         with client.as_current():
-            futures = {client.submit(compute_samples, task, pure=False): i
-                       for i, task in enumerate(tasks)}
+            futures = {client.submit(compute_sample, spec, pure=False): i
+                       for i, spec in enumerate(specs)}
             try:
                 for fut in as_completed(list(futures)):
-                    task = tasks[futures[fut]]
+                    spec = specs[futures[fut]]
                     try:
-                        yield task, fut.result()
+                        yield spec, fut.result()
                     except Exception as exc:  # worker lost, serialization...
-                        yield task, _failed_task(task, exc)
+                        yield spec, _failed(spec, exc)
             finally:
                 with contextlib.suppress(Exception):
                     client.cancel(list(futures))
@@ -153,10 +149,10 @@ def run_dask(tasks: Sequence[Task], address: str,
             client.close()
 
 
-def execute(tasks: Sequence[Task], *, workers: int | None = None,
+def execute(specs: Sequence[SampleSpec], *, workers: int | None = None,
             scheduler: str | None = None,
-            timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[Task, list[xr.Dataset]]]:
-    """Run tasks locally (default) or on the Dask scheduler at ``scheduler``."""
+            timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
+    """Run samples locally (default) or on the Dask scheduler at ``scheduler``."""
     if scheduler:
-        return run_dask(tasks, scheduler, timeout)
-    return run_local(tasks, workers)
+        return run_dask(specs, scheduler, timeout)
+    return run_local(specs, workers)

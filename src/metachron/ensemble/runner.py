@@ -150,7 +150,7 @@ class OnlineAnalysis(Observer):
         self.buffer[self.frames_seen % self.capacity] = run.stepper.h
         self.frames_seen += 1
         if self.frames_seen % self.analysis_frames == 0:
-            self.analyse(run)
+            self.analyze(run)
 
     def finish(self, run: RunContext) -> None:
         self.last_state = np.array(run.stepper.h)
@@ -168,7 +168,7 @@ class OnlineAnalysis(Observer):
             return None
         return omega if math.isfinite(omega) and omega > 0 else None
 
-    def analyse(self, run: RunContext | None) -> None:
+    def analyze(self, run: RunContext | None) -> None:
         """Extend ``tau_j(t)`` to the newest measurable time; check convergence."""
         ri = self.settings.record_every
         omega = self.current_omega()
@@ -392,8 +392,7 @@ def compute_sample(spec: SampleSpec) -> xr.Dataset:
 
 
 def compute_samples(specs: Sequence[SampleSpec]) -> list[xr.Dataset]:
-    """Run a task: a list of samples (one by one for now; batching of samples of the same
-    ``N_c``/``bc`` into one array can replace this function without changing the callers)."""
+    """:func:`compute_sample` of each sample, in order (a convenience of the Python API)."""
     return [compute_sample(s) for s in specs]
 
 
