@@ -23,7 +23,8 @@ from pathlib import Path
 
 from bench_paper_agreement import print_comparison, run_subset  # benchmarks/ is on sys.path
 from metachron.ensemble import EnsembleSpec
-from metachron.ensemble.spec import SampleSpec, parse_bc_list, parse_int_list
+from metachron.ensemble.parsing import parse_bc_list, parse_int_list
+from metachron.ensemble.spec import SampleSpec
 from metachron.schemes import embedding
 
 PATHS = ("ring", "own")

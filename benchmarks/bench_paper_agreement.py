@@ -21,8 +21,9 @@ import pandas as pd
 
 from metachron.ensemble import EnsembleSpec, current_state
 from metachron.ensemble.executors import execute
-from metachron.ensemble.runner import read_sample, write_sample
-from metachron.ensemble.spec import SampleSpec, parse_bc_list, parse_int_list
+from metachron.ensemble.parsing import parse_bc_list, parse_int_list
+from metachron.ensemble.samplefile import read_sample, write_sample
+from metachron.ensemble.spec import SampleSpec
 from metachron.ensemble.summary import summary_frame, summary_row
 from metachron.errors import RunFileError
 

@@ -14,12 +14,14 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-import metachron.ensemble.runner as runner
+import metachron.ensemble.sample as sample_module
 from metachron.cli.main import main
 from metachron.ensemble import (
     COLUMNS,
     AnalysisSettings,
     EnsembleSpec,
+    SampleOutcome,
+    SampleSpec,
     parse_bc_list,
     parse_int_list,
     read_sample,
@@ -27,8 +29,10 @@ from metachron.ensemble import (
     run_ensemble,
     simulate_sample,
     summary_dataset,
+    summary_frame,
+    write_sample,
 )
-from metachron.ensemble.summary import summary_frame
+from metachron.ensemble.samplefile import with_checksum
 from metachron.errors import MetachronError, ParameterError, SimulationBlowUp
 from metachron.observables import analyze
 from metachron.seeding import derive_seed
@@ -155,21 +159,21 @@ def test_other_parameters_are_refused_and_nothing_changes(tmp_path: Path, tiny: 
 
 def test_failing_sample_is_recorded_and_others_go_on(tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    real = runner.simulate_sample
+    real = sample_module.simulate_sample
 
-    def flaky(spec: runner.SampleSpec, **kw: object) -> runner.SampleOutcome:
+    def flaky(spec: SampleSpec, **kw: object) -> SampleOutcome:
         if spec.sample == 1:
             raise SimulationBlowUp("the solution became non-finite by t = 3")
         return real(spec, **kw)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(runner, "simulate_sample", flaky)
+    monkeypatch.setattr(sample_module, "simulate_sample", flaky)
     result = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False)
     summary = result.summary
     assert result.failed == 1
     assert list(summary["status"]) == ["done", "failed", "done"]
     assert summary.loc[1, "error"] == "SimulationBlowUp: the solution became non-finite by t = 3"
     assert summary.loc[1, "state"] == "failed"
-    monkeypatch.setattr(runner, "simulate_sample", real)
+    monkeypatch.setattr(sample_module, "simulate_sample", real)
     kept = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False)
     assert (kept.computed, kept.failed) == (0, 1)  # failures are kept unless retried
     retried = run_ensemble(TINY, tmp_path / "ens", workers=1, progress=False, retry_failed=True)
@@ -267,7 +271,7 @@ def _sample_file(tmp_path: Path, name: str, version: int, **attrs: object) -> Pa
     ds = xr.Dataset({"steady_tau": (("pair",), np.zeros(3))},
                     attrs={"format": "metachron-sample", "format_version": version,
                            "status": "done", **attrs})
-    return runner.write_sample(runner._with_checksum(ds), tmp_path / f"{name}.nc")
+    return write_sample(with_checksum(ds), tmp_path / f"{name}.nc")
 
 
 @pytest.mark.parametrize("version", [1, 2])
@@ -281,10 +285,10 @@ def test_undefined_winding_number_and_chevron_index_read_as_missing(tmp_path: Pa
     from metachron.ensemble.summary import summary_row
 
     missing = -1 if version == 1 else math.nan
-    ring = runner.read_sample(_sample_file(tmp_path, "ring", version, bc="periodic",
+    ring = read_sample(_sample_file(tmp_path, "ring", version, bc="periodic",
                                            state="metachronal", winding_number=-1,
                                            chevron_index=missing))
-    chain = runner.read_sample(_sample_file(tmp_path, "chain", version, bc="open",
+    chain = read_sample(_sample_file(tmp_path, "chain", version, bc="open",
                                             state="chevron", winding_number=missing,
                                             chevron_index=7))
     assert ring.attrs["winding_number"] == -1

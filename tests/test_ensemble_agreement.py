@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from metachron.ensemble import EnsembleSpec, compute_sample, simulate_sample
-from metachron.ensemble.runner import delay_margin
+from metachron.ensemble.online import delay_margin
 from metachron.ensemble.summary import summary_row
 from metachron.errors import ParameterError
 from metachron.observables import analyze, time_delays

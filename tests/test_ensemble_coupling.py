@@ -13,6 +13,7 @@ import pytest
 from metachron.cli.ensemble import spec_from_args
 from metachron.cli.main import build_parser
 from metachron.ensemble import AnalysisSettings, EnsembleSpec, prepare_directory, simulate_sample
+from metachron.ensemble.manifest import manifest
 from metachron.ensemble.spec import PER_SAMPLE_FIELDS, SHARED_MODEL_FIELDS
 from metachron.errors import MetachronError, ParameterError
 from metachron.model import ArrayModel
@@ -47,8 +48,8 @@ def test_manifest_hash_of_range_3_differs_from_range_1() -> None:
     r1 = EnsembleSpec(n_flagella=(10,), samples=2, model=ModelParams(eps=0.2))
     r3 = EnsembleSpec(n_flagella=(10,), samples=2, model=ModelParams(eps=0.2, coupling_range=3))
     assert r1.manifest_hash() != r3.manifest_hash()
-    assert r3.manifest()["model"]["coupling_range"] == 3
-    assert r1.manifest()["model"]["coupling_range"] == 1
+    assert manifest(r3)["model"]["coupling_range"] == 3
+    assert manifest(r1)["model"]["coupling_range"] == 1
     # ensembles made before the coupling fields keep their hash (the landed R = 1 value)
     assert EnsembleSpec(n_flagella=(10,), samples=2).manifest_hash() == "628bf33fab570b61"
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import metachron.ensemble as ensemble_pkg
+import metachron.ensemble.run as ensemble_run
 from _synthetic_runs import make_run
 from metachron.cli.main import build_parser, main
 from metachron.config import RunSettings
@@ -310,7 +310,7 @@ def test_invalid_value(case: Case, tmp_path: Path, run_file: Path,
         raise _Accepted(ACCEPTED)
 
     if case.command == "reproduce":
-        monkeypatch.setattr(ensemble_pkg, "execute", accepted)
+        monkeypatch.setattr(ensemble_run, "execute", accepted)
     before = files_under(tmp_path)
     argv = argv_for(case, tmp_path, run_file)
     value = argv[-1].split("=", 1)[1] if argv[-1].startswith("--") else argv[1]

@@ -1,6 +1,6 @@
 """Executors of ensemble samples: a local process pool (default) or a Dask distributed cluster.
 
-Every executor runs the same pure function :func:`~metachron.ensemble.runner.compute_sample`
+Every executor runs the same pure function :func:`~metachron.ensemble.sample.compute_sample`
 on one :class:`~metachron.ensemble.spec.SampleSpec` at a time and yields ``(spec, dataset)``
 as samples finish; the caller writes the sample files, so workers need no shared file
 system. A sample that fails inside the function comes back as a ``failed`` dataset; a sample
@@ -20,7 +20,8 @@ from typing import Any
 
 import xarray as xr
 
-from metachron.ensemble.runner import compute_sample, failed_dataset
+from metachron.ensemble.sample import compute_sample
+from metachron.ensemble.samplefile import failed_dataset
 from metachron.ensemble.spec import SampleSpec
 from metachron.errors import MetachronError, ParameterError
 

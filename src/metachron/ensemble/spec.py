@@ -1,4 +1,4 @@
-"""Ensemble specification: the parameters of an ensemble, its samples and its manifest.
+"""Ensemble specification: the parameters of an ensemble and of each of its samples.
 
 An ensemble is the set of runs of Eq. (1) from random initial conditions (Eq. 4) that the
 paper's statistics (Figs. 3 and 5) are made of: ``samples`` runs for every number of flagella
@@ -7,17 +7,11 @@ draws its initial phases from the seed ``derive_seed(master_seed, N_c, bc, k)``
 (:func:`metachron.seeding.derive_seed`), a pure function of its identity, so a sample gives the
 same result on any number of workers and in any order.
 
-Manifest ``DIR/ensemble.json`` (``format = "metachron-ensemble"``, ``format_version = 1``):
-a JSON object holding ``model`` (every :class:`~metachron.params.ModelParams` field except
-the per-sample ``n_flagella``, ``bc`` and ``seed``: :data:`SHARED_MODEL_FIELDS`),
-``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
-``samples``, ``t_max``, ``scheme``, ``dt``, ``analysis`` (the online-analysis and convergence
-settings of :class:`AnalysisSettings`), ``metachron_version`` and ``manifest_hash`` (the first
-16 hex digits of the SHA-256 of the canonical JSON of everything except the version; a model
-field added after format version 1, such as ``coupling_range``, enters the hash only when it
-differs from its default, so that ensembles made before it keep their hash). A rerun into the
-same folder must have the same parameters (same hash): it then resumes; a manifest written
-before a model field existed reads that field as its default.
+The ensemble's identity is :meth:`EnsembleSpec.parameters` (every
+:class:`~metachron.params.ModelParams` field except the per-sample ``n_flagella``, ``bc`` and
+``seed``: :data:`SHARED_MODEL_FIELDS`; the seeds, sizes, times, scheme and analysis settings)
+and its hash :meth:`EnsembleSpec.manifest_hash`, which the manifest
+(:mod:`metachron.ensemble.manifest`) and every sample file record.
 """
 
 from __future__ import annotations
@@ -26,21 +20,16 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from metachron import __version__
-from metachron.errors import MetachronError, ParameterError
-from metachron.io import atomic_path
+from metachron.errors import ParameterError
 from metachron.params import ARRAY_BOUNDARIES, ModelParams
 from metachron.schemes import scheme_names
 from metachron.seeding import derive_seed
 from metachron.simulate import total_steps
 
-MANIFEST_NAME = "ensemble.json"
-MANIFEST_FORMAT = "metachron-ensemble"
-MANIFEST_FORMAT_VERSION = 1
 SAMPLES_DIRNAME = "samples"
 #: Largest number of samples per (N_c, bc) accepted (a guard against typos).
 MAX_SAMPLES = 1_000_000
@@ -285,10 +274,10 @@ class EnsembleSpec:
             for k in range(self.samples)
         ]
 
-    # -- manifest -----------------------------------------------------------------------
+    # -- identity -----------------------------------------------------------------------
 
     def parameters(self) -> dict[str, Any]:
-        """The manifest's parameters (everything that determines the results)."""
+        """The ensemble's parameters (everything that determines the results; the manifest)."""
         return {
             "model": shared_model(self.model),
             "master_seed": self.master_seed,
@@ -302,39 +291,17 @@ class EnsembleSpec:
         }
 
     def manifest_hash(self) -> str:
-        """First 16 hex digits of the SHA-256 of the canonical JSON of :meth:`parameters`."""
+        """First 16 hex digits of the SHA-256 of the canonical JSON of :meth:`parameters`.
+
+        A model field added after format version 1 (``coupling_range``, ``coupling_decay``)
+        enters the hash only when it differs from its default, so that an ensemble made
+        before it keeps its hash and resumes.
+        """
         hashed = self.parameters()
         hashed["model"] = {k: v for k, v in hashed["model"].items()
                            if k in _HASHED_V1_FIELDS or v != getattr(_MODEL_DEFAULTS, k)}
         text = json.dumps(hashed, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-    def manifest(self) -> dict[str, Any]:
-        """The manifest object written to ``DIR/ensemble.json``."""
-        return {
-            "format": MANIFEST_FORMAT,
-            "format_version": MANIFEST_FORMAT_VERSION,
-            **self.parameters(),
-            "manifest_hash": self.manifest_hash(),
-            "metachron_version": __version__,
-        }
-
-    @classmethod
-    def from_manifest(cls, data: Mapping[str, Any]) -> EnsembleSpec:
-        """Rebuild a spec from a manifest object (raises :class:`MetachronError` if foreign)."""
-        if not isinstance(data, Mapping) or data.get("format") != MANIFEST_FORMAT:
-            raise MetachronError(
-                f"not a metachron ensemble manifest (format != {MANIFEST_FORMAT!r})"
-            )
-        try:
-            return cls(
-                n_flagella=tuple(data["n_flagella"]), bcs=tuple(data["bcs"]),
-                samples=data["samples"], master_seed=data["master_seed"],
-                model=ModelParams(**data["model"]), t_max=data["t_max"],
-                scheme=data["scheme"], dt=data["dt"], analysis=AnalysisSettings(**data["analysis"]),
-            )
-        except (KeyError, TypeError) as exc:
-            raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc
 
 
 def shared_model(model: ModelParams | Mapping[str, Any]) -> dict[str, Any]:
@@ -346,94 +313,3 @@ def shared_model(model: ModelParams | Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(model, ModelParams):
         return {k: getattr(model, k) for k in SHARED_MODEL_FIELDS}
     return {**shared_model(_MODEL_DEFAULTS), **model}
-
-
-def read_manifest(out_dir: str | Path) -> EnsembleSpec:
-    """The spec of the ensemble in ``out_dir`` (from ``DIR/ensemble.json``)."""
-    path = Path(out_dir) / MANIFEST_NAME
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MetachronError(
-            f"{str(out_dir)!r} holds no ensemble ({MANIFEST_NAME} missing)"
-        ) from None
-    except (OSError, ValueError) as exc:
-        raise MetachronError(f"cannot read {str(path)!r}: {exc}") from exc
-    return EnsembleSpec.from_manifest(data)
-
-
-def _differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list[str]:
-    out: list[str] = []
-    for key in sorted(set(old) | set(new)):
-        a, b = old.get(key), new.get(key)
-        if isinstance(a, Mapping) and isinstance(b, Mapping):
-            out += _differences(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append(f"{prefix}{key}: {a!r} there, {b!r} now")
-    return out
-
-
-def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
-    """Create ``out_dir`` with the manifest, or check that it holds the same ensemble.
-
-    Raises
-    ------
-    MetachronError
-        If ``out_dir`` holds an ensemble with other parameters, an unreadable manifest, or
-        sample files without a manifest. Nothing is written in that case.
-    """
-    out = Path(out_dir)
-    manifest_path = out / MANIFEST_NAME
-    if out.exists() and not out.is_dir():
-        raise MetachronError(f"--out {str(out)!r} exists and is not a directory")
-    if manifest_path.exists():
-        try:
-            old = json.loads(manifest_path.read_text())
-        except (OSError, ValueError) as exc:
-            raise MetachronError(f"cannot read the manifest {str(manifest_path)!r}: {exc}; "
-                                 "choose another --out") from exc
-        if not isinstance(old, dict) or old.get("format") != MANIFEST_FORMAT:
-            raise MetachronError(f"{str(manifest_path)!r} is not a metachron ensemble manifest")
-        skip = ("metachron_version", "manifest_hash")
-        if isinstance(old.get("model"), Mapping):
-            old["model"] = shared_model(old["model"])
-        diff = _differences({k: v for k, v in old.items() if k not in skip},
-                            {k: v for k, v in spec.manifest().items() if k not in skip})
-        if diff:
-            raise MetachronError(
-                f"{str(out)!r} holds an ensemble with other parameters ("
-                + "; ".join(diff[:6]) + "); nothing was changed: choose another --out, or "
-                "rerun with that ensemble's parameters to resume it"
-            )
-        return
-    if (out / SAMPLES_DIRNAME).exists() and any((out / SAMPLES_DIRNAME).iterdir()):
-        raise MetachronError(f"{str(out)!r} holds sample files but no {MANIFEST_NAME}; "
-                             "choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(manifest_path) as tmp:
-        tmp.write_text(json.dumps(spec.manifest(), indent=2, sort_keys=True) + "\n")
-
-
-def parse_int_list(name: str, text: str | Iterable[int]) -> tuple[int, ...]:
-    """Parse ``"10,30,50"`` into ``(10, 30, 50)``; a malformed list raises ParameterError."""
-    if not isinstance(text, str):
-        return tuple(int(v) for v in text)
-    items = [s.strip() for s in text.split(",")]
-    if not text.strip() or any(not s for s in items):
-        raise ParameterError(name, text, "a comma-separated list of integers, e.g. 10,30,50")
-    out: list[int] = []
-    for s in items:
-        try:
-            out.append(int(s))
-        except ValueError:
-            raise ParameterError(name, text,
-                                 f"a comma-separated list of integers ({s!r} is not one)") from None
-    return tuple(out)
-
-
-def parse_bc_list(text: str | Sequence[str]) -> tuple[str, ...]:
-    """Parse ``"periodic"``, ``"open"`` or ``"periodic,open"``."""
-    items = [s.strip() for s in text.split(",")] if isinstance(text, str) else list(text)
-    if not items or any(s not in ARRAY_BOUNDARIES for s in items) or len(set(items)) != len(items):
-        raise ParameterError("--bc", text, "periodic, open, or periodic,open")
-    return tuple(items)

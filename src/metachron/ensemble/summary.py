@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from metachron.ensemble.spec import MANIFEST_NAME, read_manifest
+from metachron.ensemble.manifest import MANIFEST_NAME, read_manifest
 from metachron.errors import RunFileError
 from metachron.io import atomic_path
 

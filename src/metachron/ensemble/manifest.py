@@ -1,0 +1,128 @@
+"""The manifest ``DIR/ensemble.json`` of an ensemble folder: writing, reading, resuming.
+
+Manifest (``format = "metachron-ensemble"``, ``format_version = 1``): a JSON object holding
+the ensemble's parameters (:meth:`~metachron.ensemble.spec.EnsembleSpec.parameters`:
+``model``, every :class:`~metachron.params.ModelParams` field except the per-sample
+``n_flagella``, ``bc`` and ``seed``; ``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
+``samples``, ``t_max``, ``scheme``, ``dt``, ``analysis``, the online-analysis and convergence
+settings), ``metachron_version`` and ``manifest_hash``
+(:meth:`~metachron.ensemble.spec.EnsembleSpec.manifest_hash`). A rerun into the same folder
+must have the same parameters: it then resumes; a manifest written before a model field
+existed reads that field as its default.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from metachron import __version__
+from metachron.ensemble.spec import (
+    SAMPLES_DIRNAME,
+    AnalysisSettings,
+    EnsembleSpec,
+    shared_model,
+)
+from metachron.errors import MetachronError
+from metachron.io import atomic_path
+from metachron.params import ModelParams
+
+MANIFEST_NAME = "ensemble.json"
+MANIFEST_FORMAT = "metachron-ensemble"
+MANIFEST_FORMAT_VERSION = 1
+
+
+def manifest(spec: EnsembleSpec) -> dict[str, Any]:
+    """The manifest object written to ``DIR/ensemble.json``."""
+    return {
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_FORMAT_VERSION,
+        **spec.parameters(),
+        "manifest_hash": spec.manifest_hash(),
+        "metachron_version": __version__,
+    }
+
+
+def spec_from_manifest(data: Mapping[str, Any]) -> EnsembleSpec:
+    """Rebuild a spec from a manifest object (raises :class:`MetachronError` if foreign)."""
+    if not isinstance(data, Mapping) or data.get("format") != MANIFEST_FORMAT:
+        raise MetachronError(
+            f"not a metachron ensemble manifest (format != {MANIFEST_FORMAT!r})"
+        )
+    try:
+        return EnsembleSpec(
+            n_flagella=tuple(data["n_flagella"]), bcs=tuple(data["bcs"]),
+            samples=data["samples"], master_seed=data["master_seed"],
+            model=ModelParams(**data["model"]), t_max=data["t_max"],
+            scheme=data["scheme"], dt=data["dt"], analysis=AnalysisSettings(**data["analysis"]),
+        )
+    except (KeyError, TypeError) as exc:
+        raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc
+
+
+def read_manifest(out_dir: str | Path) -> EnsembleSpec:
+    """The spec of the ensemble in ``out_dir`` (from ``DIR/ensemble.json``)."""
+    path = Path(out_dir) / MANIFEST_NAME
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise MetachronError(
+            f"{str(out_dir)!r} holds no ensemble ({MANIFEST_NAME} missing)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise MetachronError(f"cannot read {str(path)!r}: {exc}") from exc
+    return spec_from_manifest(data)
+
+
+def _differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list[str]:
+    out: list[str] = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} there, {b!r} now")
+    return out
+
+
+def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
+    """Create ``out_dir`` with the manifest, or check that it holds the same ensemble.
+
+    Raises
+    ------
+    MetachronError
+        If ``out_dir`` holds an ensemble with other parameters, an unreadable manifest, or
+        sample files without a manifest. Nothing is written in that case.
+    """
+    out = Path(out_dir)
+    manifest_path = out / MANIFEST_NAME
+    if out.exists() and not out.is_dir():
+        raise MetachronError(f"--out {str(out)!r} exists and is not a directory")
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise MetachronError(f"cannot read the manifest {str(manifest_path)!r}: {exc}; "
+                                 "choose another --out") from exc
+        if not isinstance(old, dict) or old.get("format") != MANIFEST_FORMAT:
+            raise MetachronError(f"{str(manifest_path)!r} is not a metachron ensemble manifest")
+        skip = ("metachron_version", "manifest_hash")
+        if isinstance(old.get("model"), Mapping):
+            old["model"] = shared_model(old["model"])
+        diff = _differences({k: v for k, v in old.items() if k not in skip},
+                            {k: v for k, v in manifest(spec).items() if k not in skip})
+        if diff:
+            raise MetachronError(
+                f"{str(out)!r} holds an ensemble with other parameters ("
+                + "; ".join(diff[:6]) + "); nothing was changed: choose another --out, or "
+                "rerun with that ensemble's parameters to resume it"
+            )
+        return
+    if (out / SAMPLES_DIRNAME).exists() and any((out / SAMPLES_DIRNAME).iterdir()):
+        raise MetachronError(f"{str(out)!r} holds sample files but no {MANIFEST_NAME}; "
+                             "choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(manifest_path) as tmp:
+        tmp.write_text(json.dumps(manifest(spec), indent=2, sort_keys=True) + "\n")

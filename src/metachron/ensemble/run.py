@@ -1,0 +1,224 @@
+"""Run (or resume) an ensemble into its folder, and build its summary from the sample files.
+
+:func:`run_ensemble` runs every sample of an :class:`~metachron.ensemble.spec.EnsembleSpec`
+that has no valid sample file yet, on a local process pool or a Dask cluster
+(:mod:`metachron.ensemble.executors`), writes each finished sample atomically to
+``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` and the table ``DIR/summary.csv``. Rerunning the same
+ensemble into the same folder resumes it: finished samples are skipped, damaged sample files
+are recomputed; another ensemble's folder is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import xarray as xr
+
+from metachron.ensemble.executors import (
+    DEFAULT_CONNECT_TIMEOUT,
+    check_workers,
+    connect,
+    execute,
+)
+from metachron.ensemble.manifest import prepare_directory, read_manifest
+from metachron.ensemble.samplefile import optional_int, read_sample, write_sample
+from metachron.ensemble.spec import EnsembleSpec, SampleSpec
+from metachron.ensemble.summary import (
+    SUMMARY_NAME,
+    summary_frame,
+    summary_row,
+    write_summary,
+)
+from metachron.errors import RunFileError
+from metachron.model import ArrayModel
+from metachron.observables import classify_state
+from metachron.preflight import check_initial_state
+from metachron.schemes import get_scheme
+from metachron.simulate import single_threaded_blas
+
+
+@dataclasses.dataclass
+class EnsembleResult:
+    """What :func:`run_ensemble` did.
+
+    Attributes
+    ----------
+    out_dir
+        The ensemble folder.
+    summary
+        The summary table (one row per sample with a file).
+    computed, skipped, failed, recomputed
+        Samples computed in this call, skipped because finished, failed (in this call or
+        before), and recomputed because their file was damaged.
+    wall_seconds
+        Wall time of this call.
+    """
+
+    out_dir: Path
+    summary: pd.DataFrame
+    computed: int
+    skipped: int
+    failed: int
+    recomputed: int
+    wall_seconds: float
+
+
+def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[SampleSpec],
+                                                                          int, int]:
+    todo: list[SampleSpec] = []
+    skipped = damaged = 0
+    for s in spec.sample_specs():
+        path = s.path(out)
+        if not path.exists():
+            todo.append(s)
+            continue
+        try:
+            ds = read_sample(path, s)
+        except RunFileError:
+            damaged += 1
+            todo.append(s)
+            continue
+        if retry_failed and ds.attrs.get("status") == "failed":
+            todo.append(s)
+            continue
+        skipped += 1
+    return todo, skipped, damaged
+
+
+def current_state(ds: xr.Dataset, tol_phase: float) -> dict[str, Any]:
+    """State of a finished sample by the current classifier, from its stored steady delays.
+
+    The summary uses this instead of the state written when the sample ran, so that a change
+    of the classification rule (:func:`metachron.observables.classify_state`) needs no new
+    simulation. Failed samples and files without ``steady_tau`` keep their attributes.
+    """
+    attrs = ds.attrs
+    if attrs.get("status") != "done" or "steady_tau" not in ds:
+        return {}
+    info = classify_state(ds["steady_tau"].values, float(attrs["omega"]), str(attrs["bc"]),
+                          converged=bool(attrs["converged"]), tol_phase=tol_phase)
+    return {
+        "state": info.state,
+        "winding_number": optional_int(info.winding_number),
+        "predicted_tau_s": math.nan if info.predicted_tau_s is None else info.predicted_tau_s,
+        "chevron_index": optional_int(info.chevron_index),
+    }
+
+
+def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd.DataFrame:
+    """Build the summary table from the valid sample files of an ensemble folder.
+
+    States are reclassified from the stored steady delays (:func:`current_state`).
+    """
+    out = Path(out_dir)
+    spec = read_manifest(out) if spec is None else spec
+    rows = []
+    for s in spec.sample_specs():
+        path = s.path(out)
+        if path.exists():
+            try:
+                ds = read_sample(path, s)
+            except RunFileError:
+                continue
+            rows.append(summary_row({**ds.attrs, **current_state(ds, spec.analysis.tol_phase)}))
+    return summary_frame(rows)
+
+
+def check_start(spec: EnsembleSpec) -> None:
+    """Refuse, before any sample runs, settings whose scheme cannot start from Eq. (4).
+
+    Runs the start-up probe (:func:`metachron.preflight.check_initial_state`) on the first
+    sample of every ``(N_c, bc)``; a sample whose own phases fail it later is recorded as
+    failed with the same message.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``amplitude`` (with its largest accepted value) or ``dt``.
+    """
+    firsts = {(s.n_flagella, s.bc): s for s in reversed(spec.sample_specs())}
+    stepper_cls = get_scheme(spec.scheme)
+    for sample in firsts.values():
+        model = ArrayModel(sample.params)
+        with single_threaded_blas():
+            check_initial_state(stepper_cls, model, spec.dt, model.initial_condition(),
+                                from_amplitude=True)
+
+
+def run_ensemble(
+    spec: EnsembleSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    progress: bool | None = None,
+    retry_failed: bool = False,
+) -> EnsembleResult:
+    """Run (or resume) an ensemble into ``out_dir``.
+
+    Parameters
+    ----------
+    spec
+        The ensemble.
+    out_dir
+        Its folder: ``ensemble.json``, ``samples/``, ``summary.csv``.
+    workers
+        Local worker processes (default ``os.cpu_count()``; 1 runs in this process).
+    scheduler
+        Address of a Dask distributed scheduler (``tcp://HOST:PORT``); overrides ``workers``.
+    connect_timeout
+        Seconds to wait for the scheduler.
+    progress
+        Show a progress bar over samples (None: only on a terminal).
+    retry_failed
+        Recompute samples recorded as failed (default: keep them).
+
+    Returns
+    -------
+    EnsembleResult
+
+    Raises
+    ------
+    MetachronError
+        If ``out_dir`` holds another ensemble, or the scheduler cannot be reached; nothing is
+        written then.
+    """
+    start = time.perf_counter()
+    out = Path(out_dir)
+    if scheduler:  # refuse an unreachable scheduler before touching the folder
+        connect(scheduler, connect_timeout).close()
+    else:
+        check_workers(workers)
+    check_start(spec)
+    prepare_directory(spec, out)
+    todo, skipped, damaged = _pending(spec, out, retry_failed)
+    total = len(todo) + skipped
+    from tqdm.auto import tqdm
+
+    enabled = sys.stderr.isatty() if progress is None else progress
+    failed_now = 0
+    with tqdm(total=total, initial=skipped, unit="sample", desc="ensemble",
+              disable=not enabled) as bar:
+        bar.set_postfix(done=skipped, failed=0)
+        done = skipped
+        for s, ds in execute(todo, workers=workers, scheduler=scheduler,
+                             timeout=connect_timeout):
+            write_sample(ds, s.path(out))
+            if ds.attrs.get("status") == "failed":
+                failed_now += 1
+            else:
+                done += 1
+            bar.update(1)
+            bar.set_postfix(done=done, failed=failed_now)
+    summary = collect_summary(out, spec)
+    write_summary(summary, out / SUMMARY_NAME)
+    failed_total = int((summary["status"] == "failed").sum()) if len(summary) else 0
+    return EnsembleResult(out, summary, len(todo), skipped, failed_total, damaged,
+                          time.perf_counter() - start)
