@@ -1,12 +1,11 @@
 """Convergence of the delays ``tau_j(t)`` and classification of the synchronized state.
 
-Convergence criterion (the paper does not state one, REFERENCE.md asks for it): let
-``tau_bar_j(t)`` be ``tau_j`` averaged over one beat period, twice (two centred moving
-averages of ``round(T / dt)`` samples; this removes the oscillation of ``tau_j`` within a
-beat that inhomogeneous states show: up to ``+-0.03`` at the ends of an open chevron, left
-at ``~1e-5`` by the double average). The run is converged
-from ``t_c`` on if every ``tau_bar_j`` stays inside a band of width ``tol`` for all
-``t >= t_c``::
+Convergence criterion (the paper does not state one; docs/guide/observables.md gives this one
+and its defaults): let ``tau_bar_j(t)`` be ``tau_j`` averaged over one beat period, twice (two
+centred moving averages of ``round(T / dt)`` samples; this removes the oscillation of
+``tau_j`` within a beat that inhomogeneous states show: up to ``+-0.03`` at the ends of an
+open chevron, left at ``~1e-5`` by the double average). The run is converged from ``t_c`` on
+if every ``tau_bar_j`` stays inside a band of width ``tol`` for all ``t >= t_c``::
 
     max_j [ max_{t >= t_c} tau_bar_j(t) - min_{t >= t_c} tau_bar_j(t) ] < tol ,
 
@@ -15,7 +14,10 @@ stationary stretch lasts at least ``window`` (``t_end - t_c >= window``).
 
 States (of the steady, time-averaged delays, with phases ``phi_j = omega tau_j``):
 
-* ``in-phase``: every ``|phi_j| < tol_phase``;
+* ``in-phase``: periodic ring with winding number ``n = 0`` and every pair on that level,
+  ``round(phi_j N_c / 2 pi) = 0`` (every ``|phi_j| < pi / N_c``, half the step to the next
+  twisted state: a large ring's slowest modes keep ``|phi_j|`` above ``tol_phase`` long after
+  the delays are stationary); open array: every ``|phi_j| < tol_phase``;
 * ``metachronal``: periodic ring with winding number ``n != 0`` (``sum_j phi_j = 2 pi n``,
   Eq. 7) and every pair on that level, ``round(phi_j N_c / 2 pi) = n``, so that
   ``tau_j ~ tau_s = 2 pi n / (omega N_c)``; for an open array, every pair of one sign
