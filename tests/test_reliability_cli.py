@@ -53,7 +53,7 @@ NEGATIVE_OK = {
 #: ... for which zero is legitimate.
 ZERO_OK = NEGATIVE_OK | {
     ("simulate", "--eps"), ("ensemble", "--eps"),  # an uncoupled array
-    ("simulate", "--coupling-decay"),  # equal weights r^0
+    ("simulate", "--coupling-decay"), ("ensemble", "--coupling-decay"),  # equal weights r^0
     ("simulate", "--seed"), ("ensemble", "--seed"), ("phase-model", "--seed"),
     ("demo", "--seed"),
 }

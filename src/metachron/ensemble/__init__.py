@@ -6,7 +6,7 @@ Where each concept lives:
 * :mod:`~metachron.ensemble.manifest`: the folder's ``ensemble.json``, resuming;
 * :mod:`~metachron.ensemble.parsing`: the command line's lists;
 * :mod:`~metachron.ensemble.online`: the online analysis that stops a converged sample;
-* :mod:`~metachron.ensemble.sample`: one sample, simulated and analysed;
+* :mod:`~metachron.ensemble.sample`: one sample, simulated and analyzed;
 * :mod:`~metachron.ensemble.samplefile`: the checksummed sample file;
 * :mod:`~metachron.ensemble.executors`: local process pool or Dask cluster;
 * :mod:`~metachron.ensemble.run`: :func:`run_ensemble` and the summary of a folder;
