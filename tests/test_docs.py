@@ -106,7 +106,7 @@ LATEX_LABELS = ("multi-flagella", "single-flagella-main", "steady-state-main", "
 NOT_YET_CONVERTED = {
     "src/metachron/model.py", "src/metachron/phase/reduction.py",
     "src/metachron/phase/limit_cycle.py", "src/metachron/schemes/explicit.py",
-    "src/metachron/observables/states.py", "src/metachron/cli/phase_model.py",
+    "src/metachron/cli/phase_model.py",
     "src/metachron/cli/phase_reduce.py", "src/metachron/cli/stability.py",
 }
 

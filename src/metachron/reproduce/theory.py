@@ -26,7 +26,6 @@ import pandas as pd
 import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
-from metachron.ensemble.statistics import wilson_interval
 from metachron.errors import ParameterError
 from metachron.io import atomic_path
 from metachron.observables import analyze
@@ -56,6 +55,7 @@ from metachron.plotting.theory import (
 )
 from metachron.seeding import derive_seed, initial_phases
 from metachron.simulate import simulate
+from metachron.statistics import wilson_interval
 from metachron.types import FloatArray
 
 #: N_c values of the paper's ensembles.
