@@ -235,10 +235,14 @@ class Lattice:
         Square: ``(col, -row)``; hexagonal: ``col (1, 0) + row (1/2, -sqrt(3)/2)``, so the six
         axial neighbours lie at distance 1.
         """
-        row, col = self.row_col(np.arange(self.n_sites))
+        return self.cartesian(*self.row_col(np.arange(self.n_sites)))
+
+    def cartesian(self, row: Any, col: Any) -> FloatArray:
+        """Cartesian ``(x, y)`` (last axis) of (possibly fractional) lattice coordinates."""
+        r, c = np.asarray(row, dtype=float), np.asarray(col, dtype=float)
         if self.kind == "hex":
-            return np.stack([col + 0.5 * row, -0.5 * math.sqrt(3.0) * row], axis=1)
-        return np.stack([col.astype(float), -row.astype(float)], axis=1)
+            return np.stack([c + 0.5 * r, -0.5 * math.sqrt(3.0) * r], axis=-1)
+        return np.stack([c, -r], axis=-1)
 
     def distance(self, dr: Any, dc: Any) -> FloatArray:
         """Euclidean length of displacements ``(dr, dc)`` in the lattice's geometry."""
