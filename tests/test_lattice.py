@@ -170,3 +170,15 @@ def test_eps_at_the_limit_is_refused() -> None:
     assert lat.check_eps(0.2) == 0.2
     with pytest.raises(ParameterError, match=r"eps = 0.25 .*< 0.25 .*square 8x8 periodic"):
         lat.check_eps(0.25)
+
+
+@pytest.mark.parametrize(("lat", "z"), [(Lattice("square", (6, 8)), 4),
+                                        (Lattice("hex", (6, 9)), 6),
+                                        (Lattice.from_1d(10, "periodic"), 2)])
+def test_in_phase_mode_gain_is_one_over_one_minus_z_eps(lat: Lattice, z: int) -> None:
+    """The uniform field is the k = 0 mode with eigenvalue z, so Eq. 1's in-phase state obeys
+    (1 - z eps) dh/dt = N(h) and beats at omega_iso / (1 - z eps)."""
+    eps = 0.15
+    rhs = np.ones((lat.n_sites, 3)) * np.array([1.0, -2.0, 0.5])
+    np.testing.assert_allclose(lat.solve(eps, rhs), rhs / (1 - z * eps), rtol=1e-13, atol=0)
+    assert lat.eigenvalues[0] == pytest.approx(z, rel=1e-15)
