@@ -175,6 +175,12 @@ def test_hex_sinusoidal_stable_set_examples() -> None:
     # (3, 0): cos a = 0, cos b = 1, cos(a - b) = 0 -> D = 0 (marginal); (4, 0) unstable
     assert [4, 0] not in stable
     assert [3, -3] not in stable  # a - b = pi: the third direction is anti-phase
+    assert [-3, -1] in stable  # cos a = 0, held by the other two directions
+    assert len(stable) == 31
+    # one direction anti-aligned, cosines (-0.259, 0.5, 0.707), and still stable
+    big = carpet_stability(Lattice("hex", (24, 24)), GAMMA, EPS, OMEGA).stable_wave_vectors
+    assert [-7, -4] in big
+    assert len(big) == 133
 
 
 def test_open_lattices_have_no_twisted_states() -> None:
@@ -190,3 +196,14 @@ def test_integration_converges_to_a_plane_wave_from_near_one() -> None:
     links = np.angle(np.exp(1j * (run.phi[0].reshape(8, 8) - twisted_carpet(lat, 1, 1)
                                   .reshape(8, 8))))
     assert np.ptp(links) < 1e-4
+
+
+def test_random_phases_are_drawn_for_the_flat_index_as_in_1d() -> None:
+    from metachron.phase.carpet import random_carpet_phases
+    from metachron.seeding import initial_phases
+
+    square = Lattice("square", (4, 5))
+    phases = random_carpet_phases(square, [11, 12])
+    np.testing.assert_array_equal(phases[1], initial_phases(12, 20))
+    row_lattice = Lattice("square", (1, 20))
+    np.testing.assert_array_equal(random_carpet_phases(row_lattice, [11])[0], phases[0])

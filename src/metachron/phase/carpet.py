@@ -52,6 +52,7 @@ from metachron.phase.stability import (
     stability_tolerance,
     winding_numbers,
 )
+from metachron.seeding import initial_phases
 from metachron.types import FloatArray, IntArray
 
 
@@ -385,7 +386,5 @@ def carpet_jacobian(theta: ArrayLike, lattice: Lattice, gamma: CouplingFunction,
 def random_carpet_phases(lattice: Lattice, seeds: ArrayLike) -> FloatArray:
     """Initial phases per sample seed, drawn for the flat site index exactly as in 1D
     (:func:`metachron.seeding.initial_phases`), shape ``(samples, n_sites)``."""
-    from metachron.seeding import initial_phases
-
     ss: IntArray = np.asarray(seeds, dtype=np.int64).ravel()
     return np.stack([initial_phases(int(s), lattice.n_sites) for s in ss])
