@@ -87,7 +87,8 @@ def test_single_row_wave_vector_is_the_1d_winding_number(n_flagella: int) -> Non
         assert wave_vector(theta, lat) == (0, q)
         assert psi_winding_number(psi_from_theta(theta, "periodic")) == q
         assert tau_winding_number(carpet_delays(theta, lat, omega)["col"], omega) == q
-    square = Lattice("square", (1, n_flagella))
+    square = Lattice("square", (1, n_flagella), ("open", "periodic"))  # the row axis is idle
+    assert square.periodic
     assert wave_vector(twisted_state(n_flagella, 2), square) == (0, 2)
 
 

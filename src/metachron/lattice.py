@@ -215,8 +215,9 @@ class Lattice:
 
     @property
     def periodic(self) -> bool:
-        """Whether every axis is periodic (a torus, or a ring)."""
-        return self.bc == ("periodic", "periodic")
+        """Whether every coupled axis is periodic (a torus, or a ring; an uncoupled axis of
+        length 1 does not count)."""
+        return all(self.bc[a] == "periodic" or not self._coupled(a) for a in (0, 1))
 
     def site(self, row: Any, col: Any) -> IntArray:
         """Flat index ``row * cols + col`` (row-major; vectorised)."""
@@ -355,7 +356,7 @@ class Lattice:
         if self.kind == "chain":
             return coupling.mode_basis(self.cols, self.bc[1], self.coupling_range,
                                        self.coupling_decay)
-        if all(self.bc[a] == "periodic" or not self._coupled(a) for a in (0, 1)):
+        if self.periodic:
             return LatticeBasis(self, ("hartley2",))
         if self.coupling_range == 1:
             return LatticeBasis(self, tuple(
