@@ -88,7 +88,9 @@ def main() -> None:
     for text, res in details:
         ranked = sorted(res.waves.items(), key=lambda kv: -kv[1])
         listing = ", ".join(f"[{m}, {n}]: {c}" for (m, n), c in ranked)
-        print(f"\n{text}: wave vectors {listing or 'none'}; "
+        inside = sum(c for (m, n), c in ranked if [m, n] in res.stable)
+        print(f"\n{text}: wave vectors {listing or 'none'} ({inside} of "
+              f"{sum(res.waves.values())} in the linearly stable set); "
               f"defect counts of the rest {sorted(d for d in res.defects if d)}")
 
 if __name__ == "__main__":
