@@ -207,3 +207,28 @@ def test_random_phases_are_drawn_for_the_flat_index_as_in_1d() -> None:
     np.testing.assert_array_equal(phases[1], initial_phases(12, 20))
     row_lattice = Lattice("square", (1, 20))
     np.testing.assert_array_equal(random_carpet_phases(row_lattice, [11])[0], phases[0])
+
+
+@pytest.mark.parametrize(("side", "stable_k", "unstable_k"), [
+    (12, (-3, -1), (-4, 6)),  # cos a = 0, held by the other two directions
+    (24, (-7, -4), (-8, -4)),  # cos a < 0 and still stable; one row further it is not
+])
+def test_hex_states_with_a_weak_direction_in_direct_simulation(side, stable_k, unstable_k) -> None:
+    """The hexagonal condition in direct integration: perturbed states relax or run away."""
+    lat = Lattice("hex", (side, side))
+    noise = np.random.default_rng(8).normal(size=lat.n_sites)
+    for (m, n), expect_stable in ((stable_k, True), (unstable_k, False)):
+        assert hex_stability_condition(GAMMA, lat, m, n)[0] == expect_stable
+        base = twisted_carpet(lat, m, n)
+        amp = 1e-3 if expect_stable else 1e-6
+        rate = carpet_stability(lat, GAMMA, EPS, OMEGA).state(m, n).max_real
+        t_max = (3.0 if expect_stable else 10.0) / abs(rate)
+        run, _ = integrate_carpet(base + amp * noise, lat, GAMMA, eps=EPS, omega=OMEGA,
+                                  t_max=t_max, tol=0)
+        dev = np.angle(np.exp(1j * (run.phi[0] - base)))
+        dev -= np.angle(np.mean(np.exp(1j * dev)))
+        spread = float(np.max(np.abs(dev)))
+        if expect_stable:
+            assert spread < 0.2 * amp * np.max(np.abs(noise))
+        else:
+            assert spread > 100 * amp * np.max(np.abs(noise))

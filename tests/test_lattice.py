@@ -182,3 +182,20 @@ def test_in_phase_mode_gain_is_one_over_one_minus_z_eps(lat: Lattice, z: int) ->
     rhs = np.ones((lat.n_sites, 3)) * np.array([1.0, -2.0, 0.5])
     np.testing.assert_allclose(lat.solve(eps, rhs), rhs / (1 - z * eps), rtol=1e-13, atol=0)
     assert lat.eigenvalues[0] == pytest.approx(z, rel=1e-15)
+
+
+def test_attrs_round_trip() -> None:
+    for lat in LATTICES:
+        assert Lattice.from_attrs(lat.to_attrs()) == lat
+    with pytest.raises(ParameterError, match="missing bc_cols"):
+        Lattice.from_attrs({"lattice": "square", "shape": "2x2", "bc_rows": "open"})
+
+
+@pytest.mark.parametrize("bc", BCS)
+def test_chain_pairs_are_the_1d_delay_pairs(bc: str) -> None:
+    from metachron.observables.delays import pair_indices
+
+    low, up = Lattice.from_1d(9, bc).neighbour_pairs("col")
+    ref_low, ref_up = pair_indices(9, bc)
+    np.testing.assert_array_equal(low, ref_low)
+    np.testing.assert_array_equal(up, ref_up)

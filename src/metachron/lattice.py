@@ -47,6 +47,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Mapping
 from functools import cached_property
 from typing import Any
 
@@ -415,6 +416,17 @@ class Lattice:
         return {"lattice": self.kind, "shape": f"{self.rows}x{self.cols}",
                 "bc_rows": self.bc[0], "bc_cols": self.bc[1],
                 "coupling_range": self.coupling_range, "coupling_decay": self.coupling_decay}
+
+    @classmethod
+    def from_attrs(cls, attrs: Mapping[str, Any]) -> Lattice:
+        """Inverse of :meth:`to_attrs` (validated again; a missing key is a one-line error)."""
+        missing = [k for k in ("lattice", "shape", "bc_rows", "bc_cols") if k not in attrs]
+        if missing:
+            raise ParameterError("lattice attributes", sorted(attrs),
+                                 f"missing {', '.join(missing)}")
+        return cls(str(attrs["lattice"]), parse_shape(str(attrs["shape"])),
+                   (str(attrs["bc_rows"]), str(attrs["bc_cols"])),
+                   int(attrs.get("coupling_range", 1)), float(attrs.get("coupling_decay", 1.0)))
 
 
 def _hartley_axis(x: FloatArray, axis: int) -> FloatArray:
