@@ -1,4 +1,4 @@
-"""Basin statistics of the carpet phase model on periodic square lattices from random phases.
+"""Basin statistics of the carpet phase model on periodic carpets from random phases.
 
 For each shape, ``--samples`` initial conditions with independent uniform phases (seed of
 sample ``k``: ``derive_seed(seed, rows * cols, "periodic", rows, cols, k)``) are integrated
@@ -8,6 +8,10 @@ defects, unsynchronized) and compared with the linearly stable set of
 :func:`metachron.phase.carpet.carpet_stability`. Prints a Markdown report.
 
     python benchmarks/carpet_phase_model.py --shapes 8x8,16x16 --samples 50
+    python benchmarks/carpet_phase_model.py --kind hex --eps 0.15 --shapes 8x8,16x16
+
+(In the phase model ``eps`` only sets the time scale; 0.15 keeps a hexagonal carpet below the
+full model's limit 1/6.)
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ def basin(lat: Lattice, gamma: CouplingFunction, samples: int, seed: int, eps: f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--kind", default="square", choices=("square", "hex"))
     parser.add_argument("--shapes", default="8x8,16x16")
     parser.add_argument("--samples", type=int, default=50)
     parser.add_argument("--seed", type=int, default=2026)
@@ -70,14 +75,14 @@ def main() -> None:
     parser.add_argument("--t-max", type=float, default=20000.0)
     args = parser.parse_args()
     gamma = CouplingFunction.sinusoidal(1.0, args.alpha * math.pi)
-    print(f"Gamma = {gamma.name}, eps = {args.eps}, omega = {args.omega}, "
+    print(f"{args.kind} lattices, Gamma = {gamma.name}, eps = {args.eps}, omega = {args.omega}, "
           f"t_max = {args.t_max:g}, {args.samples} samples per shape, seed {args.seed}\n")
     print("| shape | in-phase | plane-wave | defects | unsynchronized | converged | "
           "median t_conv | wall (s) | linearly stable [m, n] |")
     print("|---|---|---|---|---|---|---|---|---|")
     details = []
     for text in args.shapes.split(","):
-        lat = Lattice("square", parse_shape(text))
+        lat = Lattice(args.kind, parse_shape(text))
         res = basin(lat, gamma, args.samples, args.seed, args.eps, args.omega, args.t_max)
         s = res.states
         median = f"{float(np.median(res.t_conv)):.0f}" if res.t_conv.size else "-"
