@@ -75,6 +75,7 @@ nav:
       - Ensembles: guide/ensembles.md
       - Phase reduction: guide/phase-reduction.md
       - Phase-model tools: guide/phase-model.md
+      - Lattices and 2D carpets: guide/carpets.md
       - Reproducing the figures: guide/figures.md
       - Command line: guide/cli.md
       - The paper's figures, recomputed: reproduction/index.md
@@ -92,5 +93,6 @@ nav:
       - Ensembles: api/ensemble.md
       - Phase reduction: api/phase-reduction.md
       - Phase model and theory: api/phase-model.md
+      - Lattices and carpets: api/lattice.md
       - Plotting: api/plotting.md
       - Reproduction: api/reproduce.md

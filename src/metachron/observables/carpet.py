@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from metachron.angles import wrap_phase
 from metachron.errors import ParameterError
 from metachron.lattice import Lattice
 from metachron.observables.states import TOL_PHASE, convergence
@@ -63,11 +64,6 @@ _PLAQUETTES: dict[str, tuple[tuple[tuple[int, int], ...], ...]] = {
     "square": (((0, 0), (0, 1), (1, 1), (1, 0)),),
     "hex": (((0, 0), (0, 1), (1, 0)), ((0, 1), (1, 1), (1, 0))),
 }
-
-
-def _wrap(x: FloatArray) -> FloatArray:
-    result: FloatArray = math.pi - np.mod(math.pi - x, 2.0 * math.pi)
-    return result
 
 
 def _phases(theta: ArrayLike, lattice: Lattice) -> FloatArray:
@@ -85,7 +81,7 @@ def phase_differences(theta: ArrayLike, lattice: Lattice) -> dict[str, FloatArra
     out = {}
     for name in lattice.directions:
         lower, upper = lattice.neighbour_pairs(name)
-        out[name] = _wrap(th[..., upper] - th[..., lower])
+        out[name] = wrap_phase(th[..., upper] - th[..., lower])
     return out
 
 
@@ -106,8 +102,8 @@ def axis_windings(theta: ArrayLike, lattice: Lattice) -> tuple[IntArray, IntArra
     if not lattice.periodic:
         raise ParameterError("bc", ",".join(lattice.bc), "windings need a periodic lattice")
     grid = _grid(_phases(theta, lattice), lattice)
-    down = _wrap(np.roll(grid, -1, axis=-2) - grid)  # row + 1
-    along = _wrap(np.roll(grid, -1, axis=-1) - grid)  # col + 1
+    down = wrap_phase(np.roll(grid, -1, axis=-2) - grid)  # row + 1
+    along = wrap_phase(np.roll(grid, -1, axis=-1) - grid)  # col + 1
     if lattice.kind == "chain" or lattice.rows == 1:
         down = np.zeros_like(down)
     m = np.rint(down.sum(axis=-2) / (2.0 * math.pi)).astype(np.int64)
@@ -130,7 +126,7 @@ def plane_wave_deviation(theta: ArrayLike, lattice: Lattice, m: int, n: int) -> 
         phi = 2.0 * math.pi * (m * dr / lattice.rows + n * dc / lattice.cols)
         half = math.pi / {"row": lattice.rows, "col": lattice.cols}.get(
             name, max(lattice.shape))
-        worst = np.maximum(worst, np.max(np.abs(_wrap(psi - phi)), axis=-1) / half)
+        worst = np.maximum(worst, np.max(np.abs(wrap_phase(psi - phi)), axis=-1) / half)
     return worst
 
 
@@ -202,7 +198,7 @@ def defect_charges(theta: ArrayLike, lattice: Lattice,
     if cells.corners.shape[0] == 0:
         return np.zeros((*th.shape[:-1], 0), dtype=np.int64)
     loop = th[..., cells.corners]  # (..., n_plaquettes, k)
-    steps = _wrap(np.roll(loop, -1, axis=-1) - loop)
+    steps = wrap_phase(np.roll(loop, -1, axis=-1) - loop)
     result: IntArray = np.rint(steps.sum(axis=-1) / (2.0 * math.pi)).astype(np.int64)
     return result
 
@@ -237,7 +233,7 @@ def _uniform_gradient(theta: FloatArray, lattice: Lattice, tol_phase: float) -> 
         if psi.size == 0:
             continue
         mean = np.angle(np.mean(np.exp(1j * psi)))
-        if np.max(np.abs(_wrap(psi - mean))) >= tol_phase:
+        if np.max(np.abs(wrap_phase(psi - mean))) >= tol_phase:
             return False
     return True
 
