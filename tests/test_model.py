@@ -41,8 +41,39 @@ def test_nonlinear_and_single_rhs_equal_the_matrix_form(model: ArrayModel) -> No
     g = model.grid
     curv = h @ g.d2.T
     np.testing.assert_allclose(model.nonlinear(h), curv**3, rtol=1e-12, atol=1e-12)
-    expected = h @ model.linear.T + curv**3  # Eq. (single-flagella-main)
+    expected = h @ model.linear.T + curv**3  # Eq. 9
     np.testing.assert_allclose(model.single_rhs(h), expected, rtol=1e-12, atol=1e-9)
+
+
+def test_explicit_term_is_the_cube_of_the_grid_stencil_bit_for_bit(model: ArrayModel) -> None:
+    # one definition (metachron.explicit_term), compiled, equal to numpy's stencil exactly
+    h = random_state(model, 2, batch=(3,))
+    d = model.grid.second_derivative(h)
+    np.testing.assert_array_equal(model.nonlinear(h), d * d * d)
+    np.testing.assert_array_equal(model.nonlinear(h[0, 0]), (d * d * d)[0, 0])  # any shape
+    assert np.all(model.nonlinear(h)[..., -1] == 0.0)  # h_xixi(L) = 0 at the free end
+
+
+def test_modal_rhs_is_the_transformed_rhs(model: ArrayModel) -> None:
+    h = random_state(model, 3)
+    u = model.basis.to_modes(h)
+    expected = model.basis.to_modes(model.single_rhs(h))
+    # L h cancels terms of size |L|_inf |h| ~ 3e4: the two orders of summation differ by
+    # round-off of that size
+    scale = np.abs(model.linear).sum(axis=1).max() * np.abs(h).max()
+    np.testing.assert_allclose(model.modal_rhs(u), expected, rtol=0, atol=1e-14 * scale)
+
+
+def test_jacobian_matches_finite_differences_of_the_rhs(model: ArrayModel) -> None:
+    h = random_state(model, 4)[0]
+    jac = model.jacobian(h)
+    step = 1e-6
+    cols = [(model.single_rhs(h + step * e) - model.single_rhs(h - step * e)) / (2 * step)
+            for e in np.eye(h.size)]
+    fd = np.stack(cols, axis=1)
+    # central differences of a cubic: error step^2 * |D2|^3 ~ 1e-12 * 2e5; scale |J| ~ 3e4
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-6 * np.abs(jac).max())
+    np.testing.assert_array_equal(model.jacobian(np.zeros_like(h)), model.linear)
 
 
 @pytest.mark.parametrize(("n", "bc"), [(1, "open"), (2, "open"), (5, "open"), (1, "periodic"),

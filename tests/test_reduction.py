@@ -57,7 +57,7 @@ def red() -> PhaseReduction:
 
 
 def test_gamma_at_zero_is_one(red: PhaseReduction) -> None:
-    """H(theta, theta) = 1 (Eq. normalization) => Gamma(0) = 1 exactly."""
+    """H(theta, theta) = 1 (Eq. 17) => Gamma(0) = 1 exactly."""
     assert red.gamma0 == pytest.approx(1.0, abs=1e-10)
     assert float(red.gamma(np.array(0.0))) == pytest.approx(1.0, abs=1e-10)
     weights = np.full(red.xi.size, 0.15)
@@ -129,7 +129,37 @@ def test_dictionary_has_the_documented_keys(red: PhaseReduction) -> None:
 
 
 def test_short_flagellum_does_not_beat() -> None:
-    """L = 6: h = 0 is linearly stable (REFERENCE.md), so there is no cycle to reduce."""
+    """L = 6: h = 0 is linearly stable (docs/guide/model.md), so there is no cycle to reduce."""
     with pytest.raises(NoLimitCycleError, match="does not beat"):
         phase_reduce((6.0, 1.5, 0.15))
     assert issubclass(NoLimitCycleError, NotConvergedError)
+
+
+def test_flagellum_system_is_the_models_rhs_and_jacobian() -> None:
+    """The reduction's ODE is the simulation's: the same N(h) and dN/dh, bit for bit."""
+    from metachron.model import ArrayModel
+    from metachron.phase.reduction import flagellum_system, isolated_flagellum
+
+    model = ArrayModel(isolated_flagellum())
+    system = flagellum_system(model)
+    h = model.initial_condition(np.zeros(1))[0] * 1e7  # curvature of order 1
+    np.testing.assert_array_equal(system.rhs(h), model.single_rhs(h))
+    np.testing.assert_array_equal(system.jacobian(h), model.jacobian(h))
+    assert system.bandwidth == 2  # pentadiagonal: the banded Radau solve applies
+
+
+def test_approach_cycle_runs_on_the_time_loop() -> None:
+    """The transient is the simulation's sbdf2 from Eq. 4 (theta = 0), stopped once saturated:
+    its state equals simulate()'s at the same step, bit for bit."""
+    from metachron.model import ArrayModel
+    from metachron.phase.reduction import approach_cycle, isolated_flagellum
+    from metachron.simulate import simulate
+
+    params = isolated_flagellum()
+    h, period, t = approach_cycle(ArrayModel(params))
+    assert period == pytest.approx(2 * math.pi / 1.117935, rel=2e-3)  # omega of phase-reduce
+    assert 30.0 <= t <= 600.0
+    start = ArrayModel(params).initial_condition(np.zeros(1))
+    run = simulate(params, t, dt=4e-3, record_every=4e-3, initial_state=start)
+    matches = [k for k in range(run.h.shape[0]) if np.array_equal(run.h[k, 0], h)]
+    assert len(matches) == 1

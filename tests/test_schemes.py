@@ -168,7 +168,7 @@ def test_stability_limit_matches_the_spectrum(params: ModelParams) -> None:
 
 
 def test_paper_dt_is_just_below_the_limit_on_the_papers_grid() -> None:
-    # the ring's in-phase gain 1/(1 - 2 eps) = 5 puts the limit at 1.28e-5 (REFERENCE.md)
+    # the ring's in-phase gain 1/(1 - 2 eps) = 5 puts the limit at 1.28e-5 (docs/guide/model.md)
     limit = ExplicitEuler.stability_limit(ArrayModel(ModelParams(n_flagella=30)))
     assert 1e-5 < limit < 1.4e-5
     isolated = ExplicitEuler.stability_limit(ArrayModel(ModelParams(n_flagella=1, bc="open")))
@@ -266,7 +266,7 @@ def test_modal_nonlinear_and_h(saturated: np.ndarray) -> None:
     stepper = get_scheme("sbdf2")(model, 2e-3, saturated)
     np.testing.assert_allclose(stepper.h, saturated, rtol=0, atol=1e-14)
     expected = model.basis.to_modes(model.nonlinear(saturated))
-    np.testing.assert_allclose(stepper.modal_nonlinear(stepper.u), expected, rtol=0,
+    np.testing.assert_allclose(model.modal_nonlinear(stepper.u), expected, rtol=0,
                                atol=1e-13 * np.abs(expected).max())
     stepper.u[0, 5] = np.nan
     assert not stepper.is_finite()

@@ -2,7 +2,7 @@
 
 Eq. (1) reads ``(I - eps A) dh/dt = N(h)`` with, per flagellum,
 
-    N(h) = -c h_xi - 2 h_xixi - h_xixixixi + (h_xixi)^3          (Eq. single-flagella-main)
+    N(h) = -c h_xi - 2 h_xixi - h_xixixixi + (h_xixi)^3          (Eq. 9)
 
 split here into the stiff linear part ``L h`` (:attr:`ArrayModel.linear`, an ``n x n`` matrix
 acting along ``xi``) and the cubic saturation ``(h_xixi)^3`` (:meth:`ArrayModel.nonlinear`).
@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from metachron.coupling import ModeBasis, mode_basis
+from metachron.explicit_term import cubic_rows
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
 from metachron.seeding import initial_phases
@@ -63,14 +64,37 @@ class ArrayModel:
         return self.basis.gains(self.params.eps)
 
     def nonlinear(self, h: FloatArray) -> FloatArray:
-        """Cubic saturation ``(h_xixi)^3`` of Eq. (1)."""
-        d2 = self.grid.second_derivative(h)
-        result: FloatArray = d2 * d2 * d2
-        return result
+        """The explicit term ``(h_xixi)^3`` of Eq. 1 (:mod:`metachron.explicit_term`), any
+        leading shape."""
+        h = np.asarray(h, dtype=float)
+        rows = np.ascontiguousarray(h.reshape(-1, h.shape[-1]))
+        out = np.empty_like(rows)
+        cubic_rows(rows, 1.0 / self.grid.dx**2, out)
+        return out.reshape(h.shape)
+
+    def modal_nonlinear(self, u: FloatArray) -> FloatArray:
+        """Mode coefficients ``P (h_xixi)^3`` of the explicit term for the modal state
+        ``u = P h``."""
+        basis = self.basis
+        return basis.to_modes(self.nonlinear(basis.from_modes(u)))
 
     def single_rhs(self, h: FloatArray) -> FloatArray:
-        """``N(h)`` of one or more flagella, without coupling (Eq. single-flagella-main)."""
+        """``N(h) = L h + (h_xixi)^3`` of one or more flagella, without coupling."""
         result: FloatArray = h @ self.linear.T + self.nonlinear(h)
+        return result
+
+    def modal_rhs(self, u: FloatArray) -> FloatArray:
+        """``P N(h)`` for the modal state ``u = P h``: ``L`` acts along ``xi`` and ``P`` across
+        the array, so this is ``L u + P (h_xixi)^3``."""
+        result: FloatArray = u @ self.linear.T + self.modal_nonlinear(u)
+        return result
+
+    def jacobian(self, h: FloatArray) -> FloatArray:
+        """Jacobian ``dN/dh = L + 3 diag((h_xixi)^2) D_2`` of one flagellum's ``N`` at ``h``
+        (shape ``(n,)``; the phase reduction's linearisation, Appendix A)."""
+        d2 = self.grid.d2
+        curvature = self.grid.second_derivative(np.asarray(h, dtype=float))
+        result: FloatArray = self.linear + (3.0 * curvature**2)[:, None] * d2
         return result
 
     def time_derivative(self, h: FloatArray) -> FloatArray:

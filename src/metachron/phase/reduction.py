@@ -2,20 +2,20 @@
 
 Pipeline (:func:`phase_reduce`):
 
-1. integrate the isolated flagellum ``dh/dt = N(h)`` (Eq. single-flagella-main) from the
+1. integrate the isolated flagellum ``dh/dt = N(h)`` (Eq. 9) from the
    Eq.-4 initial condition with the simulation's ``sbdf2`` scheme until the beat has saturated,
    and read a first period estimate off the free end's zero crossings;
 2. refine by Newton shooting on the semi-discrete system ``h' = L h + (D_2 h)^3`` (the same
    finite-difference operators as the simulation; Radau IIA in time,
-   :mod:`metachron.phase.limit_cycle`): ``h_0(xi, theta)`` of Eq. (steady-state-main),
+   :mod:`metachron.phase.limit_cycle`): ``h_0(xi, theta)`` of Eq. 13,
    ``omega = 2 pi / T`` and the Floquet multipliers;
-3. ``U_0 = dh_0/dtheta`` and the adjoint zero mode ``U_0^*`` normalised by Eq. (normalization)
+3. ``U_0 = dh_0/dtheta`` and the adjoint zero mode ``U_0^*`` normalised by Eq. 17
    (:mod:`metachron.phase.adjoint`);
 4. the coupling function ``Gamma(psi) = <H(lambda + psi, lambda)>_lambda`` with
-   ``H(theta_j, theta_k) = int U_0^*(xi, theta_j) U_0(xi, theta_k) dxi`` (Eq. (phase-main)),
+   ``H(theta_j, theta_k) = int U_0^*(xi, theta_j) U_0(xi, theta_k) dxi`` (Eq. 22),
    a circular cross-correlation in ``theta``, computed from the cross-spectrum
    ``G_m = <hat U_0^*_m, conj(hat U_0_m)>`` by FFT, and its sinusoidal part
-   ``-A sin(psi + alpha)`` (Eq. (sin-approx)).
+   ``-A sin(psi + alpha)`` (Eq. 26).
 
 Steps 2-4 are generic (:func:`reduce_system`) over an
 :class:`~metachron.phase.limit_cycle.OscillatorSystem`; the flagellum is one instance
@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from metachron import __version__
 from metachron.errors import NotConvergedError, ParameterError
 from metachron.model import ArrayModel
+from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
 from metachron.phase.adjoint import AdjointZeroMode, adjoint_zero_mode
 from metachron.phase.coupling_function import CouplingFunction
@@ -48,6 +49,7 @@ from metachron.phase.limit_cycle import (
     spectral_derivative,
 )
 from metachron.schemes import get_scheme
+from metachron.simulate import run_loop
 from metachron.types import FloatArray
 
 ComplexArray = NDArray[np.complex128]
@@ -108,7 +110,7 @@ def evaluate_series(a: FloatArray, b: FloatArray, psi: FloatArray) -> FloatArray
 def interaction_matrix(u0_star: FloatArray, u0: FloatArray, weights: FloatArray) -> FloatArray:
     """``H(theta_j, theta_k) = <U_0^*(theta_j), U_0(theta_k)>``, shape ``(M, M)``.
 
-    The interaction function of Eq. (phase-main); its diagonal is 1 (Eq. (normalization)).
+    The interaction function of Eq. 22; its diagonal is 1 (Eq. 17).
     """
     result: FloatArray = (u0_star * weights[None, :]) @ u0.T
     return result
@@ -139,7 +141,7 @@ class PhaseReduction:
     shooting_residual
         The same closure for the discrete Radau map that was solved.
     steady_state_residual
-        ``max |omega dh_0/dtheta - f(h_0)|_W / max |f(h_0)|_W`` (Eq. steady-state-main,
+        ``max |omega dh_0/dtheta - f(h_0)|_W / max |f(h_0)|_W`` (Eq. 13,
         spectral derivative).
     adjoint
         The :class:`~metachron.phase.adjoint.AdjointZeroMode` diagnostics.
@@ -176,7 +178,7 @@ class PhaseReduction:
 
     @property
     def alpha(self) -> float:
-        """Phase shift ``alpha`` (rad, ``(-pi, pi]``) of the first harmonic, Eq. (sin-approx)."""
+        """Phase shift ``alpha`` (rad, ``(-pi, pi]``) of the first harmonic, Eq. 26."""
         return self.coupling.first_harmonic()[1]
 
     @property
@@ -191,11 +193,12 @@ class PhaseReduction:
 
     @property
     def gamma0(self) -> float:
-        """``Gamma(0)``; equals 1 by Eq. (normalization) (the exact invariant)."""
+        """``Gamma(0)``; equals 1 by Eq. 17 (the exact invariant)."""
         return float(np.sum(self.coefficients_cos))
 
     def pair_rate(self, psi: FloatArray, eps: float) -> FloatArray:
-        """``d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)]`` for two flagella (REFERENCE.md)."""
+        """``d psi/dt = eps omega [Gamma(psi) - Gamma(-psi)]``: Eq. 24 for an open pair,
+        ``psi = theta_2 - theta_1``."""
         psi = np.asarray(psi, dtype=float)
         result: FloatArray = eps * self.omega * (self.gamma(psi) - self.gamma(-psi))
         return result
@@ -277,7 +280,7 @@ class PhaseReduction:
             attrs[key] = float(scalars[key])
         attrs["metachron_version"] = __version__
         attrs["name"] = "Gamma (numerical phase reduction)"
-        attrs["reference"] = "Wakahara & Uchida, Sec. IV A, Appendix A; Eq. (phase-main-2)"
+        attrs["reference"] = "Wakahara & Uchida, Sec. IV A, Appendix A; Eq. 24"
         ds.attrs.update(attrs)
         return ds
 
@@ -387,23 +390,15 @@ def reduce_system(
 
 # --------------------------------------------------------------------------- the flagellum
 def flagellum_system(model: ArrayModel) -> OscillatorSystem:
-    """``f(h) = L h + (D_2 h)^3``, ``J = L + 3 diag((D_2 h)^2) D_2`` (Eq. single-flagella-main,
-    Appendix A), with the trapezoid weights in ``xi`` (Eq. normalization)."""
+    """One flagellum's ``N(h) = L h + (h_xixi)^3`` and its Jacobian, the model's own
+    (:meth:`~metachron.model.ArrayModel.single_rhs`, :meth:`~metachron.model.ArrayModel.jacobian`;
+    Eq. 9, Appendix A), with the trapezoid weights in ``xi`` of Eq. 17."""
     lin = model.linear
     d2 = model.grid.d2
-
-    def rhs(h: FloatArray) -> FloatArray:
-        result: FloatArray = lin @ h + (d2 @ h) ** 3
-        return result
-
-    def jacobian(h: FloatArray) -> FloatArray:
-        result: FloatArray = lin + (3.0 * (d2 @ h) ** 2)[:, None] * d2
-        return result
-
     rows, cols = np.nonzero((lin != 0.0) | (d2 != 0.0))
     return OscillatorSystem(
-        rhs=rhs,
-        jacobian=jacobian,
+        rhs=model.single_rhs,
+        jacobian=model.jacobian,
         weights=model.grid.quadrature_weights(),
         name="flagellum",
         bandwidth=int(np.max(np.abs(rows - cols))),
@@ -460,33 +455,60 @@ def approach_cycle(
         )
     h0 = model.initial_condition(np.zeros(1))
     stepper = get_scheme("sbdf2")(model, dt, h0)
-    steps = max(1, round(chunk / dt))
-    t = 0.0
-    previous: tuple[float, float] | None = None
-    while t < t_max:
-        times: FloatArray = t + dt * np.arange(1, steps + 1, dtype=float)
-        hist = np.empty((steps, model.grid.n))
-        for k in range(steps):
-            stepper.step()
-            hist[k] = stepper.h[0]
+    monitor = _SaturationMonitor(dt, max(1, round(chunk / dt)), t_min, rtol)
+    run = RunContext(stepper=stepper, dt=dt, total_steps=math.ceil(t_max / dt - 1e-9))
+    run_loop(run, [monitor])
+    if monitor.result is None:
+        raise _no_beating(p, monitor.failure or f"no saturated periodic beat by t = {t_max:g}")
+    return monitor.result
+
+
+class _SaturationMonitor(Observer):
+    """Observer of :func:`approach_cycle`: keeps each chunk of the free end's history and stops
+    the run once amplitude and period agree with the previous chunk's."""
+
+    def __init__(self, dt: float, steps: int, t_min: float, rtol: float) -> None:
+        self.interval = dt
+        self.steps, self.t_min, self.rtol = steps, t_min, rtol
+        self.times: list[float] = []
+        self.frames: list[FloatArray] = []
+        self.previous: tuple[float, float] | None = None
+        self.result: tuple[FloatArray, float, float] | None = None
+        self.failure: str | None = None
+
+    def observe(self, run: RunContext) -> None:
+        if run.step == 0:
+            return
+        self.times.append(run.t)
+        self.frames.append(run.stepper.h[0].copy())
+        if len(self.frames) == self.steps:
+            self._check(run)
+            self.times, self.frames = [], []
+
+    def _check(self, run: RunContext) -> None:
+        times, hist = np.asarray(self.times), np.stack(self.frames)
         t = float(times[-1])
         if not np.all(np.isfinite(hist)):
-            raise _no_beating(p, f"the solution became non-finite by t = {t:g}")
+            self.failure = f"the solution became non-finite by t = {t:g}"
         amplitude = float(np.max(np.abs(hist)))
+        if self.failure is None and amplitude < 1e-12:
+            self.failure = f"the amplitude decayed to {amplitude:.3g} by t = {t:g}"
+        if self.failure is not None:
+            run.request_stop(self.failure)
+            return
         crossings = crossing_times(times, hist[:, -1])
-        if amplitude < 1e-12:
-            raise _no_beating(p, f"the amplitude decayed to {amplitude:.3g} by t = {t:g}")
         if crossings.size < 2:
-            previous = None
-            continue
+            self.previous = None
+            return
         period = float(np.mean(np.diff(crossings)))
-        if previous is not None and t >= t_min:
-            amp_ok = abs(amplitude - previous[0]) <= rtol * amplitude
-            if amp_ok and abs(period - previous[1]) <= rtol * period:
-                i = int(np.searchsorted(times, crossings[-1]))
-                return hist[min(i, steps - 1)].copy(), period, t
-        previous = (amplitude, period)
-    raise _no_beating(p, f"no saturated periodic beat by t = {t_max:g}")
+        previous, self.previous = self.previous, (amplitude, period)
+        if previous is None or t < self.t_min:
+            return
+        if (abs(amplitude - previous[0]) <= self.rtol * amplitude
+                and abs(period - previous[1]) <= self.rtol * period):
+            i = int(np.searchsorted(times, crossings[-1]))
+            self.result = (hist[min(i, self.steps - 1)].copy(), period, t)
+            run.request_stop("saturated")
 
 
 def phase_reduce(

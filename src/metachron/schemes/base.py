@@ -5,7 +5,9 @@ transform, :mod:`metachron.coupling`) of Eq. (1), in which every mode ``k`` obey
 
     du_k/dt = g_k [L u_k + P (h_xixi)^3]_k,        g_k = 1 / (1 - eps lambda_k).
 
-A subclass implements :meth:`Stepper.step` only; the time loop (:mod:`metachron.simulate`) owns
+The right-hand side is the model's (:meth:`metachron.model.ArrayModel.modal_rhs`, its explicit
+term :meth:`~metachron.model.ArrayModel.modal_nonlinear`), never a scheme's own copy. A subclass
+implements :meth:`Stepper.step` only; the time loop (:mod:`metachron.simulate`) owns
 everything else. Schemes are registered with :func:`register` and looked up with
 :func:`get_scheme`; :mod:`metachron.schemes` imports every scheme module explicitly.
 """
@@ -20,7 +22,6 @@ import numpy as np
 
 from metachron.errors import ParameterError
 from metachron.model import ArrayModel
-from metachron.schemes.kernels import cubic_of_second_derivative
 from metachron.types import FloatArray
 
 _REGISTRY: dict[str, type[Stepper]] = {}
@@ -118,16 +119,7 @@ class Stepper(abc.ABC):
                 f"eps = {model.params.eps}); allowed range (0, {limit:.4g}]",
             )
 
-    # -- shared pieces ---------------------------------------------------------------------
-    def modal_nonlinear(self, u: FloatArray) -> FloatArray:
-        """Mode coefficients of the cubic term ``(h_xixi)^3`` for modal state ``u``."""
-        basis = self.model.basis
-        h = basis.from_modes(u)
-        h3 = np.ascontiguousarray(h.reshape(-1, *h.shape[-2:]))
-        cubic = np.empty_like(h3)
-        cubic_of_second_derivative(h3, 1.0 / self.model.grid.dx**2, cubic)
-        return basis.to_modes(cubic.reshape(h.shape))
-
+    # -- the state -------------------------------------------------------------------------
     @property
     def h(self) -> FloatArray:
         """Current physical state, shape ``(..., N_c, n)``."""

@@ -37,7 +37,13 @@ from numpy.typing import NDArray
 from metachron import transforms
 from metachron.coupling import HartleyBasis, SineBasis
 from metachron.model import ArrayModel
-from metachron.schemes.kernels import banded_lu, interleave_bands, sbdf2_physical_advance
+from metachron.schemes.kernels import (
+    SBDF2_A,
+    SBDF2_B,
+    banded_lu,
+    interleave_bands,
+    sbdf2_physical_advance,
+)
 from metachron.types import FloatArray
 
 IntArray = NDArray[np.int64]
@@ -209,7 +215,7 @@ class PhysicalSBDF2:
     def __init__(self, model: ArrayModel, dt: float) -> None:
         params = model.params
         self.embedding = ring_embedding(params.n_flagella, params.bc, model.linear, params.eps,
-                                        3.0, 2.0 * dt)
+                                        SBDF2_A, SBDF2_B * dt)
         self.eps = float(params.eps)
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2

@@ -23,17 +23,16 @@ class ExplicitEuler(Stepper):
     reference: ClassVar[str] = "Wakahara & Uchida, Sec. III (explicit Euler)"
 
     def step(self) -> None:
-        u = self.u
-        rhs = u @ self.model.linear.T + self.modal_nonlinear(u)
-        self.u = u + self.dt * self._gains * rhs
+        self.u = self.u + self.dt * self._gains * self.model.modal_rhs(self.u)
 
     @classmethod
     def stability_limit(cls, model: ArrayModel) -> float:
         """``min 2 |Re mu| / (g_max |mu|^2)`` over the decaying eigenvalues ``mu`` of ``L``.
 
         On the paper's grid the stiffest eigenvalue, ``|mu| = 3.1e4``, is the interior one,
-        ``16/dx^4 - 8/dx^2`` (the ghost-point closures add no stiffer mode, contrary to the
-        warning in REFERENCE.md); the coupling multiplies every rate by up to
+        ``16/dx^4 - 8/dx^2`` (the ghost-point closures add no stiffer mode; see
+        docs/guide/model.md, "Choices the paper leaves open"); the coupling multiplies every
+        rate by up to
         ``g_max = 1 / (1 - eps lambda_max)``, five for a ring at eps = 0.4. The cubic term is
         not included (it only adds dissipation of order ``3 (h_xixi)^2 |D2|``, small against
         ``|D4|`` on this grid).

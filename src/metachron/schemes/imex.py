@@ -17,7 +17,15 @@ from metachron.model import ArrayModel
 from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.embedding import PhysicalSBDF2
-from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands, sbdf2_advance
+from metachron.schemes.kernels import (
+    SBDF2_A,
+    SBDF2_B,
+    banded_lu,
+    banded_solve,
+    interleave_bands,
+    sbdf2_advance,
+    sbdf2_rhs,
+)
 from metachron.types import FloatArray
 
 #: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
@@ -67,7 +75,7 @@ class IMEXEuler(_IMEXStepper):
         self._solver = _ModalSolver(model, 1.0, self.dt)
 
     def step(self) -> None:
-        n_hat = self.modal_nonlinear(self.u)
+        n_hat = self.model.modal_nonlinear(self.u)
         self.u = self._solver.apply(self.u + self.dt * self._gains * n_hat)
 
 
@@ -81,7 +89,7 @@ class _TwoStep(_IMEXStepper):
         self.n_prev: FloatArray | None = None
 
     def step(self) -> None:
-        n_hat = self.modal_nonlinear(self.u)
+        n_hat = self.model.modal_nonlinear(self.u)
         if self.u_prev is None or self.n_prev is None:
             new = self._start.apply(self.u + self.dt * self._gains * n_hat)
         else:
@@ -139,7 +147,7 @@ class SBDF2(_TwoStep):
     ) -> None:
         self._ring: PhysicalSBDF2 | None = None
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, 3.0, 2.0 * self.dt)
+        self._solver = _ModalSolver(model, SBDF2_A, SBDF2_B * self.dt)
         basis = model.basis
         self._transform = (
             (basis.transform_code, *basis.transform_matrices)
@@ -206,8 +214,12 @@ class SBDF2(_TwoStep):
 
     # -- stepping --------------------------------------------------------------------------
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
-        rhs = 4.0 * self.u - u_prev + (2.0 * self.dt) * self._gains * (2.0 * n_hat - n_prev)
-        return self._solver.apply(rhs)
+        shape = self.u.shape
+        u, up, n, n_p = (np.ascontiguousarray(a.reshape(-1, *shape[-2:]))
+                         for a in (self.u, u_prev, n_hat, n_prev))
+        rhs = np.empty_like(u)
+        sbdf2_rhs(u, up, n, n_p, self.model.gains, self.dt, rhs)
+        return self._solver.apply(rhs.reshape(shape))
 
     def step(self) -> None:
         if (ring := self._started_ring()) is not None:
@@ -301,7 +313,7 @@ class SBDF3(_IMEXStepper):
             self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
                               embed=False)
         self.u_hist = [self.u, *self.u_hist]
-        self.n_hist = [self.modal_nonlinear(self.u), *self.n_hist]
+        self.n_hist = [self.model.modal_nonlinear(self.u), *self.n_hist]
         for _ in range(self.startup_substeps):
             self._sub.step()
         self.u = self._sub.u.copy()
@@ -313,7 +325,7 @@ class SBDF3(_IMEXStepper):
             self._start_up_step()
             return
         g_dt = self.dt * self._gains
-        n_hat = self.modal_nonlinear(self.u)
+        n_hat = self.model.modal_nonlinear(self.u)
         u, uh, nh = self.u, self.u_hist, self.n_hist
         rhs = 18.0 * u - 9.0 * uh[0] + 2.0 * uh[1]
         rhs += 6.0 * g_dt * (3.0 * n_hat - 3.0 * nh[0] + nh[1])

@@ -1,11 +1,14 @@
 """Compiled kernels (numba) for the hot loop: banded LU solves and the fused SBDF2 steps.
 
-Every implicit system ``M_k = a I - b dt g_k L`` is pentadiagonal (the bending stencil and
-its ghost-point closures reach two points either side), so it is factorised once per mode as
-``M_k = L_k U_k`` without pivoting and solved in ``O(n)`` per mode and step, all modes side by
-side (:func:`solve_modes`). :func:`sbdf2_advance` runs SBDF2 in the coupling's mode basis;
-:func:`sbdf2_physical_advance` runs it in physical space, each solve done inside a periodic
-ring of FFT-friendly length (:mod:`metachron.schemes.embedding`).
+The SBDF2 rule (its coefficients and the explicit term's extrapolation) is written once, as
+inline functions (:func:`sbdf2_value`) that every SBDF2 path compiles in, and the explicit
+term comes from :mod:`metachron.explicit_term`. Every implicit system ``M_k = a I - b dt g_k L``
+is pentadiagonal (the bending stencil and its ghost-point closures reach two points either
+side), so it is factorised once per mode as ``M_k = L_k U_k`` without pivoting and solved in
+``O(n)`` per mode and step, all modes side by side (:func:`solve_modes`).
+:func:`sbdf2_advance` runs SBDF2 in the coupling's mode basis; :func:`sbdf2_physical_advance`
+runs it in physical space, each solve done inside a periodic ring of FFT-friendly length
+(:mod:`metachron.schemes.embedding`).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from metachron.explicit_term import cubic_rows, curvature_cubed, curvature_cubed_at_hinge
 from metachron.transforms import DENSE, hartley_last, transform_rows
 from metachron.types import FloatArray
 
@@ -127,22 +131,42 @@ def banded_solve(bands_t: FloatArray, r: FloatArray, out: FloatArray) -> None:
                 out[s, k, i] = out_t[i, k]
 
 
-@numba.njit(cache=True, nogil=True)
-def cubic_of_second_derivative(h: FloatArray, inv_dx2: float, out: FloatArray) -> None:
-    """``out = (h_xixi)^3`` with the hinged/free closures, ``h`` of shape ``(S, N, n)``.
+# -- the SBDF2 rule: its coefficients live here only --------------------------------------
+#: ``a`` of the SBDF2 implicit system ``(a I - b dt g L) u^{n+1} = ...``, and ``b``.
+SBDF2_A = 3.0
+SBDF2_B = 2.0
 
-    Same stencil as :meth:`metachron.operators.FlagellumGrid.second_derivative`.
-    """
-    n = h.shape[2]
-    for s in range(h.shape[0]):
-        for j in range(h.shape[1]):
-            row = h[s, j]
-            d = (row[1] - 2.0 * row[0]) * inv_dx2
-            out[s, j, 0] = d * d * d
-            for i in range(1, n - 1):
-                d = (row[i + 1] - 2.0 * row[i] + row[i - 1]) * inv_dx2
-                out[s, j, i] = d * d * d
-            out[s, j, n - 1] = 0.0
+
+@numba.njit(inline="always")
+def bdf2_history(x: float, x_prev: float) -> float:
+    """The BDF2 history ``4 x^n - x^{n-1}`` (the right-hand side of ``3 x^{n+1}``)."""
+    return 4.0 * x - x_prev
+
+
+@numba.njit(inline="always")
+def ab2_extrapolation(n: float, n_prev: float) -> float:
+    """The explicit term extrapolated to ``t^{n+1}``: ``2 N^n - N^{n-1}``."""
+    return 2.0 * n - n_prev
+
+
+@numba.njit(inline="always")
+def sbdf2_value(u: float, u_prev: float, n: float, n_prev: float, g2: float) -> float:
+    """One entry of the SBDF2 right-hand side ``4 u^n - u^{n-1} + 2 dt g (2 N^n - N^{n-1})``,
+    ``g2 = 2 dt g``."""
+    return bdf2_history(u, u_prev) + g2 * ab2_extrapolation(n, n_prev)
+
+
+@numba.njit(cache=True, nogil=True)
+def sbdf2_rhs(u: FloatArray, u_prev: FloatArray, n_hat: FloatArray, n_prev: FloatArray,
+              gains: FloatArray, dt: float, out: FloatArray) -> None:
+    """The SBDF2 right-hand side (:func:`sbdf2_value`) of every mode, arrays ``(S, K, n)``."""
+    S, K, n = u.shape
+    for s in range(S):
+        for k in range(K):
+            g2 = SBDF2_B * dt * gains[k]
+            for i in range(n):
+                out[s, k, i] = sbdf2_value(u[s, k, i], u_prev[s, k, i], n_hat[s, k, i],
+                                           n_prev[s, k, i], g2)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -183,19 +207,16 @@ def sbdf2_advance(
                 np.dot(second, u[s], h)
             else:
                 transform_rows(transform, first, second, u[s], h)
-            cubic_of_second_derivative(h.reshape(1, K, n), inv_dx2, cubic.reshape(1, K, n))
+            cubic_rows(h, inv_dx2, cubic)
             if transform == DENSE:
                 np.dot(first, cubic, n_hat)
             else:
                 transform_rows(transform, first, second, cubic, n_hat)
             for k in range(K):
-                g2 = 2.0 * dt * gains[k]
+                g2 = SBDF2_B * dt * gains[k]
                 for i in range(n):
-                    rhs_t[i, k] = (
-                        4.0 * u[s, k, i]
-                        - u_prev[s, k, i]
-                        + g2 * (2.0 * n_hat[k, i] - n_prev[s, k, i])
-                    )
+                    rhs_t[i, k] = sbdf2_value(u[s, k, i], u_prev[s, k, i], n_hat[k, i],
+                                              n_prev[s, k, i], g2)
             solve_modes(bands_t, rhs_t, new_t)
             for k in range(K):
                 for i in range(n):
@@ -268,7 +289,7 @@ def sbdf2_physical_advance(
     y = np.empty((n, M))
     cubic = np.empty(N)  # one row at a time: fewer arrays to keep in cache
     g = np.empty(N)
-    two_dt = 2.0 * dt
+    two_dt = SBDF2_B * dt
     for s in range(S):
         ht = h[s].T.copy()
         hpt = h_prev[s].T.copy()
@@ -277,27 +298,26 @@ def sbdf2_physical_advance(
             for i in range(n):
                 if i == 0:
                     for j in range(N):
-                        d = (ht[1, j] - 2.0 * ht[0, j]) * inv_dx2
-                        cubic[j] = d * d * d
+                        cubic[j] = curvature_cubed_at_hinge(ht[0, j], ht[1, j], inv_dx2)
                 elif i == n - 1:
                     for j in range(N):
                         cubic[j] = 0.0
                 else:
                     for j in range(N):
-                        d = (ht[i + 1, j] - 2.0 * ht[i, j] + ht[i - 1, j]) * inv_dx2
-                        cubic[j] = d * d * d
+                        cubic[j] = curvature_cubed(ht[i - 1, j], ht[i, j], ht[i + 1, j],
+                                                   inv_dx2)
                 for j in range(N):
-                    g[j] = 4.0 * ht[i, j] - hpt[i, j]
+                    g[j] = bdf2_history(ht[i, j], hpt[i, j])
                     hpt[i, j] = ht[i, j]
                 wrap_first = g[N - 1] if periodic else 0.0
                 wrap_last = g[0] if periodic else 0.0
-                x[i, 0] = g[0] - eps * (g[1] + wrap_first) + two_dt * (
-                    2.0 * cubic[0] - cpt[i, 0])
+                x[i, 0] = g[0] - eps * (g[1] + wrap_first) + two_dt * ab2_extrapolation(
+                    cubic[0], cpt[i, 0])
                 for j in range(1, N - 1):
-                    x[i, j] = g[j] - eps * (g[j - 1] + g[j + 1]) + two_dt * (
-                        2.0 * cubic[j] - cpt[i, j])
+                    x[i, j] = g[j] - eps * (g[j - 1] + g[j + 1]) + two_dt * ab2_extrapolation(
+                        cubic[j], cpt[i, j])
                 x[i, N - 1] = g[N - 1] - eps * (g[N - 2] + wrap_last) + two_dt * (
-                    2.0 * cubic[N - 1] - cpt[i, N - 1])
+                    ab2_extrapolation(cubic[N - 1], cpt[i, N - 1]))
                 for j in range(N):
                     cpt[i, j] = cubic[j]
             embedded_solve(bands_t, cas_cut, correction, x, work, y)
