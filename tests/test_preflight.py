@@ -42,12 +42,25 @@ def test_verdicts_bracket_the_reported_bound(scheme: str, expected: float) -> No
             for _ in range(3)].count(True) in (0, 3)
 
 
-def test_saturated_and_small_states_pass() -> None:
+def test_saturated_and_small_states_pass(saturated_chain_state: np.ndarray) -> None:
     model = ArrayModel(CHAIN)
     cls = get_scheme("sbdf2")
-    preflight.check_initial_state(cls, model, 2e-3, model.initial_condition(),
-                                  from_amplitude=True)
-    preflight.check_initial_state(cls, model, 2e-3, np.zeros(model.shape), from_amplitude=False)
+    small = model.initial_condition()  # Eq. (4), A = 1e-8
+    assert preflight.curvature(model, small) == pytest.approx(3.81e-3, rel=1e-3)
+    assert preflight.survives(cls, model, 2e-3, small)
+    assert preflight.check_initial_state(cls, model, 2e-3, small, from_amplitude=True) is None
+    # the saturated beat (t = 60, curvature 1.27) passes with a margin: the largest accepted
+    # multiple of it is 3.4 (0.34 of ten times it, to the bisection's factor 2^(1/4))
+    sat = saturated_chain_state
+    assert preflight.curvature(model, sat) == pytest.approx(1.27, rel=1e-2)
+    assert preflight.survives(cls, model, 2e-3, sat)
+    margin = 10.0 * preflight.largest_surviving_scale(cls, model, 2e-3, 10.0 * sat)
+    assert margin == pytest.approx(3.4, rel=0.2)
+    assert preflight.check_initial_state(cls, model, 2e-3, sat, from_amplitude=False) is None
+    # the zero state stays exactly zero through the probe
+    zero = cls(model, 2e-3, np.zeros(model.shape))
+    zero.advance(preflight.probe_steps(model, 2e-3))
+    assert np.abs(zero.h).max() == 0.0
 
 
 def test_a_given_state_is_refused_by_name_with_its_curvature() -> None:
