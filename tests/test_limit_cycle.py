@@ -1,4 +1,4 @@
-"""Limit cycle by Radau IIA shooting (metachron.phase.limit_cycle), Eq. (steady-state-main)."""
+"""Limit cycle by Radau IIA shooting (metachron.phase.limit_cycle), Eq. 13."""
 
 from __future__ import annotations
 
@@ -124,3 +124,18 @@ def test_shooting_refuses_the_trivial_state() -> None:
     model = ArrayModel(isolated_flagellum(6.0))
     with pytest.raises(NotConvergedError):
         find_limit_cycle(flagellum_system(model), np.zeros(model.grid.n), 5.0, n_steps=32)
+
+
+def test_limit_cycle_module_keeps_every_name_of_its_split() -> None:
+    """metachron.phase.limit_cycle is the face of system/radau/shooting/fourier: the old names
+    import from it and are the very objects of the modules that own them."""
+    from metachron.phase import fourier, limit_cycle, radau, shooting, system
+
+    owners = {"OscillatorSystem": system, "RADAU_A": radau, "RADAU_C": radau, "Orbit": radau,
+              "RadauStep": radau, "radau_step": radau, "integrate_orbit": radau,
+              "integrate": radau, "LimitCycle": shooting, "find_limit_cycle": shooting,
+              "crossing_times": shooting, "spectral_derivative": fourier,
+              "FourierInterpolant": fourier}
+    assert sorted(limit_cycle.__all__) == sorted(owners)
+    for name, module in owners.items():
+        assert getattr(limit_cycle, name) is getattr(module, name), name

@@ -7,7 +7,7 @@ Pipeline (:func:`phase_reduce`):
    and read a first period estimate off the free end's zero crossings;
 2. refine by Newton shooting on the semi-discrete system ``h' = L h + (D_2 h)^3`` (the same
    finite-difference operators as the simulation; Radau IIA in time,
-   :mod:`metachron.phase.limit_cycle`): ``h_0(xi, theta)`` of Eq. 13,
+   :mod:`metachron.phase.shooting`): ``h_0(xi, theta)`` of Eq. 13,
    ``omega = 2 pi / T`` and the Floquet multipliers;
 3. ``U_0 = dh_0/dtheta`` and the adjoint zero mode ``U_0^*`` normalised by Eq. 17
    (:mod:`metachron.phase.adjoint`);
@@ -18,7 +18,7 @@ Pipeline (:func:`phase_reduce`):
    ``-A sin(psi + alpha)`` (Eq. 26).
 
 Steps 2-4 are generic (:func:`reduce_system`) over an
-:class:`~metachron.phase.limit_cycle.OscillatorSystem`; the flagellum is one instance
+:class:`~metachron.phase.system.OscillatorSystem`; the flagellum is one instance
 (:func:`flagellum_system`), the Stuart-Landau oscillator another (tests).
 """
 
@@ -41,13 +41,9 @@ from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
 from metachron.phase.adjoint import AdjointZeroMode, adjoint_zero_mode
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.limit_cycle import (
-    LimitCycle,
-    OscillatorSystem,
-    crossing_times,
-    find_limit_cycle,
-    spectral_derivative,
-)
+from metachron.phase.fourier import spectral_derivative
+from metachron.phase.shooting import LimitCycle, crossing_times, find_limit_cycle
+from metachron.phase.system import OscillatorSystem
 from metachron.schemes import get_scheme
 from metachron.simulate import run_loop
 from metachron.types import FloatArray
