@@ -93,8 +93,7 @@ class ArrayModel:
         """Jacobian ``dN/dh = L + 3 diag((h_xixi)^2) D_2`` of one flagellum's ``N`` at ``h``
         (shape ``(n,)``; the phase reduction's linearisation, Appendix A)."""
         d2 = self.grid.d2
-        curvature = self.grid.second_derivative(np.asarray(h, dtype=float))
-        result: FloatArray = self.linear + (3.0 * curvature**2)[:, None] * d2
+        result: FloatArray = self.linear + (3.0 * (d2 @ h) ** 2)[:, None] * d2
         return result
 
     def time_derivative(self, h: FloatArray) -> FloatArray:
