@@ -135,12 +135,12 @@ def test_fast_bases_equal_dense_eigenbasis_and_numpy_solve(n: int, bc: str) -> N
 
 
 @pytest.mark.parametrize("bc", BCS)
-@pytest.mark.parametrize("n", [64, 159, 300, 601])
+@pytest.mark.parametrize("n", [64, 159, 300, 701])
 def test_fft_and_folded_paths_equal_the_dense_product(bc: str, n: int) -> None:
     basis = mode_basis(n, bc)
-    # ring: 64, 300 (smooth), 601 (prime; Bluestein) FFTs, 159 = 3 * 53 folded;
-    # chain: 159 (length 320), 601 FFTs, 64 (length 130 = 2 * 5 * 13), 300 folded
-    uses_fft = n == 601 or (n in (64, 300)) == (bc == "periodic")
+    # ring: 64, 300 (smooth), 701 (prime; Bluestein) FFTs, 159 = 3 * 53 folded;
+    # chain: 159 (length 320), 701 FFTs, 64 (length 130 = 2 * 5 * 13), 300 folded
+    uses_fft = n == 701 or (n in (64, 300)) == (bc == "periodic")
     fft = transforms.HARTLEY if bc == "periodic" else transforms.DST1
     folded = transforms.HARTLEY_FOLDED if bc == "periodic" else transforms.DST1_FOLDED
     assert basis.transform_code == (fft if uses_fft else folded)

@@ -89,11 +89,13 @@ def test_largest_prime_factor(n: int, expected: int) -> None:
         (transforms.HARTLEY, 100, True),
         (transforms.HARTLEY, 101, False),  # prime: Bluestein, slower than dense here
         (transforms.HARTLEY, 509, False),
-        (transforms.HARTLEY, 521, True),  # prime, but from FFT_MIN_ANY on any length
+        (transforms.HARTLEY, 601, False),  # prime: Bluestein still loses to the folded product
+        (transforms.HARTLEY, 701, True),  # prime, but from FFT_MIN_ANY on any length
         (transforms.DST1, 99, False),  # length 200, but below FFT_MIN_SMOOTH
         (transforms.DST1, 159, True),  # length 320
         (transforms.DST1, 200, False),  # length 402 = 2 * 3 * 67
-        (transforms.DST1, 600, True),
+        (transforms.DST1, 600, False),  # length 1202 = 2 * 601
+        (transforms.DST1, 700, True),  # length 1402 = 2 * 701, from FFT_MIN_ANY
     ],
 )
 def test_prefers_fft(kind: int, n: int, fft: bool) -> None:

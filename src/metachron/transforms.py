@@ -30,16 +30,19 @@ HARTLEY_FOLDED = 3
 DST1_FOLDED = 4
 
 #: Smallest arrays for which an FFT beats the dense product, by transform, when the FFT length
-#: has only prime factors pocketfft has fast passes for. Measured per fused sbdf2 step on the
-#: paper's grid against the plain product: the Hartley FFT breaks even at N_c = 64 and is 1.3x
-#: faster at 100, 3x at 400; the DST-I (an FFT of twice the length) breaks even at about 127
-#: and is 1.7x faster at 199. (Against the folded product, which came later, the break-even
-#: points are higher, about 80 and 200; the thresholds were left where they were measured.)
+#: has only prime factors pocketfft has fast passes for. Remeasured on today's kernels
+#: (benchmarks/bench_fft_threshold.py, docs/benchmarks.md) per flagellum-step of imex-euler,
+#: sbdf3 and sbdf2 in the mode basis, against the product the rule uses otherwise (plain
+#: below :data:`FOLD_MIN`, folded from it): the Hartley FFT ties at N_c = 48 (0.8-1.0x the
+#: product's time), is 0.87-0.95x at 64-80 and 0.5-0.9x from 128; the DST-I (an FFT of twice
+#: the length) costs 1.1-1.7x at 63, 0.6-1.0x at 99 and 127, 0.5-0.9x from 159.
 FFT_MIN_SMOOTH = {HARTLEY: 64, DST1: 128}
 #: Smallest arrays for which an FFT of any length beats the dense product: a length with a
-#: large prime factor goes through Bluestein's algorithm, ~5x slower (break-even at N_c = 509
-#: for the Hartley FFT, between 400 and 600 for the DST-I).
-FFT_MIN_ANY = {HARTLEY: 512, DST1: 600}
+#: large prime factor goes through Bluestein's algorithm. Against the folded product the
+#: worst (prime) lengths lose at N_c = 509-601 (1.2-1.6x its time, both transforms) and win
+#: or tie from 797 (0.58-1.02x), so the switch is at 700 (it was 512 and 600, measured against the
+#: plain product before the folded one existed).
+FFT_MIN_ANY = {HARTLEY: 700, DST1: 700}
 #: Largest prime factor of a "smooth" FFT length (pocketfft has passes for 2, 3, 4, 5, 7, 11).
 SMOOTH_PRIME = 11
 
