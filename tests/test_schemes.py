@@ -385,3 +385,13 @@ def test_stepper_base_defaults() -> None:
     s = Still(model, 0.1, model.initial_condition())
     np.testing.assert_allclose(s.h, model.initial_condition(), rtol=1e-14, atol=1e-18)
     assert set(s.get_state()) == {"u"}
+
+
+def test_batched_cubic_kernel_is_the_models_explicit_term() -> None:
+    from metachron.schemes.kernels import cubic_of_second_derivative
+
+    model = ArrayModel(CHAIN)
+    h = np.random.default_rng(7).standard_normal((2, *model.shape))
+    out = np.empty_like(h)
+    cubic_of_second_derivative(h, 1.0 / model.grid.dx**2, out)
+    np.testing.assert_array_equal(out, model.nonlinear(h))

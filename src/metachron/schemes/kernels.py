@@ -131,6 +131,14 @@ def banded_solve(bands_t: FloatArray, r: FloatArray, out: FloatArray) -> None:
                 out[s, k, i] = out_t[i, k]
 
 
+@numba.njit(cache=True, nogil=True)
+def cubic_of_second_derivative(h: FloatArray, inv_dx2: float, out: FloatArray) -> None:
+    """``out = (h_xixi)^3`` for ``h`` of shape ``(S, N, n)``: :func:`metachron.explicit_term.
+    cubic_rows` on every batch member (kept for callers of the batched form)."""
+    for s in range(h.shape[0]):
+        cubic_rows(h[s], inv_dx2, out[s])
+
+
 # -- the SBDF2 rule: its coefficients live here only --------------------------------------
 #: ``a`` of the SBDF2 implicit system ``(a I - b dt g L) u^{n+1} = ...``, and ``b``.
 SBDF2_A = 3.0
