@@ -104,8 +104,6 @@ LATEX_LABELS = ("multi-flagella", "single-flagella-main", "steady-state-main", "
 #: Files of concurrent branches (issue 14, other helpers) still to be converted; drop each
 #: entry when its branch lands.
 NOT_YET_CONVERTED = {
-    "src/metachron/model.py", "src/metachron/phase/reduction.py",
-    "src/metachron/phase/limit_cycle.py", "src/metachron/schemes/explicit.py",
     "src/metachron/cli/phase_model.py",
     "src/metachron/cli/phase_reduce.py", "src/metachron/cli/stability.py",
 }

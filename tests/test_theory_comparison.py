@@ -248,10 +248,30 @@ def _csv_text(frame: pd.DataFrame) -> str:
     return text
 
 
+def _same_table(got: list[str], want: list[str]) -> None:
+    """Rows equal field by field: text exactly, numbers to 1e-8 relative.
+
+    The phase reduction's omega and Gamma moved by <= 1e-13 relative when its right-hand side
+    became the model's (issue 14); differences of nearby numbers in the tables amplify that to
+    the 10th printed digit, far below anything the tables are read for.
+    """
+    assert len(got) == len(want)
+    for row_got, row_want in zip(got, want, strict=True):
+        fields_got, fields_want = row_got.split(","), row_want.split(",")
+        assert len(fields_got) == len(fields_want)
+        for a, b in zip(fields_got, fields_want, strict=True):
+            try:
+                x, y = float(a), float(b)
+            except ValueError:
+                assert a == b
+                continue
+            assert x == pytest.approx(y, rel=1e-8, abs=1e-12) or (math.isnan(x) and math.isnan(y))
+
+
 def test_tables_from_the_committed_reproduction_match_docs_theory_data() -> None:
     # docs/theory_data/*.csv were written by benchmarks/theory_vs_simulation.py on the committed
     # ensemble; the tables that need only its summary and the phase reduction must come out
-    # byte-identical (the phase-model and twisted-start parts need long runs and are left out)
+    # the same (the phase-model and twisted-start parts need long runs and are left out)
     from metachron.ensemble import read_summary
     from metachron.phase.reduction import phase_reduce
 
@@ -261,18 +281,19 @@ def test_tables_from_the_committed_reproduction_match_docs_theory_data() -> None
     states = periodic_states(summary)
     sync = states[states["n"] == 0]["omega"]
     paper = paper_numbers(theory, float(sync.mean()))
-    assert _csv_text(paper) == (root / "theory_data" / "paper.csv").read_text()
+    _same_table(_csv_text(paper).splitlines(),
+                (root / "theory_data" / "paper.csv").read_text().splitlines())
     committed = (root / "theory_data" / "frequencies.csv").read_text().splitlines()
     ensemble_rows = [line for line in committed if line.startswith("ensemble,")]
     assert len(ensemble_rows) == 18
     got = _csv_text(frequency_table(states, theory)).splitlines()
-    assert got == committed[:1] + ensemble_rows
+    _same_table(got, committed[:1] + ensemble_rows)
     # the simulation's 13 columns of the selection table (no phase-model columns)
     sim = selection_table(states, summary, {}, theory)
     assert list(sim.columns)[-1] == "sim_k_err"
     want = [",".join(line.split(",")[:13])
             for line in (root / "theory_data" / "selection.csv").read_text().splitlines()]
-    assert _csv_text(sim).splitlines() == want
+    _same_table(_csv_text(sim).splitlines(), want)
 
 
 def test_theory_imports_flow_one_way() -> None:
