@@ -236,16 +236,16 @@ def test_short_run_is_written_or_refused_up_front(tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     # t_end = 0.1 records 3 frames: the run must give a run file, or be refused before any
     # time step with a message naming the option to change
-    import metachron.cli.simulate as cli_simulate
+    import metachron.simulate as simulate_module  # the command imports it when it runs
 
     calls: list[float] = []
-    real = cli_simulate.simulate
+    real = simulate_module.simulate
 
     def spy(*args: object, **kwargs: object) -> object:
         calls.append(1.0)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(cli_simulate, "simulate", spy)
+    monkeypatch.setattr(simulate_module, "simulate", spy)
     out = tmp_path / "short.nc"
     rc, _, err = run_cli(["simulate", "--n-flagella", "2", "--bc", "open", "--t-end", "0.1",
                           "--out", str(out)], capsys)

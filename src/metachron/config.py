@@ -27,7 +27,14 @@ from typing import Any
 
 from metachron.errors import ParameterError
 from metachron.params import ModelParams
-from metachron.schemes import DEFAULT_SCHEME, get_scheme
+
+#: Names of the registered time-steppers and the default one, known without importing
+#: :mod:`metachron.schemes` (which compiles numba kernels): the command line's ``--help`` and
+#: its validation use them. A test checks them against the registry.
+SCHEME_NAMES: tuple[str, ...] = ("imex-euler", "paper", "sbdf2", "sbdf3")
+DEFAULT_SCHEME = "sbdf2"
+#: Largest number of samples per array size of an ensemble (``ensemble``, ``phase-model``).
+MAX_SAMPLES = 1_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,11 +71,14 @@ class RunSettings:
             if not math.isfinite(value) or value <= 0:
                 raise ParameterError(name, value, "must be a finite number > 0")
             object.__setattr__(self, name, float(value))
-        get_scheme(self.scheme)
+        if self.scheme not in SCHEME_NAMES:
+            raise ParameterError("scheme", self.scheme, f"must be one of {', '.join(SCHEME_NAMES)}")
 
     @property
     def resolved_dt(self) -> float:
         """The time step actually used."""
+        from metachron.schemes import get_scheme
+
         return self.dt if self.dt is not None else get_scheme(self.scheme).default_dt
 
 

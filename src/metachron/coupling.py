@@ -35,8 +35,10 @@ from functools import cached_property
 
 import numpy as np
 
-from metachron import transforms
 from metachron.types import FloatArray
+
+# metachron.transforms is imported where a transform is applied: it loads numba, which
+# validating parameters (metachron.params) must not need.
 
 
 def kernel_weights(coupling_range: int, coupling_decay: float) -> FloatArray:
@@ -140,12 +142,16 @@ class MatrixBasis(ModeBasis):
         """How the transform is applied: :data:`metachron.transforms.DENSE` (the default),
         ``HARTLEY``/``DST1`` (FFTs) or ``HARTLEY_FOLDED``/``DST1_FOLDED`` (dense products
         folded by symmetry)."""
+        from metachron import transforms
+
         return transforms.DENSE
 
     @property
     def transform_matrices(self) -> tuple[FloatArray, FloatArray]:
         """The matrices the compiled transform uses: ``(Q^T, Q)`` for ``DENSE``, the folded
         halves (:func:`metachron.transforms.folded_matrices`), or none for an FFT."""
+        from metachron import transforms
+
         code = self.transform_code
         if code == transforms.DENSE:
             return self._dense_pair
@@ -161,6 +167,8 @@ class MatrixBasis(ModeBasis):
     def _apply(self, x: FloatArray) -> FloatArray:
         """The transform by :attr:`transform_code` (the Hartley and sine bases are their own
         inverse)."""
+        from metachron import transforms
+
         code = self.transform_code
         if code == transforms.DENSE:
             return self._dense_to(x)
@@ -200,6 +208,8 @@ class HartleyBasis(MatrixBasis):
 
     @property
     def transform_code(self) -> int:
+        from metachron import transforms
+
         return transforms.transform_for(transforms.HARTLEY, self.n_flagella)
 
     def to_modes(self, x: FloatArray) -> FloatArray:
@@ -228,6 +238,8 @@ class SineBasis(MatrixBasis):
 
     @property
     def transform_code(self) -> int:
+        from metachron import transforms
+
         return transforms.transform_for(transforms.DST1, self.n_flagella)
 
     def to_modes(self, x: FloatArray) -> FloatArray:

@@ -22,14 +22,16 @@ import tempfile
 import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-import xarray as xr
 from numpy.typing import NDArray
 
 from metachron.errors import MetachronError, RunFileError
 from metachron.runfile import validate_run_dataset
+
+if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
+    import xarray as xr
 
 CHECKPOINT_FORMAT = "metachron-checkpoint"
 NETCDF_ENGINE: Final = "netcdf4"
@@ -134,6 +136,8 @@ def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset
     p = Path(path)
     if not p.is_file():
         raise RunFileError(f"{what} {str(p)!r} does not exist")
+    import xarray as xr
+
     try:
         with xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
             return ds.load()

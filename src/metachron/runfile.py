@@ -12,12 +12,14 @@ writing, and the observables on analysis.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from metachron.errors import RunFileError
+
+if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
+    import xarray as xr
 
 #: Value of the ``format`` attribute of every run file.
 RUN_FORMAT = "metachron-run"
@@ -121,6 +123,8 @@ def validate_run_dataset(ds: xr.Dataset) -> None:
         ``(time, flagellum, xi)``, a coordinate, a non-uniform ``time`` or an ``xi`` that is
         not ``i dx``, ``i = 1..L/dx``.
     """
+    import xarray as xr
+
     if not isinstance(ds, xr.Dataset):
         raise RunFileError(f"not a run file: got {type(ds).__name__}, expected an xarray Dataset")
     _check_attrs(ds)

@@ -4,19 +4,26 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from metachron.cli._common import print_json
 from metachron.io import check_writable, read_run, write_dataset
-from metachron.observables import Analysis, analyze
-from metachron.observables.states import TOL_PERIOD_FRACTION, TOL_PHASE, WINDOW_PERIODS
 from metachron.runfile import validate_run_dataset
+
+if TYPE_CHECKING:
+    from metachron.observables import Analysis
+
+#: One-line summary in ``metachron --help``.
+HELP = "beat frequency, time delays tau_j(t) (Eq. 5), tau_s and the state of a run"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``analyze``."""
+    from metachron.observables.states import TOL_PERIOD_FRACTION, TOL_PHASE, WINDOW_PERIODS
+
     p = subparsers.add_parser(
         "analyze",
-        help="beat frequency, time delays tau_j(t) (Eq. 5), tau_s and the state of a run",
+        help=HELP,
         description="Measure omega (Fourier transform of the run's last quarter), the delays "
         "tau_j(t) of Eq. (5), their steady mean tau_s, the convergence time and the state "
         "(in-phase, metachronal with winding number n and Eq. (7)'s 2 pi n/(omega N_c), "
@@ -90,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.delays_out)
     ds = read_run(args.run)
     validate_run_dataset(ds)
+    from metachron.observables import analyze
+
     result = analyze(
         ds, window=args.window, tol=args.tol, tol_phase=args.tol_phase, omega=args.omega
     )

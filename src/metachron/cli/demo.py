@@ -9,20 +9,19 @@ import sys
 from pathlib import Path
 
 from metachron.cli._common import print_json
-from metachron.config import RunSettings
+from metachron.config import DEFAULT_SCHEME, RunSettings
 from metachron.io import atomic_path, check_writable, write_run
-from metachron.model import ArrayModel
-from metachron.observables import analyze
 from metachron.params import ModelParams
-from metachron.schemes import DEFAULT_SCHEME, get_scheme
-from metachron.simulate import simulate, total_steps
+
+#: One-line summary in ``metachron --help``.
+HELP = "simulate a periodic array until it synchronizes, analyse it, write a figure"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``demo``."""
     p = subparsers.add_parser(
         "demo",
-        help="simulate a periodic array until it synchronizes, analyse it, write a figure",
+        help=HELP,
         description="The main job: simulate N_c flagella on a ring (Eq. 1, paper parameters) "
         "from random phases, measure the delays tau_j(t), the frequency and the state, and write "
         "OUT/run.nc, OUT/analysis.json and OUT/array.png (snapshot and kymograph).",
@@ -54,6 +53,11 @@ def run(args: argparse.Namespace) -> int:
     params = ModelParams(n_flagella=args.n_flagella, bc="periodic", seed=args.seed)
     out: Path = args.out
     RunSettings(t_end=args.t_end, dt=args.dt)  # finite and > 0, before any output
+    from metachron.model import ArrayModel
+    from metachron.observables import analyze
+    from metachron.schemes import get_scheme
+    from metachron.simulate import simulate, total_steps
+
     get_scheme(DEFAULT_SCHEME).check_dt(ArrayModel(params), args.dt)
     total_steps(args.t_end, args.dt)
     check_writable(out / "run.nc")

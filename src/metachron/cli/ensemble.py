@@ -6,26 +6,28 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from metachron.cli._common import MODEL_DEFAULTS, add_execution_arguments, print_json
-from metachron.ensemble import (
-    AnalysisSettings,
-    EnsembleSpec,
-    parse_bc_list,
-    parse_int_list,
-    run_ensemble,
-)
-from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT
+from metachron.config import SCHEME_NAMES
 from metachron.errors import ParameterError
-from metachron.schemes import scheme_names
+
+if TYPE_CHECKING:
+    from metachron.ensemble import EnsembleSpec
+
+#: One-line summary in ``metachron --help``.
+HELP = "run an ensemble of random initial conditions (Figs. 3, 5); resumable"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``ensemble``."""
+    from metachron.ensemble import AnalysisSettings
+    from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT
+
     d, a = MODEL_DEFAULTS, AnalysisSettings()
     p = subparsers.add_parser(
         "ensemble",
-        help="run an ensemble of random initial conditions (Figs. 3, 5); resumable",
+        help=HELP,
         description="Run SAMPLES simulations of Eq. (1) from random initial phases (Eq. 4) for "
         "every N_c and boundary, each until its time delays converge or t = T_MAX, and write "
         "DIR/samples/*.nc and DIR/summary.csv. Rerunning the same command resumes: finished "
@@ -53,7 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     r = p.add_argument_group("run")
     r.add_argument("--t-max", type=float, default=200.0,
                    help="final time of a sample that has not converged (time units; default 200)")
-    r.add_argument("--scheme", choices=scheme_names(), default="sbdf2",
+    r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
                    help="time-stepper (default sbdf2)")
     r.add_argument("--dt", type=float, default=4e-3, help="time step (default 4e-3)")
     r.add_argument("--record-every", type=float, default=a.record_every,
@@ -79,6 +81,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
 
 def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
     """The :class:`EnsembleSpec` of the command-line options (validated)."""
+    from metachron.ensemble import AnalysisSettings, EnsembleSpec, parse_bc_list, parse_int_list
+
     ns = parse_int_list("--n-flagella", args.n_flagella)
     if args.samples is None or args.samples < 1:
         raise ParameterError("--samples", args.samples, "a positive integer")
@@ -95,6 +99,8 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``metachron ensemble``."""
+    from metachron.ensemble import run_ensemble
+
     spec = spec_from_args(args)
     if args.connect_timeout is None or not 0 < args.connect_timeout < math.inf:
         raise ParameterError("--connect-timeout", args.connect_timeout, "a finite number > 0 (s)")

@@ -1,8 +1,13 @@
 """Entry point of the ``metachron`` command: one sub-command per module of this package.
 
-Each module in :data:`COMMANDS` exposes ``add_parser(subparsers)`` and ``run(args) -> int``.
-User errors (:class:`~metachron.errors.MetachronError`) are reported in one line on stderr
-with exit status 2 and no traceback.
+Each module in :data:`COMMANDS` exposes ``HELP`` (its one-line summary), ``add_parser(subparsers)``
+and ``run(args) -> int``. User errors (:class:`~metachron.errors.MetachronError`) are reported in
+one line on stderr with exit status 2 and no traceback.
+
+Start-up is kept short (docs/benchmarks.md): a command module imports only ``argparse`` and
+light metachron modules at its top and the numerical stack inside ``run``, after validating its
+options; ``main`` builds the full options of the one command named on the command line, and only
+the one-line summaries of the others.
 """
 
 from __future__ import annotations
@@ -11,8 +16,8 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
-from metachron import __version__
 from metachron.errors import MetachronError
 
 #: Sub-command modules, in the order ``metachron --help`` lists them.
@@ -36,8 +41,41 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n(see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser, with every sub-command registered."""
+class _Version(argparse.Action):
+    """``--version``: the installed version, read only when asked for."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="show the version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> None:
+        from metachron import __version__
+
+        print(f"metachron {__version__}")
+        parser.exit()
+
+
+def _module_name(command: str) -> str:
+    return command.replace("-", "_")
+
+
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option), if known."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if _module_name(word) in COMMANDS else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser, every sub-command registered.
+
+    Parameters
+    ----------
+    only
+        A command name (as typed, e.g. ``"phase-model"``): register its options only, and the
+        other commands by their summary (what ``main`` needs). None: every command's options.
+    """
     parser = _Parser(
         prog="metachron",
         description=(
@@ -45,12 +83,15 @@ def build_parser() -> argparse.ArgumentParser:
             "arrays of beating flagella (Wakahara & Uchida)."
         ),
     )
-    parser.add_argument("--version", action="version", version=f"metachron {__version__}")
+    parser.add_argument("--version", action=_Version)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     subparsers.required = True
     for name in COMMANDS:
         module = importlib.import_module(f"metachron.cli.{name}")
-        module.add_parser(subparsers)
+        if only is None or _module_name(only) == name:
+            module.add_parser(subparsers)
+        else:
+            subparsers.add_parser(name.replace("_", "-"), help=module.HELP, add_help=False)
     return parser
 
 
@@ -63,7 +104,8 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=_command_in(argv) or "")
     args, extras = parser.parse_known_args(argv)
     if extras:  # let the sub-command report it, so the message points to its own --help
         sub = _subparsers(parser)[args.command]

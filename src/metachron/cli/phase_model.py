@@ -15,26 +15,29 @@ import math
 import os
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
-from metachron.ensemble.spec import MAX_SAMPLES
+from metachron.config import MAX_SAMPLES
 from metachron.errors import ParameterError
 from metachron.io import check_writable
 from metachron.params import MAX_FLAGELLA
-from metachron.phase.phase_model import run_ensemble
-from metachron.phase.twisted import winding_statistics
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 PER_SAMPLE = ("winding", "state", "converged", "t_final", "chevron_position", "seed")
+
+#: One-line summary in ``metachron --help``.
+HELP = "phase-model ensembles from random initial phases"
 
 
 def add_parser(subparsers: Any) -> None:
     """Register ``metachron phase-model``."""
     p = subparsers.add_parser(
-        "phase-model", help="phase-model ensembles from random initial phases",
+        "phase-model", help=HELP,
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, nargs="+", required=True, metavar="N",
                    help="one or more array sizes N_c >= 2")
@@ -72,17 +75,27 @@ def _check(args: argparse.Namespace) -> None:
         check_writable(args.out)
 
 
-def _combined(ensembles: dict[int, xr.Dataset], bc: str) -> xr.Dataset:
+#: One size's ensemble as plain arrays: ``phase.phase_model.ensemble_arrays``'s
+#: ``(data, coords, attrs)``.
+Arrays = tuple[dict[str, tuple[Any, Any]], dict[str, Any], dict[str, Any]]
+
+
+def _combined(ensembles: dict[int, Arrays], bc: str) -> xr.Dataset:
     """Per-sample results of every size on dim ``run``; statistics on dim ``size``."""
+    import xarray as xr
+
+    from metachron.phase.twisted import winding_statistics
+
+    datasets = {n: xr.Dataset(*arrays) for n, arrays in ensembles.items()}
     parts = []
-    for n, ds in ensembles.items():
+    for n, ds in datasets.items():
         data = {name: ("run", ds[name].values) for name in (*PER_SAMPLE, "sample")}
         data["n_flagella"] = ("run", np.full(ds.sizes["sample"], n))
         parts.append(xr.Dataset(data))
     out = xr.concat(parts, dim="run")
     if bc == "periodic":
-        out = out.merge(winding_statistics(ensembles).rename({"n_flagella": "size"}))
-    first = next(iter(ensembles.values()))
+        out = out.merge(winding_statistics(datasets).rename({"n_flagella": "size"}))
+    first = next(iter(datasets.values()))
     out.attrs = {k: v for k, v in first.attrs.items() if k != "n_flagella"}
     return out
 
@@ -97,15 +110,22 @@ def _write(ds: xr.Dataset, path: Path) -> None:
         raise ParameterError("--out", str(path), f"cannot write: {exc}") from exc
 
 
-def _summary(n: int, ds: xr.Dataset) -> dict[str, Any]:
-    entry: dict[str, Any] = {"n_flagella": n, "states": dict(Counter(ds["state"].values.tolist())),
-                             "max_t_final": float(ds["t_final"].max())}
-    if ds.attrs["bc"] == "periodic":
-        entry["winding_counts"] = {str(k): v for k, v in
-                                   sorted(Counter(ds["winding"].values.tolist()).items())}
+def _summary(n: int, arrays: Arrays) -> dict[str, Any]:
+    data, _, attrs = arrays
+    state, winding, position = (np.asarray(data[name][1]) for name in
+                                ("state", "winding", "chevron_position"))
+    entry: dict[str, Any] = {"n_flagella": n, "states": dict(Counter(state.tolist())),
+                             "max_t_final": float(np.max(data["t_final"][1]))}
+    if attrs["bc"] == "periodic":
+        from metachron.phase.twisted import winding_row
+
+        entry["winding_counts"] = {str(k): v for k, v in sorted(Counter(winding.tolist()).items())}
+        names = ("share_nonzero", "share_low", "share_high", "k", "k_stderr")
+        for name, value in zip(names, winding_row(winding, state)[1:], strict=True):
+            entry[name] = value if math.isfinite(value) else None
     else:
-        entry["mean_chevron_position"] = float(np.nanmean(ds["chevron_position"].values)) \
-            if np.isfinite(ds["chevron_position"].values).any() else None
+        entry["mean_chevron_position"] = float(np.nanmean(position)) \
+            if np.isfinite(position).any() else None
     return entry
 
 
@@ -113,26 +133,21 @@ def run(args: argparse.Namespace) -> int:
     """Run the ensembles; returns 0 (1 if some sample did not converge)."""
     _check(args)
     gamma = gamma_from_args(args)
+    from metachron.phase.phase_model import ensemble_arrays
+
     ensembles = {
-        n: run_ensemble(n, args.samples, gamma, bc=args.bc, eps=args.eps, omega=args.omega,
-                        seed=args.seed, t_max=args.t_max, tol=args.tol)
+        n: ensemble_arrays(n, args.samples, gamma, bc=args.bc, eps=args.eps, omega=args.omega,
+                           seed=args.seed, t_max=args.t_max, tol=args.tol)
         for n in args.n_flagella
     }
     if args.out is not None:
         _write(_combined(ensembles, args.bc), args.out)
-    summary = [_summary(n, ds) for n, ds in ensembles.items()]
-    if args.bc == "periodic":
-        stats = winding_statistics(ensembles)
-        for entry in summary:
-            row = stats.sel(n_flagella=entry["n_flagella"])
-            for name in ("share_nonzero", "share_low", "share_high", "k", "k_stderr"):
-                value = float(row[name])
-                entry[name] = value if math.isfinite(value) else None
+    summary = [_summary(n, arrays) for n, arrays in ensembles.items()]
     if args.json:
         print(json.dumps({"bc": args.bc, "samples": args.samples, "seed": args.seed,
                           "results": summary}))
     else:
         for entry in summary:
             print(entry)
-    converged = all(bool(ds["converged"].all()) for ds in ensembles.values())
+    converged = all(bool(np.all(data["converged"][1])) for data, _, _ in ensembles.values())
     return 0 if converged else 1

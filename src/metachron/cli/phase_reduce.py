@@ -10,14 +10,16 @@ from pathlib import Path
 from metachron.cli._common import print_json
 from metachron.errors import ParameterError
 from metachron.io import check_writable, write_dataset
-from metachron.phase.reduction import phase_reduce
+
+#: One-line summary in ``metachron --help``.
+HELP = "phase-reduce one isolated flagellum: limit cycle, adjoint mode, Gamma(psi)"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``phase-reduce``."""
     p = subparsers.add_parser(
         "phase-reduce",
-        help="phase-reduce one isolated flagellum: limit cycle, adjoint mode, Gamma(psi)",
+        help=HELP,
         description="Compute the limit cycle h0 of the isolated flagellum on the simulation's "
         "grid (Eq. steady-state-main), its adjoint zero mode U0* (Appendix A) and the coupling "
         "function Gamma(psi) with its fit -A sin(psi + alpha) (Sec. IV A). Gamma is written in "
@@ -108,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_writable(args.plot / "gamma.png")
     t0 = time.perf_counter()
+    from metachron.phase.reduction import phase_reduce
+
     red = phase_reduce(
         (args.length, args.c, args.dx),
         n_theta=args.n_theta,

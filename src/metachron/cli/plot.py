@@ -8,18 +8,20 @@ from pathlib import Path
 
 from metachron.errors import ParameterError
 from metachron.io import atomic_path, check_writable, read_run
-from metachron.observables import analyze
 from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
 
 FORMATS = (".png", ".pdf")
+
+#: One-line summary in ``metachron --help``.
+HELP = "draw a snapshot of the waveforms and/or the kymograph of tau_j(t)"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``plot``."""
     p = subparsers.add_parser(
         "plot",
-        help="draw a snapshot of the waveforms and/or the kymograph of tau_j(t)",
+        help=HELP,
         description="Snapshot: every waveform h_j(xi) at the frame nearest T, drawn at "
         "nu = j d + h_j (Figs. 2a,b, 4a). Kymograph: tau_j(t) of Eq. (5), time horizontal, "
         "pair j vertical (Figs. 2c,d, 4b). Both options: two panels.",
@@ -56,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)
+    from metachron.observables import analyze
+
     delays = analyze(ds).delays if args.kymograph else None
     from metachron.plotting.array import array_figure
 

@@ -9,12 +9,15 @@ from pathlib import Path
 from metachron.cli._common import add_execution_arguments, print_json
 from metachron.reproduce.targets import TARGETS
 
+#: One-line summary in ``metachron --help``.
+HELP = "recompute the paper's Figs. 2-5, movies and a report (resumable)"
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``reproduce``."""
     p = subparsers.add_parser(
         "reproduce",
-        help="recompute the paper's Figs. 2-5, movies and a report (resumable)",
+        help=HELP,
         description="Run (or resume) the ensembles of Sec. III and write figN.png/.pdf/.txt, "
         "movieN.gif/.mp4 and report.md into DIR. The default is the paper's full set "
         "(N_c = 10, 30, 50, 70, 100; 100 samples each, periodic and open; t_max = 200): "

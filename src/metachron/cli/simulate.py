@@ -7,19 +7,20 @@ import sys
 from pathlib import Path
 
 from metachron.cli._common import add_model_arguments, model_overrides, print_json
-from metachron.config import RunSettings, load_config
+from metachron.config import DEFAULT_SCHEME, SCHEME_NAMES, RunSettings, load_config
 from metachron.errors import MetachronError
 from metachron.io import check_writable, checkpoint_path_for, read_run, write_run
 from metachron.params import ModelParams
-from metachron.schemes import DEFAULT_SCHEME, scheme_names
-from metachron.simulate import simulate
+
+#: One-line summary in ``metachron --help``.
+HELP = "simulate an array of flagella (Eq. 1) and write a netCDF run file"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``simulate``."""
     p = subparsers.add_parser(
         "simulate",
-        help="simulate an array of flagella (Eq. 1) and write a netCDF run file",
+        help=HELP,
         description="Simulate Eq. (1) for N_c coupled flagella and write a netCDF run file. "
         "Options override a --config TOML file, which overrides the paper's defaults.",
     )
@@ -31,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "--dt", type=float, help="time step (default: the scheme's; paper 1e-5, sbdf2 2e-3)"
     )
     r.add_argument(
-        "--scheme", choices=scheme_names(), help=f"time-stepper (default {DEFAULT_SCHEME})"
+        "--scheme", choices=SCHEME_NAMES, help=f"time-stepper (default {DEFAULT_SCHEME})"
     )
     r.add_argument(
         "--record-every",
@@ -95,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
     if args.initial is not None:
         initial = read_run(args.initial)["h"].values[-1]
     checkpoint = checkpoint_path_for(args.out) if settings.checkpoint_every else None
+    from metachron.simulate import simulate  # the numerical stack, once the options are valid
+
     result = simulate(
         params,
         settings.t_end,

@@ -14,18 +14,23 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from metachron.errors import ParameterError
 from metachron.io import check_writable
 from metachron.params import MAX_FLAGELLA
-from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.stability import StabilityAnalysis, twisted_state_stability
+
+if TYPE_CHECKING:
+    from metachron.phase.coupling_function import CouplingFunction
+    from metachron.phase.stability import StabilityAnalysis
 
 DEFAULT_A = 1.0
 DEFAULT_ALPHA_OVER_PI = -0.3
 #: Largest --eps, --omega and --A accepted (their product must not overflow).
 MAX_SCALE = 1e6
+
+#: One-line summary in ``metachron --help``.
+HELP = "linear stability of twisted (metachronal-wave) states"
 
 
 def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,6 +51,8 @@ def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
 
 def gamma_from_args(args: argparse.Namespace) -> CouplingFunction:
     """The coupling function the ``--gamma``/``--A``/``--alpha`` options describe."""
+    from metachron.phase.coupling_function import CouplingFunction
+
     alpha_given = args.alpha is not None or args.alpha_over_pi is not None
     if args.gamma != "sinusoidal":
         if args.A is not None or alpha_given:
@@ -77,7 +84,7 @@ def check_coupling_options(args: argparse.Namespace) -> None:
 def add_parser(subparsers: Any) -> None:
     """Register ``metachron stability``."""
     p = subparsers.add_parser(
-        "stability", help="linear stability of twisted (metachronal-wave) states",
+        "stability", help=HELP,
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, required=True, metavar="N",
                    help="number of flagella N_c >= 2 in the ring")
@@ -139,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_writable(args.plot)
     gamma = gamma_from_args(args)
+    from metachron.phase.stability import twisted_state_stability
+
     res = twisted_state_stability(gamma, args.n_flagella, args.eps, args.omega)
     if args.plot is not None:
         _save_plot(res, args.plot)

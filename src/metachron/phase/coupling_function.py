@@ -23,16 +23,19 @@ attributes (e.g. sampled ``Gamma`` values written by the phase reduction) are ig
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 from numpy.typing import ArrayLike
 
 from metachron.errors import ParameterError, RunFileError
 from metachron.types import FloatArray
+
+if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
+    import xarray as xr
 
 #: Names of the two coefficient variables in a Gamma netCDF file.
 COS_VARIABLE = "gamma_cos"
@@ -150,6 +153,8 @@ class CouplingFunction:
         p = Path(path)
         if not p.is_file():
             raise RunFileError(f"Gamma file {str(p)!r} does not exist or is not a file")
+        import xarray as xr
+
         try:
             with xr.open_dataset(p, engine="netcdf4") as ds:  # one-line errors for any file
                 return cls.from_dataset(ds.load(), source=str(p))
@@ -166,6 +171,11 @@ class CouplingFunction:
 
     def _polar(self) -> tuple[FloatArray, FloatArray]:
         """``R_m, phi_m`` with ``a_m cos + b_m sin = R_m sin(m psi + phi_m)``, ``m >= 1``."""
+        return self._polar_coefficients
+
+    @functools.cached_property
+    def _polar_coefficients(self) -> tuple[FloatArray, FloatArray]:
+        # made once: the phase model evaluates Gamma thousands of times
         a = np.asarray(self.cos_coeffs[1:])
         b = np.asarray(self.sin_coeffs[1:])
         return np.hypot(a, b), np.arctan2(a, b)
@@ -215,6 +225,8 @@ class CouplingFunction:
         """The netCDF layout of the module docstring (``gamma_cos``, ``gamma_sin``)."""
         harm = np.arange(self.order + 1)
         definition = "Gamma(psi) = sum_m gamma_cos[m] cos(m psi) + gamma_sin[m] sin(m psi)"
+        import xarray as xr
+
         return xr.Dataset(
             {
                 COS_VARIABLE: (HARMONIC_DIM, np.asarray(self.cos_coeffs), {"units": "1"}),

@@ -21,15 +21,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.seeding import derive_seed, initial_phases
 from metachron.types import FloatArray
+
+if TYPE_CHECKING:  # xarray (with pandas) is imported where a Dataset is made
+    import xarray as xr
 
 BOUNDARIES = ("periodic", "open")
 
@@ -65,8 +68,15 @@ def links_from_theta(theta: ArrayLike, bc: str) -> FloatArray:
     """
     th = np.asarray(theta, dtype=float)
     if bc == "periodic":
-        return np.roll(th, -1, axis=-1) - th
+        return _roll(th, -1) - th
     return np.diff(th, axis=-1)
+
+
+def _roll(x: FloatArray, shift: int) -> FloatArray:
+    """``np.roll(x, shift, axis=-1)`` for ``shift = +-1``, without its per-call overhead."""
+    if shift == 1:
+        return np.concatenate((x[..., -1:], x[..., :-1]), axis=-1)
+    return np.concatenate((x[..., 1:], x[..., :1]), axis=-1)
 
 
 def psi_from_theta(theta: ArrayLike, bc: str) -> FloatArray:
@@ -76,10 +86,13 @@ def psi_from_theta(theta: ArrayLike, bc: str) -> FloatArray:
 
 def _coupling_sums(psi: FloatArray, gamma: CouplingFunction, bc: str) -> FloatArray:
     """``Gamma(psi_{j-1}) + Gamma(-psi_j)`` per oscillator (missing neighbours omitted)."""
-    forward = gamma(psi)  # Gamma(theta_{j+1} - theta_j), felt by oscillator j+1
-    backward = gamma(-psi)  # Gamma(theta_j - theta_{j+1}), felt by oscillator j
+    # one evaluation of Gamma for both directions (elementwise: the same numbers as two)
+    both = gamma(np.concatenate((psi, -psi)))
+    forward, backward = both[: psi.shape[0]], both[psi.shape[0]:]
+    # forward: Gamma(theta_{j+1} - theta_j), felt by oscillator j+1;
+    # backward: Gamma(theta_j - theta_{j+1}), felt by oscillator j
     if bc == "periodic":
-        return np.roll(forward, 1, axis=-1) + backward
+        return _roll(forward, 1) + backward
     shape = (*psi.shape[:-1], psi.shape[-1] + 1)
     out = np.zeros(shape)
     out[..., :-1] += backward
@@ -106,7 +119,7 @@ def psi_rates(
     p = np.asarray(psi, dtype=float)
     sums = _coupling_sums(p, gamma, bc)
     if bc == "periodic":
-        return (eps * omega) * (np.roll(sums, -1, axis=-1) - sums)
+        return (eps * omega) * (_roll(sums, -1) - sums)
     return (eps * omega) * np.diff(sums, axis=-1)
 
 
@@ -293,6 +306,33 @@ def run_ensemble(
 ) -> xr.Dataset:
     """Phase-model ensemble from random initial phases (Eq. 4's uniform ``theta_j^0``).
 
+    The Dataset of :func:`ensemble_arrays` (same arguments).
+    """
+    import xarray as xr
+
+    data, coords, attrs = ensemble_arrays(
+        n_flagella, n_samples, gamma, bc=bc, eps=eps, omega=omega, seed=seed, samples=samples,
+        t_max=t_max, tol=tol, dt=dt, uniform_tol=uniform_tol)
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def ensemble_arrays(
+    n_flagella: int,
+    n_samples: int,
+    gamma: CouplingFunction,
+    *,
+    bc: str = "periodic",
+    eps: float = 0.4,
+    omega: float = 1.1,
+    seed: int = 0,
+    samples: ArrayLike | None = None,
+    t_max: float = 20000.0,
+    tol: float = 1e-6,
+    dt: float | None = None,
+    uniform_tol: float = 1e-3,
+) -> tuple[dict[str, tuple[Any, Any]], dict[str, Any], dict[str, Any]]:
+    """Phase-model ensemble from random initial phases, as plain arrays (no xarray).
+
     Sample ``k`` starts from ``initial_phases(derive_seed(seed, n_flagella, bc, k),
     n_flagella)``, so a sample's result is independent of batching and order.
 
@@ -310,8 +350,9 @@ def run_ensemble(
 
     Returns
     -------
-    xarray.Dataset
-        Dims ``sample`` and ``link``; variables ``psi`` (final wrapped ``psi_j``),
+    data, coords, attrs
+        The arguments of :class:`xarray.Dataset` (:func:`run_ensemble` makes it): dims
+        ``sample`` and ``link``; variables ``psi`` (final wrapped ``psi_j``),
         ``winding`` (ring: ``q``; chain: 0), ``state`` (see :data:`STATES`), ``deviation``,
         ``chevron_position``, ``left_sign``, ``converged``, ``t_final``, ``max_psi_rate``,
         ``seed``; attrs hold the parameters.
@@ -343,4 +384,4 @@ def run_ensemble(
              "gamma_cos": np.asarray(gamma.cos_coeffs),
              "gamma_sin": np.asarray(gamma.sin_coeffs),
              "reference": "Wakahara & Uchida, Eq. (phase-main-2)"}
-    return xr.Dataset(data, coords={"sample": ks}, attrs=attrs)
+    return data, {"sample": ks}, attrs

@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from metachron.errors import ParameterError
 from metachron.types import FloatArray
+
+if TYPE_CHECKING:  # xarray and scipy are imported where they are used
+    import xarray as xr
 
 
 def _support(k: float) -> NDArray[np.float64]:
@@ -82,6 +84,8 @@ def fit_discrete_gaussian(q: ArrayLike) -> GaussianFit:
     def f(logk: float) -> float:
         return _moments(math.exp(logk))[0] - m2
 
+    from scipy.optimize import brentq
+
     lo, hi = math.log(1e-6), math.log(60.0)
     if f(hi) > 0:
         hi = math.log(700.0)
@@ -102,6 +106,21 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959963984540054
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def winding_row(winding: ArrayLike, state: ArrayLike) -> tuple[int, float, float, float,
+                                                               float, float]:
+    """One ring ensemble's ``(n_used, share_nonzero, share_low, share_high, k, k_stderr)``.
+
+    From the per-sample winding numbers and states of :func:`metachron.phase.phase_model.
+    ensemble_arrays`; only ``"twisted"`` samples count (see :func:`winding_statistics`).
+    """
+    q = np.asarray(winding)[np.asarray(state) == "twisted"]
+    fit = fit_discrete_gaussian(q) if q.size else GaussianFit(math.nan, math.nan, 0, math.nan)
+    nonzero = int(np.count_nonzero(q))
+    lo, hi = wilson_interval(nonzero, int(q.size))
+    share = nonzero / q.size if q.size else math.nan
+    return int(q.size), share, lo, hi, fit.k, fit.k_stderr
+
+
 def winding_statistics(ensembles: dict[int, xr.Dataset] | list[xr.Dataset]) -> xr.Dataset:
     """Per-``N_c`` statistics of ring ensembles (from ``phase_model.run_ensemble``).
 
@@ -109,16 +128,13 @@ def winding_statistics(ensembles: dict[int, xr.Dataset] | list[xr.Dataset]) -> x
     Dataset on dim ``n_flagella`` with ``n_samples``, ``n_used``, ``share_nonzero`` and its
     95 % Wilson bounds, ``k``, ``k_stderr`` and ``k_times_n`` (constant if ``k ~ 1/N``).
     """
+    import xarray as xr
+
     items = list(ensembles.values()) if isinstance(ensembles, dict) else list(ensembles)
     rows = []
     for ds in sorted(items, key=lambda d: int(d.attrs["n_flagella"])):
-        q = ds["winding"].values[ds["state"].values == "twisted"]
-        fit = fit_discrete_gaussian(q) if q.size else GaussianFit(math.nan, math.nan, 0, math.nan)
-        nonzero = int(np.count_nonzero(q))
-        lo, hi = wilson_interval(nonzero, int(q.size))
-        n = int(ds.attrs["n_flagella"])
-        share = nonzero / q.size if q.size else math.nan
-        rows.append((n, ds.sizes["sample"], q.size, share, lo, hi, fit.k, fit.k_stderr))
+        row = winding_row(ds["winding"].values, ds["state"].values)
+        rows.append((int(ds.attrs["n_flagella"]), ds.sizes["sample"], *row))
     cols = list(zip(*rows, strict=True)) if rows else [()] * 8
     n_values = np.asarray(cols[0], dtype=np.int64)
     k = np.asarray(cols[6], dtype=float)
