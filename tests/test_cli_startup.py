@@ -88,7 +88,7 @@ def test_refusal_comes_before_the_heavy_imports(argv: list[str]) -> None:
 def test_scheme_names_known_without_the_schemes_match_the_registry() -> None:
     from metachron import config, schemes
 
-    assert config.SCHEME_NAMES == schemes.scheme_names()
+    assert schemes.scheme_names() == config.SCHEME_NAMES
     assert config.DEFAULT_SCHEME == schemes.DEFAULT_SCHEME
 
 
