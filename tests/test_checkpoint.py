@@ -15,7 +15,13 @@ import numpy as np
 import pytest
 
 from metachron.errors import RunFileError
-from metachron.io import checkpoint_path_for, read_checkpoint, read_run, write_checkpoint
+from metachron.io import (
+    checkpoint_path_for,
+    frame_log_path_for,
+    read_checkpoint,
+    read_run,
+    write_checkpoint,
+)
 from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme, scheme_names
@@ -92,9 +98,15 @@ def test_checkpoint_contents_and_no_temporary_files(tmp_path: Path) -> None:
     assert header["scheme"] == "sbdf2"
     assert header["dt"] == 2e-3
     assert header["params"] == CHAIN.to_dict()
-    assert {"stepper.u", "recorder.times", "recorder.frames"} <= set(arrays)
-    assert arrays["recorder.frames"].shape == (7, 3, 80)
-    assert [p.name for p in tmp_path.iterdir()] == ["run.checkpoint.npz"]
+    assert {"stepper.u", "recorder.times"} <= set(arrays)
+    assert "recorder.frames" not in arrays  # in the frame log beside it
+    assert header["frames"] == 7
+    assert header["t_end"] == pytest.approx(0.3)
+    assert header["initial_state"] == "eq4"
+    log = frame_log_path_for(ckpt)
+    assert log.stat().st_size == 7 * 3 * 80 * 8  # float64 frames, nothing else
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.checkpoint.frames",
+                                                          "run.checkpoint.npz"]
 
 
 def test_checkpoint_path_is_beside_the_output() -> None:
@@ -219,3 +231,86 @@ def test_cli_killed_at_a_random_moment_resumes_bit_identically(tmp_path: Path) -
     ds = read_run(out)
     assert np.array_equal(ds["h"].values, whole.h)
     np.testing.assert_array_equal(ds["time"].values, whole.times)
+
+
+# -- SIGINT / SIGTERM: a checkpoint is written before exiting (issue 19, item 7) ------------
+
+SIGNAL_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "150",
+               "--record-every", "0.05", "--checkpoint-every", "1000"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_signal_writes_a_checkpoint_and_the_resume_is_byte_identical(
+    signum: int, tmp_path: Path
+) -> None:
+    # --checkpoint-every 1000 > t_end: no periodic checkpoint is due, so a checkpoint exists
+    # only if the signal wrote one; the progress bar (stderr) says the time loop has started
+    out = tmp_path / "run.nc"
+    ckpt = checkpoint_path_for(out)
+    proc = cli([*SIGNAL_ARGS, "--progress", "--out", str(out)], tmp_path)
+    try:
+        assert proc.stderr is not None
+        first = proc.stderr.read(1)  # blocks until tqdm draws its first bar
+        assert first, proc.communicate()
+        time.sleep(0.3)
+        assert proc.poll() is None, "the run finished before the signal"
+        proc.send_signal(signum)
+        _, rest = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 128 + signum
+    message = [line for line in rest.decode().replace("\r", "\n").splitlines()
+               if line.startswith("metachron simulate:")]
+    assert len(message) == 1, rest.decode()
+    assert "--resume" in message[0]
+    assert signal.Signals(signum).name in message[0]
+    assert not out.exists()
+    header, _ = read_checkpoint(ckpt)
+    assert 0 < header["step"] < 75_000
+    assert frame_log_path_for(ckpt).stat().st_size == header["frames"] * 3 * 80 * 8
+    resumed = cli([*SIGNAL_ARGS, "--no-progress", "--resume", "--json", "--out", str(out)],
+                  tmp_path)
+    stdout, stderr = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, stderr.decode()
+    assert json.loads(stdout)["resumed_from_step"] == header["step"]
+    assert not ckpt.exists()
+    assert not frame_log_path_for(ckpt).exists()
+    reference = tmp_path / "whole.nc"
+    whole = cli([*SIGNAL_ARGS, "--no-progress", "--out", str(reference)], tmp_path)
+    whole.communicate(timeout=300)
+    assert whole.returncode == 0
+    assert out.read_bytes() == reference.read_bytes()
+
+
+def test_resume_towards_an_earlier_t_end_than_the_checkpoint_is_refused(tmp_path: Path
+                                                                         ) -> None:
+    # issue 19, item 4: a checkpoint at t = 0.4 resumed with t_end = 0.2 wrote a run to 0.4
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(CHAIN, 0.4, dt=2e-3, record_every=0.05, checkpoint=ckpt, checkpoint_every=0.1)
+    with pytest.raises(RunFileError, match=r"at t = 0\.4, beyond t_end = 0\.2"):
+        simulate(CHAIN, 0.2, dt=2e-3, record_every=0.05, checkpoint=ckpt,
+                 checkpoint_every=0.1, resume=True)
+
+
+def test_resume_towards_a_later_t_end_equals_an_uninterrupted_run(tmp_path: Path) -> None:
+    # documented in docs/reliability.md: a longer t_end continues the run
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(CHAIN, 0.2, dt=2e-3, record_every=0.05, checkpoint=ckpt, checkpoint_every=0.1)
+    resumed = simulate(CHAIN, 0.5, dt=2e-3, record_every=0.05, checkpoint=ckpt,
+                       checkpoint_every=0.1, resume=True)
+    whole = simulate(CHAIN, 0.5, dt=2e-3, record_every=0.05)
+    assert resumed.diagnostics["resumed_from_step"] == 100
+    assert np.array_equal(resumed.h, whole.h)
+
+
+def test_resume_from_another_initial_state_is_refused(tmp_path: Path) -> None:
+    ckpt = tmp_path / "run.checkpoint.npz"
+    start = simulate(CHAIN, 0.1, dt=2e-3).final_state
+    simulate(CHAIN, 0.2, dt=2e-3, initial_state=start, checkpoint=ckpt, checkpoint_every=0.1)
+    with pytest.raises(RunFileError, match="written with initial_state = 'sha256:"):
+        simulate(CHAIN, 0.4, dt=2e-3, checkpoint=ckpt, checkpoint_every=0.1, resume=True)
+    with pytest.raises(RunFileError, match="initial_state"):
+        simulate(CHAIN, 0.4, dt=2e-3, initial_state=2 * start, checkpoint=ckpt,
+                 checkpoint_every=0.1, resume=True)

@@ -35,6 +35,7 @@ from metachron.ensemble import (
 )
 from metachron.errors import MetachronError, RunFileError
 from metachron.io import (
+    frame_log_path_for,
     read_checkpoint,
     read_run,
     write_checkpoint,
@@ -194,6 +195,7 @@ def test_checkpoint_bit_flips_are_refused_or_resume_exactly(checkpoint: Path,
     for i, data in enumerate(flipped(checkpoint, 40, seed=3)):
         path = tmp_path / f"c{i}.npz"
         path.write_bytes(data)
+        shutil.copy(frame_log_path_for(checkpoint), frame_log_path_for(path))
         try:
             resumed = simulate(PAIR, 0.6, record_every=0.02, checkpoint=path,
                                checkpoint_every=0.2, resume=True)
@@ -203,6 +205,42 @@ def test_checkpoint_bit_flips_are_refused_or_resume_exactly(checkpoint: Path,
         assert resumed.diagnostics["resumed_from_step"] == 200
         assert np.array_equal(resumed.h, whole.h), f"flip {i} changed the run silently"
     assert detected >= 30  # zip CRC-32s cover every byte of the arrays
+
+
+def test_frame_log_bit_flips_and_truncation_are_refused(checkpoint: Path,
+                                                       tmp_path: Path) -> None:
+    # the frames live in the append-only log beside the checkpoint, whose header holds their
+    # count and CRC-32: a flipped bit or a short log is refused, never resumed silently
+    log = frame_log_path_for(checkpoint)
+    data = log.read_bytes()
+    rng = random.Random(5)
+    cases = [data[: len(data) - 8], data[:-1], b""]
+    for _ in range(20):
+        i = rng.randrange(len(data))
+        cases.append(data[:i] + bytes([data[i] ^ (1 << rng.randrange(8))]) + data[i + 1:])
+    for i, case in enumerate(cases):
+        path = tmp_path / f"c{i}.npz"
+        shutil.copy(checkpoint, path)
+        frame_log_path_for(path).write_bytes(case)
+        with pytest.raises(RunFileError, match="frame log"):
+            simulate(PAIR, 0.6, record_every=0.02, checkpoint=path, checkpoint_every=0.2,
+                     resume=True)
+
+
+def test_frames_appended_after_the_last_checkpoint_are_dropped(checkpoint: Path,
+                                                              tmp_path: Path) -> None:
+    # a session killed between appending frames and writing the checkpoint that counts them
+    # leaves a longer log: the resumed run ignores (and overwrites) the extra frames
+    path = tmp_path / "run.checkpoint.npz"
+    shutil.copy(checkpoint, path)
+    log = frame_log_path_for(path)
+    log.write_bytes(frame_log_path_for(checkpoint).read_bytes() + bytes(8 * 2 * 80 * 3))
+    whole = simulate(PAIR, 0.6, record_every=0.02)
+    resumed = simulate(PAIR, 0.6, record_every=0.02, checkpoint=path, checkpoint_every=0.2,
+                       resume=True)
+    assert resumed.diagnostics["resumed_from_step"] == 200
+    assert np.array_equal(resumed.h, whole.h)
+    assert log.stat().st_size == whole.h[0].nbytes * len(whole.times)
 
 
 def _edited(header: dict[str, object], arrays: dict[str, np.ndarray], how: str
@@ -215,7 +253,7 @@ def _edited(header: dict[str, object], arrays: dict[str, np.ndarray], how: str
     elif how == "non-finite state":
         arrays = {**arrays, "stepper.u": np.full_like(arrays["stepper.u"], np.nan)}
     elif how == "frames of another size":
-        arrays = {**arrays, "recorder.frames": np.zeros((11, 2, 7))}
+        header["frames"] = 11
     elif how == "no step":
         del header["step"]
     elif how == "negative step":
@@ -234,6 +272,7 @@ def test_checkpoint_that_fits_the_header_but_not_the_run_is_refused(
     path = tmp_path / "run.checkpoint.npz"
     header, arrays = read_checkpoint(checkpoint)
     write_checkpoint(path, *_edited(header, arrays, how))
+    shutil.copy(frame_log_path_for(checkpoint), frame_log_path_for(path))
     with pytest.raises(RunFileError, match="is damaged or foreign"):
         simulate(PAIR, 0.6, record_every=0.02, checkpoint=path, checkpoint_every=0.2,
                  resume=True)

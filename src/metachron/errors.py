@@ -41,5 +41,21 @@ class SimulationBlowUp(MetachronError):
     """The solution became non-finite (NaN or overflow) during a run."""
 
 
+class Interrupted(MetachronError):
+    """A run stopped by SIGINT (Ctrl-C) or SIGTERM after writing its checkpoint.
+
+    Parameters
+    ----------
+    signum
+        The signal's number; the command line exits with ``128 + signum`` (130, 143).
+    message
+        One line: when it stopped and how to continue.
+    """
+
+    def __init__(self, signum: int, message: str) -> None:
+        self.signum = signum
+        super().__init__(message)
+
+
 class NotConvergedError(MetachronError):
     """An iterative computation (limit cycle, adjoint, ...) did not converge."""

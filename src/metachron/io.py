@@ -9,8 +9,12 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
 * attributes: every :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``,
   ``record_every``, ``t_end``, ``steps``, ``metachron_version``, ``created``.
 
-Checkpoints are ``.npz`` archives holding the scheme's full state, the frames recorded so far
-and a JSON header; a run resumed from one ends bit-identical to an uninterrupted run.
+Checkpoints are ``.npz`` archives holding the scheme's full state, the recording times and a
+JSON header, written atomically; the frames recorded so far are appended to a frame log beside
+it (``RUN.checkpoint.frames``, raw float64), so a checkpoint costs the frames since the last one,
+not every frame again. The header records how many frames of the log belong to it; frames
+appended after it (by an interrupted session) are dropped on resume. A run resumed from a
+checkpoint ends bit-identical to an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -34,6 +39,8 @@ if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or wr
     import xarray as xr
 
 CHECKPOINT_FORMAT = "metachron-checkpoint"
+#: Version of the checkpoint layout (2: frames in the append-only frame log).
+CHECKPOINT_VERSION = 2
 NETCDF_ENGINE: Final = "netcdf4"
 #: Bytes :func:`check_writable` writes to probe a location (a full disk fails there).
 PROBE_BYTES = 65536
@@ -175,11 +182,18 @@ def write_checkpoint(
 ) -> None:
     """Write a checkpoint (JSON header plus arrays) atomically."""
     payload = {f"a_{k}": np.asarray(v) for k, v in arrays.items()}
-    meta = json.dumps({"format": CHECKPOINT_FORMAT, **header}, sort_keys=True)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
-        fh.flush()
-        os.fsync(fh.fileno())
+    meta = json.dumps(
+        {"format": CHECKPOINT_FORMAT, "checkpoint_version": CHECKPOINT_VERSION, **header},
+        sort_keys=True,
+    )
+    try:
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:  # name the file: "disk full" alone does not say which
+        reason = exc.strerror or str(exc)
+        raise OSError(exc.errno, f"cannot write the checkpoint {str(path)!r}: {reason}") from exc
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:
@@ -189,10 +203,77 @@ def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[
             header = json.loads(str(data["header"]))
             arrays = {k[2:]: data[k] for k in data.files if k.startswith("a_")}
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-        raise RunFileError(f"checkpoint {str(path)!r} is corrupt or unreadable: {exc}") from exc
-    if header.get("format") != CHECKPOINT_FORMAT:
+        reason = "not an .npz archive" if "pickle" in str(exc) else str(exc)
+        raise RunFileError(f"checkpoint {str(path)!r} is corrupt or unreadable: {reason}") from exc
+    if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
         raise RunFileError(f"{str(path)!r} is not a metachron checkpoint")
+    if header.get("checkpoint_version") != CHECKPOINT_VERSION:
+        raise RunFileError(
+            f"checkpoint {str(path)!r} has layout version {header.get('checkpoint_version')!r}, "
+            f"not {CHECKPOINT_VERSION} (an older metachron wrote it); remove it to start afresh"
+        )
     return header, arrays
+
+
+def frame_log_path_for(checkpoint: str | os.PathLike[str]) -> Path:
+    """The frame log of a checkpoint ``RUN.checkpoint.npz``: ``RUN.checkpoint.frames``."""
+    return Path(checkpoint).with_suffix(".frames")
+
+
+def append_frames(path: str | os.PathLike[str], start: int, frames: NDArray[np.float64]) -> None:
+    """Write ``frames`` (shape ``(k, ...)``) as frames ``start .. start + k - 1`` of a log.
+
+    Anything after frame ``start`` (frames of an interrupted session that no checkpoint
+    counts) is dropped first; the data are on disk (fsync) when this returns, before the
+    checkpoint that counts them is written.
+    """
+    data = np.ascontiguousarray(frames, dtype=np.float64)
+    frame_bytes = data[0].nbytes if len(data) else 0
+    p = Path(path)
+    try:
+        with open(p, "r+b" if p.exists() else "wb") as fh:
+            if frame_bytes:
+                fh.truncate(start * frame_bytes)
+                fh.seek(start * frame_bytes)
+                fh.write(data.tobytes())
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write the frame log {str(p)!r}: {exc.strerror}") from exc
+
+
+def frames_crc32(frames: NDArray[np.float64], crc: int = 0) -> int:
+    """CRC-32 of frames as the frame log stores them, continuing from ``crc``."""
+    return zlib.crc32(np.ascontiguousarray(frames, dtype=np.float64).tobytes(), crc)
+
+
+def read_frames(path: str | os.PathLike[str], count: int, shape: tuple[int, ...],
+                crc: int) -> NDArray[np.float64]:
+    """The first ``count`` frames of shape ``shape`` of a frame log.
+
+    Refused (:class:`RunFileError`) if the log is shorter or its CRC-32 is not ``crc`` (the
+    checkpoint's record of what it appended).
+    """
+    p = Path(path)
+    size = int(np.prod(shape))
+    if count == 0 and crc == 0:
+        return np.zeros((0, *shape))
+    try:
+        with open(p, "rb") as fh:
+            data = np.fromfile(fh, dtype=np.float64, count=count * size)
+    except OSError as exc:
+        raise RunFileError(f"frame log {str(p)!r} is unreadable: {exc.strerror}") from exc
+    if data.size != count * size:
+        raise RunFileError(
+            f"frame log {str(p)!r} holds {data.size // max(size, 1)} frames, its checkpoint "
+            f"counts {count}; remove both to start afresh"
+        )
+    if frames_crc32(data) != crc:
+        raise RunFileError(
+            f"frame log {str(p)!r} does not match its checkpoint (CRC-32); remove both to "
+            f"start afresh"
+        )
+    return data.reshape((count, *shape))
 
 
 def checkpoint_path_for(output: str | os.PathLike[str]) -> Path:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from metachron.errors import ParameterError, SimulationBlowUp
-from metachron.io import write_checkpoint
+from metachron.io import append_frames, frame_log_path_for, frames_crc32, write_checkpoint
 from metachron.schemes.base import Stepper
 from metachron.types import FloatArray
 
@@ -33,6 +33,8 @@ class RunContext:
     step: int = 0
     stop_reason: str | None = None
     observers: tuple[Observer, ...] = ()
+    #: The signal (SIGINT, SIGTERM) that asked the run to stop, once one arrived.
+    interrupted: int | None = None
 
     @property
     def t(self) -> float:
@@ -138,12 +140,21 @@ class FiniteGuard(Observer):
 
 
 class Checkpointer(Observer):
-    """Write the full state of the run (scheme and observers) atomically every ``interval``."""
+    """Write the full state of the run (scheme and observers) atomically every ``interval``.
+
+    The :class:`Recorder`'s frames go to the append-only frame log beside the checkpoint
+    (:func:`metachron.io.append_frames`): each checkpoint writes only the frames recorded since
+    the previous one, and its header counts the frames of the log that belong to it.
+    """
 
     def __init__(self, path: Path, interval: float, header: dict[str, Any]) -> None:
         self.path = Path(path)
+        self.frame_log = frame_log_path_for(self.path)
         self.interval = interval
         self.header = header
+        #: Frames already in the frame log and their CRC-32 (set on resumption).
+        self.frames_logged = 0
+        self.frames_crc = 0
 
     def observe(self, run: RunContext) -> None:
         if run.step == 0 or not run.stepper.is_finite():  # never overwrite a good one with NaN
@@ -155,11 +166,21 @@ class Checkpointer(Observer):
         arrays: dict[str, NDArray[Any]] = {
             f"stepper.{k}": v for k, v in run.stepper.get_state().items()
         }
+        frames = 0
         for obs in run.observers:
-            if obs.state_key is not None:
+            if isinstance(obs, Recorder):
+                frames = len(obs.frames)
+                if frames > self.frames_logged:
+                    new = np.stack(obs.frames[self.frames_logged:])
+                    append_frames(self.frame_log, self.frames_logged, new)
+                    self.frames_logged, self.frames_crc = frames, frames_crc32(new, self.frames_crc)
+                arrays["recorder.times"] = np.asarray(obs.times)
+            elif obs.state_key is not None:
                 for k, v in obs.get_state().items():
                     arrays[f"{obs.state_key}.{k}"] = v
-        write_checkpoint(self.path, {**self.header, "step": run.step}, arrays)
+        header = {**self.header, "step": run.step, "frames": frames,
+                  "frames_crc32": self.frames_crc}
+        write_checkpoint(self.path, header, arrays)
 
 
 class ProgressBar(Observer):

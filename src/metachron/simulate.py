@@ -8,10 +8,14 @@ blow-up guard, checkpoints, progress) and returns a :class:`SimulationResult`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import hashlib
 import math
+import signal
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +24,8 @@ import xarray as xr
 from threadpoolctl import threadpool_limits
 
 from metachron import __version__
-from metachron.errors import ParameterError, RunFileError
-from metachron.io import read_checkpoint
+from metachron.errors import Interrupted, ParameterError, RunFileError
+from metachron.io import frame_log_path_for, read_checkpoint, read_frames
 from metachron.model import ArrayModel
 from metachron.observers import (
     Checkpointer,
@@ -93,7 +97,7 @@ def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True)
         for obs, stride in zip(observers, strides, strict=True):
             if stride is not None:
                 obs.observe(run)
-    while run.step < run.total_steps and run.stop_reason is None:
+    while run.step < run.total_steps and run.stop_reason is None and run.interrupted is None:
         due = [run.step + s - run.step % s for s in strides if s is not None]
         target = min([*due, run.total_steps])
         run.stepper.advance(target - run.step)
@@ -182,28 +186,49 @@ class SimulationResult:
         return xr.Dataset(data, coords=coords, attrs=self.attrs())
 
 
+#: Settings a checkpoint records that must be the same to resume from it (the final time may
+#: differ: a run resumed towards another t_end equals an uninterrupted run to that t_end, as
+#: long as the checkpoint lies before it).
+RUN_DEFINING = ("params", "scheme", "dt", "record_every", "initial_state")
+
+
 def _checkpoint_header(
-    params: ModelParams, scheme: str, dt: float, record_every: float
+    params: ModelParams, scheme: str, dt: float, record_every: float,
+    initial_state: FloatArray | None, t_end: float,
 ) -> dict[str, Any]:
+    initial = (
+        "eq4" if initial_state is None
+        else "sha256:" + hashlib.sha256(np.ascontiguousarray(initial_state).tobytes()).hexdigest()
+    )
     return {
         "params": params.to_dict(),
         "scheme": scheme,
         "dt": dt,
         "record_every": record_every,
+        "initial_state": initial,
+        "t_end": t_end,
         "metachron_version": __version__,
     }
 
 
 def _resume(
-    path: Path, header: dict[str, Any], stepper: Stepper, observers: Sequence[Observer]
+    path: Path, header: dict[str, Any], stepper: Stepper, observers: Sequence[Observer],
+    total: int,
 ) -> int:
     saved, arrays = read_checkpoint(path)
-    for key in ("params", "scheme", "dt", "record_every"):
+    for key in RUN_DEFINING:
         if saved.get(key) != header[key]:
             raise RunFileError(
                 f"checkpoint {str(path)!r} was written with {key} = {saved.get(key)!r}, "
                 f"not {header[key]!r}; remove it or run with the same settings"
             )
+    step = saved.get("step")
+    if isinstance(step, int) and step > total:
+        raise RunFileError(
+            f"checkpoint {str(path)!r} is at t = {step * header['dt']:g}, beyond t_end = "
+            f"{header['t_end']:g} (it was written for t_end = {saved.get('t_end')!r}); resume "
+            f"with t_end >= {step * header['dt']:g}, or remove it to start afresh"
+        )
     state = {k[8:]: v for k, v in arrays.items() if k.startswith("stepper.")}
     shape = np.shape(stepper.h)  # every array of a scheme's state has the state's shape
     try:  # a checkpoint whose header fits but whose arrays do not is refused, not half-used
@@ -214,19 +239,49 @@ def _resume(
         if not stepper.is_finite():
             raise ValueError("the saved state is not finite")
         for obs in observers:
-            if obs.state_key is not None:
+            if isinstance(obs, Recorder):
+                times = arrays["recorder.times"]
+                count = int(saved["frames"])
+                if count != len(times):
+                    raise ValueError(f"{count} frames counted for {len(times)} recording times")
+                frames = read_frames(frame_log_path_for(path), count, stepper.h.shape,
+                                     int(saved["frames_crc32"]))
+                obs.set_state({"times": times, "frames": frames})
+            elif isinstance(obs, Checkpointer):
+                obs.frames_logged = int(saved["frames"])
+                obs.frames_crc = int(saved["frames_crc32"])
+            elif obs.state_key is not None:
                 prefix = obs.state_key + "."
                 obs.set_state({k[len(prefix) :]: v for k, v in arrays.items()
                                if k.startswith(prefix)})
-                if isinstance(obs, Recorder) and obs.frames and (
-                    len(obs.frames) != len(obs.times) or obs.frames[0].shape != stepper.h.shape
-                ):
-                    raise ValueError("recorded frames do not fit the state")
     except (KeyError, TypeError, ValueError) as exc:
         raise RunFileError(
             f"checkpoint {str(path)!r} is damaged or foreign ({exc}); remove it to start afresh"
         ) from exc
     return step
+
+
+@contextlib.contextmanager
+def _stop_on_signals(run: RunContext, enabled: bool) -> Iterator[None]:
+    """While the loop runs, SIGINT and SIGTERM set ``run.interrupted`` (the loop then stops
+    at its next observation, where the state is consistent) instead of killing the process.
+
+    Only in the main thread (the only one that may install signal handlers); the previous
+    handlers are restored on exit, so a second Ctrl-C after the loop acts as usual.
+    """
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: object) -> None:
+        run.interrupted = signum
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def simulate(
@@ -264,7 +319,9 @@ def simulate(
     observers
         Extra observers called by the loop.
     checkpoint
-        Checkpoint file; written every ``checkpoint_every`` and when the run finishes.
+        Checkpoint file; written every ``checkpoint_every``, when the run finishes and when
+        SIGINT (Ctrl-C) or SIGTERM stops it (then :class:`~metachron.errors.Interrupted` is
+        raised). Its frames go to the frame log beside it (:mod:`metachron.io`).
     checkpoint_every
         Checkpoint interval (time units); required with ``checkpoint``.
     resume
@@ -300,7 +357,7 @@ def simulate(
                                 from_amplitude=initial_state is None)
     stepper = stepper_cls(model, dt, h0)
     recorder = Recorder(record_every)
-    header = _checkpoint_header(params, scheme, dt, record_every)
+    header = _checkpoint_header(params, scheme, dt, record_every, initial_state, steps * dt)
     loop_observers: list[Observer] = [recorder, *observers]
     if ckpt_path is not None:
         if checkpoint_every is None:
@@ -319,15 +376,23 @@ def simulate(
     start_step = 0
     if resuming:
         assert ckpt_path is not None
-        start_step = _resume(ckpt_path, header, stepper, loop_observers)
-    run = RunContext(stepper=stepper, dt=dt, total_steps=max(steps, start_step), step=start_step)
+        start_step = _resume(ckpt_path, header, stepper, loop_observers, steps)
+    run = RunContext(stepper=stepper, dt=dt, total_steps=steps, step=start_step)
     wall = time.perf_counter()
     # overflow/NaN is reported once, by FiniteGuard (SimulationBlowUp), not as numpy warnings
-    with single_threaded_blas(), np.errstate(over="ignore", invalid="ignore"):
+    with (_stop_on_signals(run, checkpointer is not None), single_threaded_blas(),
+          np.errstate(over="ignore", invalid="ignore")):
         run_loop(run, loop_observers, fresh=start_step == 0)
     wall = time.perf_counter() - wall
     if checkpointer is not None:
         checkpointer.write(run)
+    if run.interrupted is not None:
+        name = signal.Signals(run.interrupted).name
+        raise Interrupted(
+            run.interrupted,
+            f"stopped by {name} at t = {run.t:g} of {run.t_end:g}; checkpoint {ckpt_path} "
+            f"written: run the same command with --resume to continue",
+        )
     times, frames = recorder.as_arrays()
     return SimulationResult(
         params=params,

@@ -18,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from metachron.errors import MetachronError
+from metachron.errors import Interrupted, MetachronError
 
 #: Sub-command modules, in the order ``metachron --help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -112,6 +112,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sub.error(f"unrecognized arguments: {' '.join(extras)}")
     try:
         status: int = args.func(args)
+    except Interrupted as exc:  # the work so far is in a checkpoint; exit as the signal asks
+        print(f"metachron {args.command}: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     except MetachronError as exc:
         print(f"metachron {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -9,7 +9,13 @@ from pathlib import Path
 from metachron.cli._common import add_model_arguments, model_overrides, print_json
 from metachron.config import DEFAULT_SCHEME, SCHEME_NAMES, RunSettings, load_config
 from metachron.errors import MetachronError
-from metachron.io import check_writable, checkpoint_path_for, read_run, write_run
+from metachron.io import (
+    check_writable,
+    checkpoint_path_for,
+    frame_log_path_for,
+    read_run,
+    write_run,
+)
 from metachron.params import ModelParams
 
 #: One-line summary in ``metachron --help``.
@@ -113,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     write_run(result.to_dataset(), args.out)
     if checkpoint is not None:
         checkpoint.unlink(missing_ok=True)
+        frame_log_path_for(checkpoint).unlink(missing_ok=True)
     if args.json:
         print_json(
             {
