@@ -368,14 +368,14 @@ def test_unwritable_output_refused_before_computing(where: str, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     # chmod does not stop root: a path under a regular file, /proc (no new files there) and a
     # FIFO under the final name are refused by check_writable before any time step
-    import metachron.cli.simulate as cli_simulate
+    import metachron.simulate as simulate_module  # the command imports it when it runs
 
     (tmp_path / "blocker.txt").write_text("x")
     os.mkfifo(tmp_path / "fifo.nc")
     out = {"under-a-file": tmp_path / "blocker.txt" / "run.nc",
            "proc": Path("/proc/metachron-test/run.nc"), "fifo": tmp_path / "fifo.nc"}[where]
     calls: list[int] = []
-    monkeypatch.setattr(cli_simulate, "simulate", lambda *a, **k: calls.append(1))
+    monkeypatch.setattr(simulate_module, "simulate", lambda *a, **k: calls.append(1))
     rc, _, err, _ = invoke(["simulate", "--n-flagella", "2", "--t-end", "1000",
                             "--out", str(out)], capsys)
     assert rc == 2
@@ -404,10 +404,10 @@ def file_size_limit(nbytes: int) -> Iterator[None]:
 
 def test_full_disk_refused_before_computing(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    import metachron.cli.simulate as cli_simulate
+    import metachron.simulate as simulate_module  # the command imports it when it runs
 
     calls: list[int] = []
-    monkeypatch.setattr(cli_simulate, "simulate", lambda *a, **k: calls.append(1))
+    monkeypatch.setattr(simulate_module, "simulate", lambda *a, **k: calls.append(1))
     out = tmp_path / "run.nc"
     with file_size_limit(PROBE_BYTES // 2):  # not even the probe fits
         rc, _, err, _ = invoke(["simulate", "--n-flagella", "30", "--t-end", "1000",
@@ -438,8 +438,9 @@ def test_disk_full_at_the_end_leaves_no_file_and_one_line(tmp_path: Path,
 def test_disk_full_during_checkpoints_keeps_the_last_one_and_resumes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # checkpoints hold every frame so far and grow: the one that no longer fits fails, the
-    # previous one stays whole, and --resume (space freed) ends as an uninterrupted run
+    # the frame log beside the checkpoint grows: the append that no longer fits fails, naming
+    # the file, the previous checkpoint stays whole, and --resume (space freed) ends as an
+    # uninterrupted run
     out = tmp_path / "run.nc"
     argv = ["simulate", "--n-flagella", "4", "--bc", "open", "--t-end", "2", "--no-progress",
             "--checkpoint-every", "0.2", "--out", str(out)]
@@ -449,7 +450,8 @@ def test_disk_full_during_checkpoints_keeps_the_last_one_and_resumes(
     assert err.count("\n") == 1
     assert "File too large" in err
     ckpt = checkpoint_path_for(out)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [ckpt.name]
+    assert "run.checkpoint.frames" in err  # the message names the file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.checkpoint.frames", ckpt.name]
     kept = read_checkpoint(ckpt)[0]["step"]
     assert 0 < kept < 1000
     rc, _, err, _ = invoke([*argv, "--resume"], capsys)

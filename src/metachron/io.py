@@ -74,6 +74,30 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+def check_distinct(flag: str, output: str | os.PathLike[str] | None,
+                   *inputs: str | os.PathLike[str] | None) -> None:
+    """Refuse an output path that is one of the command's input files.
+
+    The paths are compared after resolving symbolic links and ``..``, and by inode when both
+    exist (hard links), so ``analyze run.nc --delays-out ./run.nc`` cannot replace its input.
+    """
+    if output is None:
+        return
+    out = Path(output)
+    for given in inputs:
+        if given is None:
+            continue
+        inp = Path(given)
+        same = out.resolve() == inp.resolve()
+        with contextlib.suppress(OSError):
+            same = same or os.path.samefile(out, inp)
+        if same:
+            raise MetachronError(
+                f"{flag} {str(out)!r} is the input file {str(inp)!r}: writing it would destroy "
+                f"the input; choose another name"
+            )
+
+
 def check_writable(path: str | os.PathLike[str]) -> None:
     """Refuse an output location that cannot be written, before any long computation.
 

@@ -94,7 +94,7 @@ def _check_coords(ds: xr.Dataset) -> None:
     steps = np.diff(time)
     if not np.all(np.isfinite(time)) or np.any(steps <= 0):
         raise RunFileError("coordinate 'time' is not finite and strictly increasing")
-    if np.ptp(steps) > 1e-6 * steps.mean():
+    if steps.size and np.ptp(steps) > 1e-6 * steps.mean():  # one frame: nothing to compare
         raise RunFileError("coordinate 'time' is not uniformly spaced")
     xi = np.asarray(ds["xi"].values, dtype=float)
     dx = _number_attr(ds, "dx")

@@ -72,6 +72,28 @@ def total_steps(t_end: float, dt: float) -> int:
     return math.ceil(ratio - 1e-9)
 
 
+def default_record_every(dt: float) -> float:
+    """The multiple of ``dt`` nearest to :data:`DEFAULT_RECORD_EVERY` (at least ``dt``)."""
+    return dt * max(1, round(DEFAULT_RECORD_EVERY / dt))
+
+
+def check_recording(t_end: float, dt: float, record_every: float) -> int:
+    """Refuse a recording interval that leaves the run with only its first frame.
+
+    Returns the number of frames the run records (``t = 0`` and every ``record_every``).
+    """
+    steps = total_steps(t_end, dt)
+    if dt > t_end:
+        raise ParameterError("dt", dt, f"must be at most t_end = {t_end:g}")
+    stride = steps_per_interval("record_every", record_every, dt)
+    if stride > steps:
+        raise ParameterError(
+            "record_every", record_every,
+            f"must be at most t_end = {t_end:g}: the run would record only t = 0",
+        )
+    return steps // stride + 1
+
+
 def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True) -> RunContext:
     """Advance ``run.stepper`` to ``run.total_steps``, calling observers at their intervals.
 
@@ -339,7 +361,7 @@ def simulate(
     stepper_cls.check_dt(model, dt)
     steps = total_steps(t_end, dt)
     if record_every is None:
-        record_every = dt * max(1, round(DEFAULT_RECORD_EVERY / dt))
+        record_every = default_record_every(dt)
     steps_per_interval("record_every", record_every, dt)
     theta0: FloatArray | None = None
     if initial_state is None:

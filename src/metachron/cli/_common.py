@@ -5,12 +5,24 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from metachron.params import ModelParams
 
 MODEL_DEFAULTS = ModelParams()
+
+
+def output_file(text: str) -> Path:
+    """``type=`` of an option naming an output *file*: ``DIR/`` is refused, not written as a
+    file named ``DIR`` (``pathlib`` drops the trailing separator)."""
+    if text.endswith(("/", os.sep)) or (os.altsep and text.endswith(os.altsep)):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} names a folder; give a file name, e.g. {text.rstrip('/' + os.sep)}/run.nc"
+        )
+    return Path(text)
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,8 +106,17 @@ def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
     return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
 
 
-def print_json(obj: Any) -> None:
-    """Print one JSON object on stdout (NaN and infinity written as null)."""
+#: Version of the ``--json`` output of every command (docs/guide/cli.md); a key that changes
+#: meaning or goes away raises it.
+JSON_FORMAT_VERSION = 1
+
+
+def print_json(obj: dict[str, Any]) -> None:
+    """Print a command's ``--json`` object on stdout, the same way for every command.
+
+    Indented by two spaces, keys sorted, NaN and infinity written as null, and a
+    ``format_version`` key (:data:`JSON_FORMAT_VERSION`) added.
+    """
 
     def clean(x: Any) -> Any:
         if isinstance(x, float) and not math.isfinite(x):
@@ -106,5 +127,6 @@ def print_json(obj: Any) -> None:
             return [clean(v) for v in x]
         return x
 
-    json.dump(clean(obj), sys.stdout, indent=2, sort_keys=True)
+    json.dump(clean({**obj, "format_version": JSON_FORMAT_VERSION}), sys.stdout, indent=2,
+              sort_keys=True)
     sys.stdout.write("\n")

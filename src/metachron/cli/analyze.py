@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from metachron.cli._common import print_json
-from metachron.io import check_writable, read_run, write_dataset
+from metachron.cli._common import output_file, print_json
+from metachron.io import check_distinct, check_writable, read_run, write_dataset
 from metachron.runfile import validate_run_dataset
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument(
         "--delays-out",
-        type=Path,
+        type=output_file,
         metavar="DELAYS.nc",
         help="also write tau_j(t) (dims time, pair) to this netCDF file",
     )
@@ -94,6 +94,7 @@ def summary(result: Analysis) -> str:
 def run(args: argparse.Namespace) -> int:
     """Analyse one run file; print JSON or a summary; optionally write the delays."""
     if args.delays_out is not None:
+        check_distinct("--delays-out", args.delays_out, args.run)
         check_writable(args.delays_out)
     ds = read_run(args.run)
     validate_run_dataset(ds)

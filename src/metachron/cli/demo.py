@@ -10,6 +10,7 @@ from pathlib import Path
 
 from metachron.cli._common import print_json
 from metachron.config import DEFAULT_SCHEME, RunSettings
+from metachron.errors import ParameterError
 from metachron.io import atomic_path, check_writable, write_run
 from metachron.params import ModelParams
 
@@ -34,8 +35,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "--t-end",
         type=float,
         default=80.0,
-        help="simulated time; in-phase states settle by t ~ 10, metachronal waves "
-        "by t ~ 80 (default 80)",
+        help="simulated time, in the nondimensional time units of Eq. (1); in-phase states "
+        "settle by t ~ 10, metachronal waves by t ~ 80 (default 80)",
     )
     p.add_argument(
         "--seed",
@@ -43,7 +44,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         default=4,
         help="seed of the initial phases (default 4: a metachronal wave, n = 1)",
     )
-    p.add_argument("--dt", type=float, default=4e-3, help="sbdf2 time step (default 4e-3)")
+    p.add_argument("--dt", type=float, default=4e-3,
+                   help="sbdf2 time step (default 4e-3, as in ensemble: half the cost of "
+                   "simulate's 2e-3, accuracy in docs/benchmarks.md)")
     p.add_argument("--json", action="store_true", help="print the analysis as one JSON object")
     p.set_defaults(func=run)
 
@@ -56,10 +59,12 @@ def run(args: argparse.Namespace) -> int:
     from metachron.model import ArrayModel
     from metachron.observables import analyze
     from metachron.schemes import get_scheme
-    from metachron.simulate import simulate, total_steps
+    from metachron.simulate import check_recording, simulate
 
     get_scheme(DEFAULT_SCHEME).check_dt(ArrayModel(params), args.dt)
-    total_steps(args.t_end, args.dt)
+    if args.t_end < 5 * args.dt:  # it records every 5 steps: fewer would leave one frame
+        raise ParameterError("--t-end", args.t_end, f"must be at least 5 dt = {5 * args.dt:g}")
+    check_recording(args.t_end, args.dt, 5 * args.dt)  # before the folder is made
     check_writable(out / "run.nc")
     print(
         f"simulating N_c = {params.n_flagella} flagella on a ring to t = {args.t_end:g} ...",

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -35,7 +36,17 @@ COMMANDS: tuple[str, ...] = (
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors point to the relevant ``--help``."""
+    """An argument parser whose usage errors point to the relevant ``--help``.
+
+    Values such as ``-1e-3``, ``-inf`` and ``-nan`` are read as numbers (argparse's own rule
+    knows only ``-1`` and ``-.5``), so that ``--dt -1e-3`` is refused by the range check that
+    names the option, not as "expected one argument".
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n(see '{self.prog} --help')\n")

@@ -1,16 +1,8 @@
-"""``metachron phase-model``: ensembles of the phase model Eq. (phase-main-2).
-
-Runs ``--samples`` random initial conditions for each ``--n-flagella`` value and reports the
-final states: winding numbers ``q`` (ring; ``psi_0 = 2 pi q / N_c``, i.e. the paper's ``n``
-in Eq. 7) or chevrons (chain). With ``--out`` the per-sample results and the per-``N_c``
-statistics (share of ``q != 0`` with 95 % Wilson bounds, Gaussian fit ``P(q) ~ exp(-k q^2)``)
-are written to one netCDF file.
-"""
+"""``metachron phase-model``: ensembles of the phase model (Eq. 22), in :data:`DESCRIPTION`."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from collections import Counter
@@ -19,16 +11,26 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from metachron.cli._common import output_file, print_json
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
 from metachron.config import MAX_SAMPLES
 from metachron.errors import ParameterError
-from metachron.io import check_writable
+from metachron.io import check_distinct, check_writable
 from metachron.params import MAX_FLAGELLA
 
 if TYPE_CHECKING:
     import xarray as xr
 
 PER_SAMPLE = ("winding", "state", "converged", "t_final", "chevron_position", "seed")
+
+#: What ``metachron phase-model --help`` says (plain text: the help shows it as written).
+DESCRIPTION = """\
+Run SAMPLES random initial conditions of the phase model (Eq. 22) for each --n-flagella value
+and report the final states: winding numbers q on a ring (psi_0 = 2 pi q / N_c; q is the
+paper's n of Eq. 7) or chevrons on a chain. With --out, the per-sample results and the
+statistics per N_c (share of q != 0 with 95 % Wilson bounds, Gaussian fit P(q) ~ exp(-k q^2))
+are written to one netCDF file. Exit status 0, or 1 if some sample did not converge by
+--t-max."""
 
 #: One-line summary in ``metachron --help``.
 HELP = "phase-model ensembles from random initial phases"
@@ -38,7 +40,7 @@ def add_parser(subparsers: Any) -> None:
     """Register ``metachron phase-model``."""
     p = subparsers.add_parser(
         "phase-model", help=HELP,
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, nargs="+", required=True, metavar="N",
                    help="one or more array sizes N_c >= 2")
     p.add_argument("--samples", type=int, default=100, help="samples per N_c (default 100)")
@@ -47,18 +49,23 @@ def add_parser(subparsers: Any) -> None:
                    help="array boundary (default periodic)")
     add_gamma_arguments(p)
     p.add_argument("--eps", type=float, default=0.4, help="coupling strength (default 0.4)")
-    p.add_argument("--omega", type=float, default=1.1, help="intrinsic frequency (default 1.1)")
+    p.add_argument("--omega", type=float, default=1.1,
+                   help="intrinsic angular frequency (default 1.1, the paper's; phase-reduce "
+                   "measures 1.117935 on the default grid)")
     p.add_argument("--t-max", type=float, default=20000.0,
                    help="largest integration time, nondimensional (default 20000)")
     p.add_argument("--tol", type=float, default=1e-6,
                    help="converged when max|dpsi/dt| < tol*eps*omega (default 1e-6)")
-    p.add_argument("--out", type=Path, default=None, metavar="FILE.nc",
+    p.add_argument("--out", type=output_file, default=None, metavar="FILE.nc",
                    help="write per-sample results and statistics to this netCDF file")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
 
 def _check(args: argparse.Namespace) -> None:
+    repeated = sorted({n for n in args.n_flagella if args.n_flagella.count(n) > 1})
+    if repeated:  # as ensemble refuses 10,10: a silent merge would hide a typo
+        raise ParameterError("--n-flagella", repeated[0], "each N_c may be given only once")
     bad = [n for n in args.n_flagella if not 2 <= n <= MAX_FLAGELLA]
     if bad:
         raise ParameterError("--n-flagella", bad[0], f"every N_c must be in [2, {MAX_FLAGELLA}]")
@@ -72,6 +79,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ParameterError("--tol", args.tol, "must be a finite number > 0")
     check_coupling_options(args)
     if args.out is not None:
+        check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.out)
 
 
@@ -144,8 +152,8 @@ def run(args: argparse.Namespace) -> int:
         _write(_combined(ensembles, args.bc), args.out)
     summary = [_summary(n, arrays) for n, arrays in ensembles.items()]
     if args.json:
-        print(json.dumps({"bc": args.bc, "samples": args.samples, "seed": args.seed,
-                          "results": summary}))
+        print_json({"bc": args.bc, "samples": args.samples, "seed": args.seed,
+                    "results": summary})
     else:
         for entry in summary:
             print(entry)

@@ -7,7 +7,7 @@ import math
 import time
 from pathlib import Path
 
-from metachron.cli._common import print_json
+from metachron.cli._common import output_file, print_json
 from metachron.errors import ParameterError
 from metachron.io import check_writable, write_dataset
 
@@ -21,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "phase-reduce",
         help=HELP,
         description="Compute the limit cycle h0 of the isolated flagellum on the simulation's "
-        "grid (Eq. steady-state-main), its adjoint zero mode U0* (Appendix A) and the coupling "
+        "grid (Eq. 12), its adjoint zero mode U0* (Appendix A) and the coupling "
         "function Gamma(psi) with its fit -A sin(psi + alpha) (Sec. IV A). Gamma is written in "
         "the format read by 'metachron stability --gamma FILE.nc'.",
     )
@@ -55,7 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument(
         "--out",
-        type=Path,
+        type=output_file,
         metavar="FILE.nc",
         help="write h0, U0, U0_star, Gamma and gamma_cos/gamma_sin to netCDF",
     )

@@ -6,8 +6,9 @@ import argparse
 import math
 from pathlib import Path
 
+from metachron.cli._common import output_file
 from metachron.errors import ParameterError
-from metachron.io import atomic_path, check_writable, read_run
+from metachron.io import atomic_path, check_distinct, check_writable, read_run
 from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
 
@@ -39,7 +40,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help=f"display spacing d between flagella along nu (default {DEFAULT_SPACING})",
     )
     p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
+        "-o", "--output", type=output_file, required=True, metavar="FILE",
+        help="FILE.png or FILE.pdf"
     )
     p.set_defaults(func=run)
 
@@ -55,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--snapshot", args.snapshot, "a finite time (nearest frame drawn)")
     if not 0 < args.spacing <= 1e6:
         raise ParameterError("--spacing", args.spacing, "positive, at most 1e6")
+    check_distinct("--output", args.output, args.run)
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)

@@ -6,10 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from metachron.cli._common import add_model_arguments, model_overrides, print_json
+from metachron.cli._common import add_model_arguments, model_overrides, output_file, print_json
 from metachron.config import DEFAULT_SCHEME, SCHEME_NAMES, RunSettings, load_config
 from metachron.errors import MetachronError
 from metachron.io import (
+    check_distinct,
     check_writable,
     checkpoint_path_for,
     frame_log_path_for,
@@ -33,9 +34,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     add_model_arguments(p)
     r = p.add_argument_group("run")
     d = RunSettings()
-    r.add_argument("--t-end", type=float, help=f"final time (default {d.t_end})")
     r.add_argument(
-        "--dt", type=float, help="time step (default: the scheme's; paper 1e-5, sbdf2 2e-3)"
+        "--t-end",
+        type=float,
+        help=f"final time, in the nondimensional time units of Eq. (1) (default {d.t_end:g})",
+    )
+    r.add_argument(
+        "--dt",
+        type=float,
+        help="time step, same units (default: the scheme's; paper 1e-5, sbdf2 2e-3, the "
+        "accurate choice for a single run; demo and ensemble use 4e-3, half the cost, "
+        "accuracy in docs/benchmarks.md)",
     )
     r.add_argument(
         "--scheme", choices=SCHEME_NAMES, help=f"time-stepper (default {DEFAULT_SCHEME})"
@@ -67,7 +76,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     p.add_argument(
         "--out",
         "-o",
-        type=Path,
+        type=output_file,
         required=True,
         metavar="RUN.nc",
         help="output run file (written when the run is complete)",
@@ -97,12 +106,17 @@ def run(args: argparse.Namespace) -> int:
     settings = RunSettings(**run_fields)
     if args.resume and settings.checkpoint_every is None:
         raise MetachronError("--resume needs --checkpoint-every (the checkpoint interval)")
+    check_distinct("--out", args.out, args.initial, args.config)
+    # the numerical stack, once the options are valid
+    from metachron.simulate import check_recording, default_record_every, simulate
+
+    dt = settings.resolved_dt
+    check_recording(settings.t_end, dt, settings.record_every or default_record_every(dt))
     check_writable(args.out)
     initial = None
     if args.initial is not None:
         initial = read_run(args.initial)["h"].values[-1]
     checkpoint = checkpoint_path_for(args.out) if settings.checkpoint_every else None
-    from metachron.simulate import simulate  # the numerical stack, once the options are valid
 
     result = simulate(
         params,

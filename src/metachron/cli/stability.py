@@ -1,23 +1,18 @@
-"""``metachron stability``: linear stability of the twisted states of a ring (Sec. IV B).
-
-Evaluates Eq. (linear-growth-rate-a) (general ``Gamma``: ``Lambda(q) = eps omega [(g_+ +
-g_-)(1 - cos q) + i (g_+ - g_-) sin q]``) for every winding number ``n in (-N_c/2, N_c/2]``
-(``psi_0 = 2 pi n / N_c``). Exit status: 0 if some twisted state is linearly stable, 1 if none
-is (the analysis is still printed, with ``"stable_winding_numbers": []``), 2 for bad input.
-"""
+"""``metachron stability``: linear stability of the twisted states of a ring (Sec. IV B),
+as :data:`DESCRIPTION` says."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from metachron.cli._common import output_file, print_json
 from metachron.errors import ParameterError
-from metachron.io import check_writable
+from metachron.io import check_distinct, check_writable
 from metachron.params import MAX_FLAGELLA
 
 if TYPE_CHECKING:
@@ -29,6 +24,16 @@ DEFAULT_ALPHA_OVER_PI = -0.3
 #: Largest --eps, --omega and --A accepted (their product must not overflow).
 MAX_SCALE = 1e6
 
+#: What ``metachron stability --help`` says (plain text: the help shows it as written).
+DESCRIPTION = """\
+Evaluate the growth rates of Eq. 30 for a general Gamma,
+  Lambda(q) = eps omega [(g_+ + g_-)(1 - cos q) + i (g_+ - g_-) sin q],
+for every twisted state of a ring, winding number n in (-N_c/2, N_c/2], psi_0 = 2 pi n / N_c
+(Sec. IV B). Exit status: 0 if some twisted state is linearly stable; 1 if none is (the
+analysis is still printed, with "stable_winding_numbers": []); 2 for bad input."""
+#: Image formats --plot writes.
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+
 #: One-line summary in ``metachron --help``.
 HELP = "linear stability of twisted (metachronal-wave) states"
 
@@ -37,7 +42,7 @@ def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
     """``--gamma``, ``--A``, ``--alpha``/``--alpha-over-pi`` (shared by the phase commands)."""
     parser.add_argument(
         "--gamma", default="sinusoidal", metavar="sinusoidal|FILE.nc",
-        help="coupling function: 'sinusoidal' for -A sin(psi + alpha) (Eq. (sin-approx)) or "
+        help="coupling function: 'sinusoidal' for -A sin(psi + alpha) (Eq. 24) or "
              "a netCDF file with variables gamma_cos, gamma_sin on dim harmonic "
              "(default: sinusoidal)")
     parser.add_argument("--A", type=float, default=None,
@@ -85,7 +90,7 @@ def add_parser(subparsers: Any) -> None:
     """Register ``metachron stability``."""
     p = subparsers.add_parser(
         "stability", help=HELP,
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, required=True, metavar="N",
                    help="number of flagella N_c >= 2 in the ring")
     add_gamma_arguments(p)
@@ -93,10 +98,11 @@ def add_parser(subparsers: Any) -> None:
                    help="array boundary (twisted states exist on a periodic ring only)")
     p.add_argument("--eps", type=float, default=0.4, help="coupling strength (default 0.4)")
     p.add_argument("--omega", type=float, default=1.1,
-                   help="intrinsic angular frequency, nondimensional (default 1.1)")
+                   help="intrinsic angular frequency, nondimensional (default 1.1, the "
+                   "paper's; phase-reduce measures 1.117935 on the default grid)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (growth rates for k = 1 .. N_c/2)")
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+    p.add_argument("--plot", type=output_file, default=None, metavar="FILE.png",
                    help="write Re Lambda(q) for every winding number to this image")
     p.set_defaults(func=run)
 
@@ -144,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--n-flagella", args.n_flagella, f"must be in [2, {MAX_FLAGELLA}]")
     check_coupling_options(args)
     if args.plot is not None:
+        if args.plot.suffix.lower() not in PLOT_FORMATS:
+            raise ParameterError("--plot", str(args.plot),
+                                 f"a file name ending in {', '.join(PLOT_FORMATS)}")
+        check_distinct("--plot", args.plot, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.plot)
     gamma = gamma_from_args(args)
     from metachron.phase.stability import twisted_state_stability
@@ -152,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         _save_plot(res, args.plot)
     if args.json:
-        print(json.dumps(_report(res, gamma, args)))
+        print_json(_report(res, gamma, args))
     else:
         print(_table(res))
     if not res.has_stable_state:
