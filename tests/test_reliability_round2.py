@@ -11,6 +11,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from metachron.cli.main import main
@@ -220,3 +221,51 @@ def test_t_end_help_states_its_units(capsys: pytest.CaptureFixture[str]) -> None
         text = " ".join(capsys.readouterr().out.split())
         assert "nondimensional time units of Eq. (1)" in text, command
 
+
+
+def test_disk_full_while_writing_a_plot_names_the_file(
+    run_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from matplotlib.figure import Figure
+
+    def full(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", full)
+    out = tmp_path / "fig.png"
+    rc, _, err = cli(["plot", str(run_file), "--snapshot", "1", "-o", str(out)], capsys)
+    refused(rc, err, "plot", repr(str(out)), "No space left on device")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_disk_full_while_writing_a_checkpoint_names_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from metachron.io import write_checkpoint
+
+    def full(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full)
+    path = tmp_path / "run.checkpoint.npz"
+    with pytest.raises(OSError, match=r"cannot write '.*run\.checkpoint\.npz': No space left"):
+        write_checkpoint(path, {"step": 1}, {"x": np.zeros(2)})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_single_flagellum_runs_and_analyze_refuses_it_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # kept on purpose (docs/reliability.md): the isolated flagellum is a valid run, but the
+    # observables are delays between pairs
+    out = tmp_path / "one.nc"
+    rc, _, err = cli(["simulate", "--n-flagella", "1", "--bc", "open", "--t-end", "1",
+                      "--no-progress", "--out", str(out)], capsys)
+    assert rc == 0, err
+    rc, _, err = cli(["analyze", str(out)], capsys)
+    refused(rc, err, "analyze", "n_flagella = 1", "at least 2 flagella")

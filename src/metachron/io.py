@@ -57,7 +57,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
 
     A reader never sees a half-written file under the final name: the temporary file is in the
-    same directory (so the rename is atomic) and is removed if the block raises.
+    same directory (so the rename is atomic) and is removed if the block raises. An
+    :class:`OSError` (a full disk, a file-size limit) is raised again naming the final file: the
+    temporary file's name, or none, tells a user nothing.
     """
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -68,9 +70,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide results from the group
         os.replace(tmp, final)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError) and str(final) not in str(exc):
+            reason = exc.strerror or str(exc)
+            raise OSError(exc.errno, f"cannot write {str(final)!r}: {reason}") from exc
         raise
 
 
@@ -210,14 +215,10 @@ def write_checkpoint(
         {"format": CHECKPOINT_FORMAT, "checkpoint_version": CHECKPOINT_VERSION, **header},
         sort_keys=True,
     )
-    try:
-        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
-    except OSError as exc:  # name the file: "disk full" alone does not say which
-        reason = exc.strerror or str(exc)
-        raise OSError(exc.errno, f"cannot write the checkpoint {str(path)!r}: {reason}") from exc
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # its errors name the file
+        np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, NDArray[Any]]]:

@@ -33,7 +33,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "--n-flagella",
         type=int,
         metavar="N",
-        help=f"number of flagella N_c >= 1 (default {d.n_flagella})",
+        help=f"number of flagella N_c >= 1 (default {d.n_flagella}; analyze needs N_c >= 2)",
     )
     g.add_argument(
         "--bc", choices=("periodic", "open"), help=f"array boundary along nu (default {d.bc})"
