@@ -269,3 +269,29 @@ def test_single_flagellum_runs_and_analyze_refuses_it_in_one_line(
     assert rc == 0, err
     rc, _, err = cli(["analyze", str(out)], capsys)
     refused(rc, err, "analyze", "n_flagella = 1", "at least 2 flagella")
+
+
+@pytest.mark.parametrize("command", ["ensemble", "reproduce"])
+def test_malformed_scheduler_address_is_one_usage_error_without_dask(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # issue 19, item 6: 'notaurl' made distributed time out after 20 s, then print a
+    # Client.__del__ traceback after the right message
+    args = {"ensemble": ["--n-flagella", "4", "--samples", "1"], "reproduce": ["fig2"]}[command]
+    rc, _, err = cli([command, *args, "--scheduler", "notaurl", "--out", str(tmp_path / "x")],
+                     capsys)
+    assert rc == 2
+    assert "Traceback" not in err
+    assert err.splitlines() == [
+        f"metachron {command}: error: argument --scheduler: 'notaurl' is not a Dask scheduler "
+        "address; expected tcp://HOST:PORT", f"(see 'metachron {command} --help')"]
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:8786", "127.0.0.1:8786",
+                                     "tls://node-1.cluster:8786", "tcp://[::1]:8786",
+                                     "inproc://10.0.0.1/4242/1"])
+def test_well_formed_scheduler_addresses_are_accepted(address: str) -> None:
+    from metachron.cli._common import scheduler_address
+
+    assert scheduler_address(address) == address

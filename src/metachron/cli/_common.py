@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,22 @@ def output_file(text: str) -> Path:
             f"{text!r} names a folder; give a file name, e.g. {text.rstrip('/' + os.sep)}/run.nc"
         )
     return Path(text)
+
+
+#: A Dask scheduler address: ``[PROTOCOL://]HOST:PORT`` (tcp, tls, ucx, ws, wss) or ``inproc://...``.
+SCHEDULER_ADDRESS = re.compile(
+    r"^((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):\d{1,5}/?$|^inproc://\S+$"
+)
+
+
+def scheduler_address(text: str) -> str:
+    """``type=`` of ``--scheduler``: refuse what cannot be an address before Dask tries it (a
+    malformed one made ``distributed`` time out for 20 s and print a traceback)."""
+    if not SCHEDULER_ADDRESS.match(text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a Dask scheduler address; expected tcp://HOST:PORT"
+        )
+    return text
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -78,6 +95,7 @@ def add_execution_arguments(group: argparse._ActionsContainer) -> None:
     group.add_argument(
         "--scheduler",
         metavar="ADDRESS",
+        type=scheduler_address,
         default=None,
         help="run the samples on the Dask distributed scheduler at ADDRESS (tcp://HOST:PORT)",
     )
