@@ -1,4 +1,4 @@
-"""``metachron phase-model``: ensembles of the phase model (Eq. 22), in :data:`DESCRIPTION`."""
+"""``metachron phase-model``: ensembles of the phase model (Eq. 24), in :data:`DESCRIPTION`."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ PER_SAMPLE = ("winding", "state", "converged", "t_final", "chevron_position", "s
 
 #: What ``metachron phase-model --help`` says (plain text: the help shows it as written).
 DESCRIPTION = """\
-Run SAMPLES random initial conditions of the phase model (Eq. 22) for each --n-flagella value
+Run SAMPLES random initial conditions of the phase model (Eq. 24) for each --n-flagella value
 and report the final states: winding numbers q on a ring (psi_0 = 2 pi q / N_c; q is the
 paper's n of Eq. 7) or chevrons on a chain. With --out, the per-sample results and the
 statistics per N_c (share of q != 0 with 95 % Wilson bounds, Gaussian fit P(q) ~ exp(-k q^2))

@@ -21,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "phase-reduce",
         help=HELP,
         description="Compute the limit cycle h0 of the isolated flagellum on the simulation's "
-        "grid (Eq. 12), its adjoint zero mode U0* (Appendix A) and the coupling "
+        "grid (Eq. 13), its adjoint zero mode U0* (Appendix A) and the coupling "
         "function Gamma(psi) with its fit -A sin(psi + alpha) (Sec. IV A). Gamma is written in "
         "the format read by 'metachron stability --gamma FILE.nc'.",
     )

@@ -26,7 +26,7 @@ MAX_SCALE = 1e6
 
 #: What ``metachron stability --help`` says (plain text: the help shows it as written).
 DESCRIPTION = """\
-Evaluate the growth rates of Eq. 30 for a general Gamma,
+Evaluate the growth rates of Eq. 32 for a general Gamma,
   Lambda(q) = eps omega [(g_+ + g_-)(1 - cos q) + i (g_+ - g_-) sin q],
 for every twisted state of a ring, winding number n in (-N_c/2, N_c/2], psi_0 = 2 pi n / N_c
 (Sec. IV B). Exit status: 0 if some twisted state is linearly stable; 1 if none is (the
@@ -42,7 +42,7 @@ def add_gamma_arguments(parser: argparse.ArgumentParser) -> None:
     """``--gamma``, ``--A``, ``--alpha``/``--alpha-over-pi`` (shared by the phase commands)."""
     parser.add_argument(
         "--gamma", default="sinusoidal", metavar="sinusoidal|FILE.nc",
-        help="coupling function: 'sinusoidal' for -A sin(psi + alpha) (Eq. 24) or "
+        help="coupling function: 'sinusoidal' for -A sin(psi + alpha) (Eq. 26) or "
              "a netCDF file with variables gamma_cos, gamma_sin on dim harmonic "
              "(default: sinusoidal)")
     parser.add_argument("--A", type=float, default=None,
