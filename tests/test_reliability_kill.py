@@ -42,7 +42,7 @@ from metachron.ensemble import (
     run_ensemble,
 )
 from metachron.ensemble.spec import SampleSpec
-from metachron.io import checkpoint_path_for, read_checkpoint
+from metachron.io import checkpoint_path_for, frame_log_path_for, read_checkpoint
 
 SIM_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "40",
             "--checkpoint-every", "0.2", "--record-every", "0.05", "--no-progress"]
@@ -85,7 +85,7 @@ def poll_checkpoint(proc: subprocess.Popen[bytes], out: Path, target: int) -> in
         if proc.poll() is not None:
             return step  # finished (or failed: the caller looks)
         assert not out.exists(), "the run file appeared before the run was complete"
-        check_names(out.parent, {ckpt.name})
+        check_names(out.parent, {ckpt.name, frame_log_path_for(ckpt).name})
         if ckpt.exists():  # (FileNotFoundError: replaced meanwhile, read at the next poll)
             with contextlib.suppress(FileNotFoundError):
                 step = read_checkpoint(ckpt)[0]["step"]  # a whole file under the final name
@@ -115,7 +115,7 @@ def test_simulate_killed_three_times_resumes_byte_identical(
         kill_group(proc)
         assert proc.returncode == -signal.SIGKILL
         assert not out.exists()
-        check_names(out.parent, {ckpt.name})
+        check_names(out.parent, {ckpt.name, frame_log_path_for(ckpt).name})
         step = read_checkpoint(ckpt)[0]["step"]  # whole: written atomically
         assert step >= seen >= target
         assert not killed or step > killed[-1]
@@ -127,7 +127,9 @@ def test_simulate_killed_three_times_resumes_byte_identical(
     assert json.loads(stdout)["resumed_from_step"] == killed[-1]
     assert not ckpt.exists()  # removed once the run file is written
     # what remains besides the run file: temporary files of checkpoint writes cut by a kill
+    # (the checkpoint and its frame log are removed)
     check_names(out.parent, {out.name, ckpt.name})
+    assert not frame_log_path_for(ckpt).exists()
     reference = tmp_path / "whole.nc"
     args = [a for a in SIM_ARGS if a not in ("--checkpoint-every", "0.2")]
     assert main([*args, "--out", str(reference)]) == 0
