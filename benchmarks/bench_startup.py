@@ -83,11 +83,16 @@ def main() -> None:
     args = ap.parse_args()
     mc = metachron_command()
     rows: list[tuple[str, float, float, str]] = []
+    cpus: dict[str, float] = {}
 
     def case(label: str, argv: list[str], target: float | None, **kwargs: object) -> float:
         wall, cpu = best(argv, args.repeat, **kwargs)
-        verdict = "" if target is None else ("yes" if wall <= target else "NO")
-        rows.append((label, wall, cpu, f"<= {target:g} s: {verdict}" if target else ""))
+        verdict = ""
+        if target is not None:  # on a shared machine the CPU time is what an idle one waits
+            verdict = (f"<= {target:g} s: wall {'yes' if wall <= target else 'NO'}, "
+                       f"CPU {'yes' if cpu <= target else 'NO'}")
+        rows.append((label, wall, cpu, verdict))
+        cpus[label] = cpu
         return wall
 
     case("metachron --version", [*mc, "--version"], 0.3)
@@ -138,7 +143,9 @@ def main() -> None:
         for label, wall, cpu, target in rows:
             print(f"{label:<66s} {wall:7.3f} s wall {cpu:7.3f} s CPU  {target}")
     if theirs is not None:
-        print(f"\nphase model: kuramoto / metachron wall-time ratio = {theirs / ours:.2f}")
+        cpu_ours, cpu_theirs = (cpus[label] for label in list(cpus)[-2:])
+        print(f"\nphase model: kuramoto / metachron ratio = {theirs / ours:.2f} (wall), "
+              f"{cpu_theirs / cpu_ours:.2f} (CPU)")
 
 
 if __name__ == "__main__":
