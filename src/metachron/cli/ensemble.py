@@ -57,7 +57,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
                    help="final time of a sample that has not converged (time units; default 200)")
     r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
                    help="time-stepper (default sbdf2)")
-    r.add_argument("--dt", type=float, default=4e-3, help="time step (default 4e-3)")
+    r.add_argument("--dt", type=float, default=4e-3,
+                   help="time step (default 4e-3, as demo: half the cost of simulate's 2e-3, "
+                   "accuracy in docs/benchmarks.md)")
     r.add_argument("--record-every", type=float, default=a.record_every,
                    help=f"frame interval of the online analysis (time units, multiple of dt; "
                    f"default {a.record_every})")
