@@ -164,10 +164,7 @@ def test_states_map_onto_the_simulation_vocabulary() -> None:
         simulation_state("metachronal")
 
 
-def test_deprecated_run_ensemble_alias_gives_the_same_dataset() -> None:
-    from metachron.phase.phase_model import run_ensemble
+def test_the_package_has_one_run_ensemble() -> None:
+    import metachron.phase.phase_model as pm
 
-    kw = {"seed": 7, "t_max": 200.0}
-    old = run_ensemble(6, 3, SIN, **kw)
-    new = run_phase_model_ensemble(6, 3, SIN, **kw)
-    assert old.identical(new)
+    assert not hasattr(pm, "run_ensemble")

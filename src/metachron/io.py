@@ -11,8 +11,12 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
   ``t_end``, ``steps``, ``initial_condition``, ``stop_reason`` (no wall-clock value: the same
   command writes the same file).
 
-Checkpoints are ``.npz`` archives holding the scheme's full state, the frames recorded so far
-and a JSON header; a run resumed from one ends bit-identical to an uninterrupted run.
+Checkpoints are ``.npz`` archives holding the scheme's full state, the recording times and a
+JSON header, written atomically; the frames recorded so far are appended to a frame log beside
+it (``RUN.checkpoint.frames``, raw float64), so a checkpoint costs the frames since the last one,
+not every frame again. The header records how many frames of the log belong to it; frames
+appended after it (by an interrupted session) are dropped on resume. A run resumed from a
+checkpoint ends bit-identical to an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -22,18 +26,23 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-import xarray as xr
 from numpy.typing import NDArray
 
 from metachron.errors import MetachronError, RunFileError
 from metachron.runfile import validate_run_dataset
 
+if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
+    import xarray as xr
+
 CHECKPOINT_FORMAT = "metachron-checkpoint"
+#: Version of the checkpoint layout (2: frames in the append-only frame log).
+CHECKPOINT_VERSION = 2
 NETCDF_ENGINE: Final = "netcdf4"
 #: Bytes :func:`check_writable` writes to probe a location (a full disk fails there).
 PROBE_BYTES = 65536
@@ -50,7 +59,9 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
 
     A reader never sees a half-written file under the final name: the temporary file is in the
-    same directory (so the rename is atomic) and is removed if the block raises.
+    same directory (so the rename is atomic) and is removed if the block raises. An
+    :class:`OSError` (a full disk, a file-size limit) is raised again naming the final file: the
+    temporary file's name, or none, tells a user nothing.
     """
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -61,10 +72,37 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide results from the group
         os.replace(tmp, final)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError) and str(final) not in str(exc):
+            reason = exc.strerror or str(exc)
+            raise OSError(exc.errno, f"cannot write {str(final)!r}: {reason}") from exc
         raise
+
+
+def check_distinct(flag: str, output: str | os.PathLike[str] | None,
+                   *inputs: str | os.PathLike[str] | None) -> None:
+    """Refuse an output path that is one of the command's input files.
+
+    The paths are compared after resolving symbolic links and ``..``, and by inode when both
+    exist (hard links), so ``analyze run.nc --delays-out ./run.nc`` cannot replace its input.
+    """
+    if output is None:
+        return
+    out = Path(output)
+    for given in inputs:
+        if given is None:
+            continue
+        inp = Path(given)
+        same = out.resolve() == inp.resolve()
+        with contextlib.suppress(OSError):
+            same = same or os.path.samefile(out, inp)
+        if same:
+            raise MetachronError(
+                f"{flag} {str(out)!r} is the input file {str(inp)!r}: writing it would destroy "
+                f"the input; choose another name"
+            )
 
 
 def check_writable(path: str | os.PathLike[str]) -> None:
@@ -136,6 +174,8 @@ def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset
     p = Path(path)
     if not p.is_file():
         raise RunFileError(f"{what} {str(p)!r} does not exist")
+    import xarray as xr
+
     try:
         with xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
             return ds.load()
@@ -173,8 +213,11 @@ def write_checkpoint(
 ) -> None:
     """Write a checkpoint (JSON header plus arrays) atomically."""
     payload = {f"a_{k}": np.asarray(v) for k, v in arrays.items()}
-    meta = json.dumps({"format": CHECKPOINT_FORMAT, **header}, sort_keys=True)
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+    meta = json.dumps(
+        {"format": CHECKPOINT_FORMAT, "checkpoint_version": CHECKPOINT_VERSION, **header},
+        sort_keys=True,
+    )
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:  # its errors name the file
         np.savez(fh, header=np.array(meta), **payload)  # type: ignore[arg-type]
         fh.flush()
         os.fsync(fh.fileno())
@@ -187,10 +230,77 @@ def read_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[
             header = json.loads(str(data["header"]))
             arrays = {k[2:]: data[k] for k in data.files if k.startswith("a_")}
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-        raise RunFileError(f"checkpoint {str(path)!r} is corrupt or unreadable: {exc}") from exc
-    if header.get("format") != CHECKPOINT_FORMAT:
+        reason = "not an .npz archive" if "pickle" in str(exc) else str(exc)
+        raise RunFileError(f"checkpoint {str(path)!r} is corrupt or unreadable: {reason}") from exc
+    if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
         raise RunFileError(f"{str(path)!r} is not a metachron checkpoint")
+    if header.get("checkpoint_version") != CHECKPOINT_VERSION:
+        raise RunFileError(
+            f"checkpoint {str(path)!r} has layout version {header.get('checkpoint_version')!r}, "
+            f"not {CHECKPOINT_VERSION} (an older metachron wrote it); remove it to start afresh"
+        )
     return header, arrays
+
+
+def frame_log_path_for(checkpoint: str | os.PathLike[str]) -> Path:
+    """The frame log of a checkpoint ``RUN.checkpoint.npz``: ``RUN.checkpoint.frames``."""
+    return Path(checkpoint).with_suffix(".frames")
+
+
+def append_frames(path: str | os.PathLike[str], start: int, frames: NDArray[np.float64]) -> None:
+    """Write ``frames`` (shape ``(k, ...)``) as frames ``start .. start + k - 1`` of a log.
+
+    Anything after frame ``start`` (frames of an interrupted session that no checkpoint
+    counts) is dropped first; the data are on disk (fsync) when this returns, before the
+    checkpoint that counts them is written.
+    """
+    data = np.ascontiguousarray(frames, dtype=np.float64)
+    frame_bytes = data[0].nbytes if len(data) else 0
+    p = Path(path)
+    try:
+        with open(p, "r+b" if p.exists() else "wb") as fh:
+            if frame_bytes:
+                fh.truncate(start * frame_bytes)
+                fh.seek(start * frame_bytes)
+                fh.write(data.tobytes())
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write the frame log {str(p)!r}: {exc.strerror}") from exc
+
+
+def frames_crc32(frames: NDArray[np.float64], crc: int = 0) -> int:
+    """CRC-32 of frames as the frame log stores them, continuing from ``crc``."""
+    return zlib.crc32(np.ascontiguousarray(frames, dtype=np.float64).tobytes(), crc)
+
+
+def read_frames(path: str | os.PathLike[str], count: int, shape: tuple[int, ...],
+                crc: int) -> NDArray[np.float64]:
+    """The first ``count`` frames of shape ``shape`` of a frame log.
+
+    Refused (:class:`RunFileError`) if the log is shorter or its CRC-32 is not ``crc`` (the
+    checkpoint's record of what it appended).
+    """
+    p = Path(path)
+    size = int(np.prod(shape))
+    if count == 0 and crc == 0:
+        return np.zeros((0, *shape))
+    try:
+        with open(p, "rb") as fh:
+            data = np.fromfile(fh, dtype=np.float64, count=count * size)
+    except OSError as exc:
+        raise RunFileError(f"frame log {str(p)!r} is unreadable: {exc.strerror}") from exc
+    if data.size != count * size:
+        raise RunFileError(
+            f"frame log {str(p)!r} holds {data.size // max(size, 1)} frames, its checkpoint "
+            f"counts {count}; remove both to start afresh"
+        )
+    if frames_crc32(data) != crc:
+        raise RunFileError(
+            f"frame log {str(p)!r} does not match its checkpoint (CRC-32); remove both to "
+            f"start afresh"
+        )
+    return data.reshape((count, *shape))
 
 
 def checkpoint_path_for(output: str | os.PathLike[str]) -> Path:

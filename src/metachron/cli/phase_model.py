@@ -1,41 +1,46 @@
-"""``metachron phase-model``: ensembles of the phase model Eq. (phase-main-2).
-
-Runs ``--samples`` random initial conditions for each ``--n-flagella`` value and reports the
-final states: winding numbers ``q`` (ring; ``psi_0 = 2 pi q / N_c``, i.e. the paper's ``n``
-in Eq. 7) or chevrons (chain). With ``--out`` the per-sample results and the per-``N_c``
-statistics (share of ``q != 0`` with 95 % Wilson bounds, Gaussian fit ``P(q) ~ exp(-k q^2)``)
-are written to one netCDF file.
-"""
+"""``metachron phase-model``: ensembles of the phase model (Eq. 24), in :data:`DESCRIPTION`."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
+from metachron.cli._common import output_file, print_json
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
-from metachron.ensemble.spec import MAX_SAMPLES
+from metachron.config import MAX_SAMPLES
 from metachron.errors import ParameterError
-from metachron.io import check_writable
+from metachron.io import check_distinct, check_writable
 from metachron.params import MAX_FLAGELLA
-from metachron.phase.phase_model import run_ensemble
-from metachron.phase.twisted import winding_statistics
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 PER_SAMPLE = ("winding", "state", "converged", "t_final", "chevron_position", "seed")
+
+#: What ``metachron phase-model --help`` says (plain text: the help shows it as written).
+DESCRIPTION = """\
+Run SAMPLES random initial conditions of the phase model (Eq. 24) for each --n-flagella value
+and report the final states: winding numbers q on a ring (psi_0 = 2 pi q / N_c; q is the
+paper's n of Eq. 7) or chevrons on a chain. With --out, the per-sample results and the
+statistics per N_c (share of q != 0 with 95 % Wilson bounds, Gaussian fit P(q) ~ exp(-k q^2))
+are written to one netCDF file. Exit status 0, or 1 if some sample did not converge by
+--t-max."""
+
+#: One-line summary in ``metachron --help``.
+HELP = "phase-model ensembles from random initial phases"
 
 
 def add_parser(subparsers: Any) -> None:
     """Register ``metachron phase-model``."""
     p = subparsers.add_parser(
-        "phase-model", help="phase-model ensembles from random initial phases",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "phase-model", help=HELP,
+        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, nargs="+", required=True, metavar="N",
                    help="one or more array sizes N_c >= 2")
     p.add_argument("--samples", type=int, default=100, help="samples per N_c (default 100)")
@@ -44,18 +49,23 @@ def add_parser(subparsers: Any) -> None:
                    help="array boundary (default periodic)")
     add_gamma_arguments(p)
     p.add_argument("--eps", type=float, default=0.4, help="coupling strength (default 0.4)")
-    p.add_argument("--omega", type=float, default=1.1, help="intrinsic frequency (default 1.1)")
+    p.add_argument("--omega", type=float, default=1.1,
+                   help="intrinsic angular frequency (default 1.1, the paper's; phase-reduce "
+                   "measures 1.117935 on the default grid)")
     p.add_argument("--t-max", type=float, default=20000.0,
                    help="largest integration time, nondimensional (default 20000)")
     p.add_argument("--tol", type=float, default=1e-6,
                    help="converged when max|dpsi/dt| < tol*eps*omega (default 1e-6)")
-    p.add_argument("--out", type=Path, default=None, metavar="FILE.nc",
+    p.add_argument("--out", type=output_file, default=None, metavar="FILE.nc",
                    help="write per-sample results and statistics to this netCDF file")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=run)
 
 
 def _check(args: argparse.Namespace) -> None:
+    repeated = sorted({n for n in args.n_flagella if args.n_flagella.count(n) > 1})
+    if repeated:  # as ensemble refuses 10,10: a silent merge would hide a typo
+        raise ParameterError("--n-flagella", repeated[0], "each N_c may be given only once")
     bad = [n for n in args.n_flagella if not 2 <= n <= MAX_FLAGELLA]
     if bad:
         raise ParameterError("--n-flagella", bad[0], f"every N_c must be in [2, {MAX_FLAGELLA}]")
@@ -69,20 +79,31 @@ def _check(args: argparse.Namespace) -> None:
         raise ParameterError("--tol", args.tol, "must be a finite number > 0")
     check_coupling_options(args)
     if args.out is not None:
+        check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.out)
 
 
-def _combined(ensembles: dict[int, xr.Dataset], bc: str) -> xr.Dataset:
+#: One size's ensemble as plain arrays: ``phase.phase_model.ensemble_arrays``'s
+#: ``(data, coords, attrs)``.
+Arrays = tuple[dict[str, tuple[Any, Any]], dict[str, Any], dict[str, Any]]
+
+
+def _combined(ensembles: dict[int, Arrays], bc: str) -> xr.Dataset:
     """Per-sample results of every size on dim ``run``; statistics on dim ``size``."""
+    import xarray as xr
+
+    from metachron.phase.twisted import winding_statistics
+
+    datasets = {n: xr.Dataset(*arrays) for n, arrays in ensembles.items()}
     parts = []
-    for n, ds in ensembles.items():
+    for n, ds in datasets.items():
         data = {name: ("run", ds[name].values) for name in (*PER_SAMPLE, "sample")}
         data["n_flagella"] = ("run", np.full(ds.sizes["sample"], n))
         parts.append(xr.Dataset(data))
     out = xr.concat(parts, dim="run")
     if bc == "periodic":
-        out = out.merge(winding_statistics(ensembles).rename({"n_flagella": "size"}))
-    first = next(iter(ensembles.values()))
+        out = out.merge(winding_statistics(datasets).rename({"n_flagella": "size"}))
+    first = next(iter(datasets.values()))
     out.attrs = {k: v for k, v in first.attrs.items() if k != "n_flagella"}
     return out
 
@@ -97,15 +118,22 @@ def _write(ds: xr.Dataset, path: Path) -> None:
         raise ParameterError("--out", str(path), f"cannot write: {exc}") from exc
 
 
-def _summary(n: int, ds: xr.Dataset) -> dict[str, Any]:
-    entry: dict[str, Any] = {"n_flagella": n, "states": dict(Counter(ds["state"].values.tolist())),
-                             "max_t_final": float(ds["t_final"].max())}
-    if ds.attrs["bc"] == "periodic":
-        entry["winding_counts"] = {str(k): v for k, v in
-                                   sorted(Counter(ds["winding"].values.tolist()).items())}
+def _summary(n: int, arrays: Arrays) -> dict[str, Any]:
+    data, _, attrs = arrays
+    state, winding, position = (np.asarray(data[name][1]) for name in
+                                ("state", "winding", "chevron_position"))
+    entry: dict[str, Any] = {"n_flagella": n, "states": dict(Counter(state.tolist())),
+                             "max_t_final": float(np.max(data["t_final"][1]))}
+    if attrs["bc"] == "periodic":
+        from metachron.phase.twisted import winding_row
+
+        entry["winding_counts"] = {str(k): v for k, v in sorted(Counter(winding.tolist()).items())}
+        names = ("share_nonzero", "share_low", "share_high", "k", "k_stderr")
+        for name, value in zip(names, winding_row(winding, state)[1:], strict=True):
+            entry[name] = value if math.isfinite(value) else None
     else:
-        entry["mean_chevron_position"] = float(np.nanmean(ds["chevron_position"].values)) \
-            if np.isfinite(ds["chevron_position"].values).any() else None
+        entry["mean_chevron_position"] = float(np.nanmean(position)) \
+            if np.isfinite(position).any() else None
     return entry
 
 
@@ -113,26 +141,21 @@ def run(args: argparse.Namespace) -> int:
     """Run the ensembles; returns 0 (1 if some sample did not converge)."""
     _check(args)
     gamma = gamma_from_args(args)
+    from metachron.phase.phase_model import ensemble_arrays
+
     ensembles = {
-        n: run_ensemble(n, args.samples, gamma, bc=args.bc, eps=args.eps, omega=args.omega,
-                        seed=args.seed, t_max=args.t_max, tol=args.tol)
+        n: ensemble_arrays(n, args.samples, gamma, bc=args.bc, eps=args.eps, omega=args.omega,
+                           seed=args.seed, t_max=args.t_max, tol=args.tol)
         for n in args.n_flagella
     }
     if args.out is not None:
         _write(_combined(ensembles, args.bc), args.out)
-    summary = [_summary(n, ds) for n, ds in ensembles.items()]
-    if args.bc == "periodic":
-        stats = winding_statistics(ensembles)
-        for entry in summary:
-            row = stats.sel(n_flagella=entry["n_flagella"])
-            for name in ("share_nonzero", "share_low", "share_high", "k", "k_stderr"):
-                value = float(row[name])
-                entry[name] = value if math.isfinite(value) else None
+    summary = [_summary(n, arrays) for n, arrays in ensembles.items()]
     if args.json:
-        print(json.dumps({"bc": args.bc, "samples": args.samples, "seed": args.seed,
-                          "results": summary}))
+        print_json({"bc": args.bc, "samples": args.samples, "seed": args.seed,
+                    "results": summary})
     else:
         for entry in summary:
             print(entry)
-    converged = all(bool(ds["converged"].all()) for ds in ensembles.values())
+    converged = all(bool(np.all(data["converged"][1])) for data, _, _ in ensembles.values())
     return 0 if converged else 1
