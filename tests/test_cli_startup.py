@@ -63,8 +63,6 @@ def test_command_help_is_light(command: str) -> None:
         assert heavy == []
 
 
-@pytest.mark.xfail(strict=True, reason="metachron.ensemble's package face imports the "
-                   "numerical stack; the ensemble's defaults live there")
 def test_ensemble_help_is_light() -> None:
     assert loaded(["ensemble", "--help"]) == []
 
@@ -79,6 +77,9 @@ def test_ensemble_help_is_light() -> None:
         ["phase-model", "--n-flagella", "1"],
         ["stability", "--n-flagella", "1"],
         ["phase-reduce", "--n-theta", "7"],
+        ["ensemble", "--n-flagella", "10", "--samples", "0", "--out", "never"],
+        ["ensemble", "--n-flagella", "2", "--bc", "open", "--eps", "1.5", "--samples", "1",
+         "--out", "never"],
     ],
 )
 def test_refusal_comes_before_the_heavy_imports(argv: list[str]) -> None:
@@ -93,7 +94,8 @@ def test_scheme_names_known_without_the_schemes_match_the_registry() -> None:
 
 
 def test_one_sample_limit_for_ensemble_and_phase_model() -> None:
-    from metachron.config import MAX_SAMPLES
-    from metachron.ensemble.spec import MAX_SAMPLES as ENSEMBLE_MAX_SAMPLES
+    from metachron import config
+    from metachron.ensemble import spec
 
-    assert MAX_SAMPLES == ENSEMBLE_MAX_SAMPLES == 1_000_000
+    assert spec.MAX_SAMPLES is config.MAX_SAMPLES
+    assert config.MAX_SAMPLES == 1_000_000

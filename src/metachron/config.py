@@ -35,6 +35,8 @@ SCHEME_NAMES: tuple[str, ...] = ("imex-euler", "paper", "sbdf2", "sbdf3")
 DEFAULT_SCHEME = "sbdf2"
 #: Largest number of samples per array size of an ensemble (``ensemble``, ``phase-model``).
 MAX_SAMPLES = 1_000_000
+#: Seconds to wait for a Dask scheduler before giving up (``--connect-timeout``).
+DEFAULT_CONNECT_TIMEOUT = 10.0
 
 
 @dataclasses.dataclass(frozen=True)

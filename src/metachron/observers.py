@@ -9,7 +9,6 @@ asks the loop to stop by calling :meth:`RunContext.request_stop`.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.errors import ParameterError, SimulationBlowUp
+from metachron.errors import SimulationBlowUp
 from metachron.io import append_frames, frame_log_path_for, frames_crc32, write_checkpoint
 from metachron.schemes.base import Stepper
 from metachron.types import FloatArray
@@ -51,19 +50,7 @@ class RunContext:
         self.stop_reason = reason
 
 
-def steps_per_interval(name: str, interval: float, dt: float) -> int:
-    """Number of time steps in ``interval``, which must be a positive multiple of ``dt``."""
-    if not math.isfinite(interval) or interval <= 0:
-        raise ParameterError(name, interval, "must be a finite number > 0")
-    ratio = interval / dt
-    if not math.isfinite(ratio):
-        raise ParameterError(name, interval, f"must be a whole multiple of dt = {dt:g} (ratio inf)")
-    stride = round(ratio)
-    if stride < 1 or abs(ratio - stride) > 1e-6 * max(1.0, ratio):
-        raise ParameterError(
-            name, interval, f"must be a positive whole multiple of dt = {dt:g} (ratio {ratio:.6g})"
-        )
-    return stride
+
 
 
 class Observer:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
-import math
 import signal
 import threading
 import time
@@ -34,7 +33,6 @@ from metachron.observers import (
     ProgressBar,
     Recorder,
     RunContext,
-    steps_per_interval,
 )
 from metachron.params import ModelParams
 from metachron.preflight import check_initial_state
@@ -42,13 +40,12 @@ from metachron.runfile import RUN_FORMAT, RUN_FORMAT_VERSION
 from metachron.schemes import DEFAULT_SCHEME, get_scheme
 from metachron.schemes.base import Stepper
 from metachron.seeding import initial_phases
+from metachron.timegrid import (
+    default_record_every,
+    steps_per_interval,
+    total_steps,
+)
 from metachron.types import FloatArray
-
-#: Default recording interval (rounded to a multiple of dt): 20 frames per isolated period.
-DEFAULT_RECORD_EVERY = 0.05
-
-#: Largest number of time steps one run accepts (a guard against t_end / dt typos).
-MAX_STEPS = 10**10
 
 
 def single_threaded_blas() -> threadpool_limits:
@@ -58,40 +55,6 @@ def single_threaded_blas() -> threadpool_limits:
     threads compete with another process; parallelism comes from running samples side by side.
     """
     return threadpool_limits(limits=1, user_api="blas")
-
-
-def total_steps(t_end: float, dt: float) -> int:
-    """Number of steps to reach ``t_end`` (rounded up to a whole step)."""
-    if not math.isfinite(t_end) or t_end <= 0:
-        raise ParameterError("t_end", t_end, "must be a finite number > 0")
-    ratio = t_end / dt
-    if not ratio <= MAX_STEPS:  # before rounding: the ratio may overflow to infinity
-        raise ParameterError(
-            "t_end", t_end, f"needs {ratio:.3g} steps of dt = {dt:g}; max {MAX_STEPS}"
-        )
-    return math.ceil(ratio - 1e-9)
-
-
-def default_record_every(dt: float) -> float:
-    """The multiple of ``dt`` nearest to :data:`DEFAULT_RECORD_EVERY` (at least ``dt``)."""
-    return dt * max(1, round(DEFAULT_RECORD_EVERY / dt))
-
-
-def check_recording(t_end: float, dt: float, record_every: float) -> int:
-    """Refuse a recording interval that leaves the run with only its first frame.
-
-    Returns the number of frames the run records (``t = 0`` and every ``record_every``).
-    """
-    steps = total_steps(t_end, dt)
-    if dt > t_end:
-        raise ParameterError("dt", dt, f"must be at most t_end = {t_end:g}")
-    stride = steps_per_interval("record_every", record_every, dt)
-    if stride > steps:
-        raise ParameterError(
-            "record_every", record_every,
-            f"must be at most t_end = {t_end:g}: the run would record only t = 0",
-        )
-    return steps // stride + 1
 
 
 def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True) -> RunContext:

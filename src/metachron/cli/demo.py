@@ -59,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
     from metachron.model import ArrayModel
     from metachron.observables import analyze
     from metachron.schemes import get_scheme
-    from metachron.simulate import check_recording, simulate
+    from metachron.simulate import simulate
+    from metachron.timegrid import check_recording
 
     get_scheme(DEFAULT_SCHEME).check_dt(ArrayModel(params), args.dt)
     if args.t_end < 5 * args.dt:  # it records every 5 steps: fewer would leave one frame

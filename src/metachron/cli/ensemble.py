@@ -21,8 +21,8 @@ HELP = "run an ensemble of random initial conditions (Figs. 3, 5); resumable"
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``ensemble``."""
-    from metachron.ensemble import AnalysisSettings
-    from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT
+    from metachron.config import DEFAULT_CONNECT_TIMEOUT
+    from metachron.ensemble.spec import AnalysisSettings
 
     d, a = MODEL_DEFAULTS, AnalysisSettings()
     p = subparsers.add_parser(
@@ -112,11 +112,10 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``metachron ensemble``."""
-    from metachron.ensemble import run_ensemble
-
     spec = spec_from_args(args)
     if args.connect_timeout is None or not 0 < args.connect_timeout < math.inf:
         raise ParameterError("--connect-timeout", args.connect_timeout, "a finite number > 0 (s)")
+    from metachron.ensemble import run_ensemble  # after validation: a refusal stays light
     result = run_ensemble(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                           connect_timeout=args.connect_timeout, progress=args.progress,
                           retry_failed=args.retry_failed)

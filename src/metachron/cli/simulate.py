@@ -108,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
         raise MetachronError("--resume needs --checkpoint-every (the checkpoint interval)")
     check_distinct("--out", args.out, args.initial, args.config)
     # the numerical stack, once the options are valid
-    from metachron.simulate import check_recording, default_record_every, simulate
+    from metachron.simulate import simulate
+    from metachron.timegrid import check_recording, default_record_every
 
     dt = settings.resolved_dt
     check_recording(settings.t_end, dt, settings.record_every or default_record_every(dt))

@@ -20,6 +20,7 @@ from typing import Any
 
 import xarray as xr
 
+from metachron.config import DEFAULT_CONNECT_TIMEOUT
 from metachron.ensemble.sample import compute_sample
 from metachron.ensemble.samplefile import failed_dataset
 from metachron.ensemble.spec import SampleSpec
@@ -28,7 +29,6 @@ from metachron.errors import MetachronError, ParameterError
 #: Times a sample whose worker process died is run again in a new local pool.
 MAX_TASK_RETRIES = 3
 #: Seconds to wait for a Dask scheduler before giving up.
-DEFAULT_CONNECT_TIMEOUT = 10.0
 #: Environment variables pinning numerical libraries to one thread per worker process.
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                 "NUMBA_NUM_THREADS")

@@ -24,15 +24,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from metachron.config import MAX_SAMPLES, SCHEME_NAMES
 from metachron.errors import ParameterError
 from metachron.params import ARRAY_BOUNDARIES, ModelParams
-from metachron.schemes import scheme_names
 from metachron.seeding import derive_seed
-from metachron.simulate import total_steps
+from metachron.timegrid import total_steps
 
 SAMPLES_DIRNAME = "samples"
 #: Largest number of samples per (N_c, bc) accepted (a guard against typos).
-MAX_SAMPLES = 1_000_000
 #: Model fields that vary per sample: its identity ``(N_c, bc)`` and its derived seed.
 PER_SAMPLE_FIELDS: tuple[str, ...] = ("n_flagella", "bc", "seed")
 #: Model fields shared by all samples: every :class:`ModelParams` field but the per-sample ones
@@ -236,8 +235,8 @@ class EnsembleSpec:
         set_(self, "bcs", bcs)
         _int_field("samples", self.samples, 1, MAX_SAMPLES)
         _int_field("master_seed", self.master_seed, 0, 2**63 - 1)
-        if self.scheme not in scheme_names():
-            raise ParameterError("scheme", self.scheme, f"one of {', '.join(scheme_names())}")
+        if self.scheme not in SCHEME_NAMES:
+            raise ParameterError("scheme", self.scheme, f"one of {', '.join(SCHEME_NAMES)}")
         for name in ("t_max", "dt"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not (
