@@ -41,3 +41,12 @@ docs: $(STAMP)
 
 clean:
 	rm -rf $(VENV) site demo-output
+
+# The installable package: sdist + wheel in dist/, and the check that the wheel installs into
+# a fresh virtual environment outside the checkout and runs there (.ci/wheel-check).
+.PHONY: wheel wheel-check
+wheel: $(STAMP)
+	$(BIN)/python -m build --outdir dist
+
+wheel-check: $(STAMP)
+	bash .ci/wheel-check $(BIN)/python

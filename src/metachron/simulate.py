@@ -34,6 +34,7 @@ from metachron.observers import (
 )
 from metachron.params import ModelParams
 from metachron.preflight import check_initial_state
+from metachron.provenance import provenance
 from metachron.runfile import RUN_FORMAT, RUN_FORMAT_VERSION
 from metachron.schemes import DEFAULT_SCHEME, get_scheme
 from metachron.schemes.base import Stepper
@@ -155,7 +156,7 @@ class SimulationResult:
         return {
             "format": RUN_FORMAT,
             "format_version": RUN_FORMAT_VERSION,
-            "metachron_version": __version__,
+            **provenance(),
             **self.params.to_dict(),
             "scheme": self.scheme,
             "dt": self.dt,
