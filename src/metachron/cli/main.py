@@ -25,6 +25,7 @@ COMMANDS: tuple[str, ...] = (
     "phase_model",
     "phase_reduce",
     "ensemble",
+    "sweep",
     "reproduce",
 )
 

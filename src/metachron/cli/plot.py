@@ -37,6 +37,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help=f"display spacing d between flagella along nu (default {DEFAULT_SPACING})",
     )
     p.add_argument(
+        "--phase-diagram", metavar="X[,Y]", default=None,
+        help="RUN.nc is a sweep's sweep.nc: heat map of --quantity over the swept parameters "
+        "X (columns) and Y (rows), with the sample count per cell; with X alone, lines "
+        "against X",
+    )
+    p.add_argument("--quantity", default="share_metachronal",
+                   help="with --phase-diagram: a variable of sweep.nc (default share_metachronal)")
+    p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
     )
     p.set_defaults(func=run)
@@ -47,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
     suffix = args.output.suffix.lower()
     if suffix not in FORMATS:
         raise ParameterError("--output", str(args.output), "a file name ending in .png or .pdf")
+    if args.phase_diagram is not None:
+        from metachron.cli.sweep import plot_sweep
+
+        return plot_sweep(args)
     if args.snapshot is None and not args.kymograph:
         raise ParameterError("--snapshot/--kymograph", "neither", "give at least one of them")
     if args.snapshot is not None and not math.isfinite(args.snapshot):
