@@ -1,0 +1,71 @@
+"""A sweep on a local pool (killed and resumed) and on a Dask cluster equals the serial sweep."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import xarray as xr
+
+from metachron.sweep import SweepSpec, read_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+VALUES = ("seed", "status", "state", "omega", "tau_s", "winding_number", "chevron_index",
+          "converged", "t_converged")
+
+
+def _same_results(a: xr.Dataset, b: xr.Dataset) -> None:
+    for name in (*VALUES, "share_in_phase", "share_metachronal", "share_chevron", "n_samples"):
+        xr.testing.assert_identical(a[name], b[name])
+
+
+def test_dask_cluster_gives_the_serial_results(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    spec = SweepSpec(axes={"n_flagella": (6,), "bc": ("periodic", "open"), "eps": (0.3, 0.4)},
+                     samples=1, master_seed=5, t_max=16.0)
+    serial = run_sweep(spec, tmp_path / "serial", workers=1, progress=False)
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1,
+                                  host="127.0.0.1", protocol="tcp", dashboard_address=None,
+                                  ) as cluster:
+        remote = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address,
+                           progress=False)
+    assert serial.computed == remote.computed == 4
+    assert dict(remote.dataset.sizes) == {"n_flagella": 1, "bc": 2, "eps": 2, "sample": 1}
+    _same_results(serial.dataset, remote.dataset)
+
+
+@pytest.mark.slow
+def test_pool_sweep_killed_and_resumed_equals_the_serial_sweep(tmp_path: Path) -> None:
+    """SIGKILL of the whole job (parent and pool workers) once a point has finished; the rerun
+    skips the finished points and the results equal an uninterrupted serial sweep (~60 s)."""
+    spec = SweepSpec(axes={"n_flagella": (6, 8), "eps": (0.3, 0.4)}, samples=2,
+                     master_seed=3, t_max=60.0)
+    serial = run_sweep(spec, tmp_path / "serial", workers=1, progress=False)
+    out = tmp_path / "pool"
+    cmd = [sys.executable, "-m", "metachron.cli.main", "sweep", "--n-flagella", "6,8",
+           "--eps", "0.3,0.4", "--samples", "2", "--seed", "3", "--t-max", "60",
+           "--workers", "2", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    try:
+        while not list(out.glob("points/*/summary.csv")):
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not (out / "sweep.nc").exists()
+    done_before = len(list(out.glob("points/*/summary.csv")))
+    assert 1 <= done_before < 4
+    again = subprocess.run([*cmd, "--json"], env=env, capture_output=True, text=True,
+                           timeout=300, check=True)
+    assert f'"skipped_points": {done_before}' in again.stdout
+    _same_results(serial.dataset, read_sweep(out))
