@@ -13,7 +13,7 @@ import pytest
 import xarray as xr
 
 from metachron.cli.main import main
-from metachron.ensemble import COLUMNS, EnsembleSpec, read_summary, run_ensemble
+from metachron.ensemble import COLUMNS, EnsembleSpec, run_ensemble
 from metachron.ensemble.statistics import Z95, wilson_interval
 from metachron.errors import MetachronError, ParameterError
 from metachron.params import ModelParams
@@ -65,7 +65,9 @@ def test_dataset_dimensions_and_coordinates(sweep_dir: Path) -> None:
     assert ds["omega"].dims == ("n_flagella", "bc", "eps", "sample")
     assert ds["share_metachronal"].dims == ("n_flagella", "bc", "eps")
     assert ds.attrs["axes"] == "n_flagella,bc,eps"
-    assert ds.attrs["c"] == 1.5 and ds.attrs["samples"] == 2 and ds.attrs["master_seed"] == SEED
+    assert ds.attrs["c"] == 1.5
+    assert ds.attrs["samples"] == 2
+    assert ds.attrs["master_seed"] == SEED
     assert ds["n_samples"].values.tolist() == [[[2, 2]], [[2, 2]]]
 
 
@@ -145,7 +147,7 @@ def test_changed_spec_is_refused_and_nothing_written(sweep_dir: Path, tmp_path: 
     manifest = (out / SWEEP_MANIFEST_NAME).read_text()
     other = SweepSpec(axes={"n_flagella": (6, 8), "eps": (0.3, 0.35)}, samples=2,
                       master_seed=SEED, t_max=T_MAX)
-    with pytest.raises(MetachronError, match="holds a sweep with other parameters .*axes"):
+    with pytest.raises(MetachronError, match=r"holds a sweep with other parameters .*axes"):
         run_sweep(other, out, workers=1, progress=False)
     assert (out / SWEEP_MANIFEST_NAME).read_text() == manifest
     assert sorted(p.name for p in (out / "points").iterdir()) == sorted(
@@ -194,7 +196,8 @@ def test_value_out_of_range_at_one_grid_point_is_refused_before_any_work(
     err = capsys.readouterr().err
     assert status == 2
     assert err.count("\n") == 1
-    assert "eps = 0.51 is not allowed" in err and "0.502579" in err
+    assert "eps = 0.51 is not allowed" in err
+    assert "0.502579" in err
     assert "n_flagella = 30, bc = open, eps = 0.51" in err
     assert not (tmp_path / "x").exists()
 
