@@ -41,6 +41,13 @@ extra_javascript:
 
 plugins:
   - search
+  - mkdocs-jupyter:        # examples/notebooks/, linked into docs/notebooks/, run at build time
+      include: ["notebooks/*.ipynb"]
+      execute: true
+      allow_errors: false
+      kernel_name: python3
+      include_source: true
+      include_requirejs: false
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -73,6 +80,7 @@ nav:
       - Run files: run-file.md
       - Observables: guide/observables.md
       - Ensembles: guide/ensembles.md
+      - Parameter sweeps: guide/sweeps.md
       - Phase reduction: guide/phase-reduction.md
       - Phase-model tools: guide/phase-model.md
       - Reproducing the figures: guide/figures.md
@@ -83,6 +91,11 @@ nav:
       - Theory report (generated tables): theory_report.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
+  - Notebooks:
+      - A tour - one run: notebooks/01_tour.ipynb
+      - An ensemble and its histograms: notebooks/02_ensemble.ipynb
+      - Phase reduction and phase model: notebooks/03_phase_reduction.ipynb
+      - A sweep and its phase diagram: notebooks/04_sweep.ipynb
   - API reference:
       - Parameters and configuration: api/params.md
       - Model and operators: api/model.md
@@ -90,6 +103,7 @@ nav:
       - Simulation and files: api/simulate.md
       - Observables: api/observables.md
       - Ensembles: api/ensemble.md
+      - Sweeps: api/sweep.md
       - Phase reduction: api/phase-reduction.md
       - Phase model and theory: api/phase-model.md
       - Plotting: api/plotting.md
