@@ -69,3 +69,39 @@ def test_pool_sweep_killed_and_resumed_equals_the_serial_sweep(tmp_path: Path) -
                            timeout=300, check=True)
     assert f'"skipped_points": {done_before}' in again.stdout
     _same_results(serial.dataset, read_sweep(out))
+
+
+@pytest.mark.slow
+def test_ctrl_c_and_sigterm_stop_the_pool_workers(tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the parent alone) exits 130 and stops the workers; SIGTERM of the
+    parent alone leaves no orphaned worker either: each ends within 5 s, long before the point
+    it was running (4 samples to t = 400, about 20 s) would have finished and the orphan would
+    have found its parent gone."""
+    psutil = pytest.importorskip("psutil")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / sig.name
+        cmd = [sys.executable, "-m", "metachron.cli.main", "sweep", "--n-flagella", "6,8",
+               "--eps", "0.3,0.4", "--samples", "4", "--t-max", "400", "--no-stop",
+               "--workers", "2", "--out", str(out)]
+        log = tmp_path / f"{sig.name}.err"
+        with open(log, "w") as fh:  # a file, not a pipe: an orphan could hold a pipe open
+            proc = subprocess.Popen(cmd, env=env, start_new_session=True,
+                                    stdout=subprocess.DEVNULL, stderr=fh)
+        deadline = time.monotonic() + 300
+        while len(psutil.Process(proc.pid).children()) < 2:  # spawned pool workers
+            assert proc.poll() is None
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        time.sleep(2.0)
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=60)
+        if sig == signal.SIGINT:
+            assert proc.returncode == 130
+            assert log.read_text().strip().endswith("metachron sweep: interrupted")
+        _gone, alive = psutil.wait_procs(workers, timeout=5)
+        for orphan in alive:
+            orphan.kill()
+        assert alive == [], f"{sig.name}: workers left running: {alive}"
+        assert not (out / "sweep.nc").exists()

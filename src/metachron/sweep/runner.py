@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -27,6 +29,7 @@ import pandas as pd
 import xarray as xr
 
 from metachron.ensemble import (
+    MANIFEST_NAME,
     EnsembleSpec,
     check_start,
     read_manifest,
@@ -90,7 +93,7 @@ def point_done(point: SweepPoint, out_dir: str | Path, retry_failed: bool = Fals
         If the point's folder holds an ensemble with other parameters.
     """
     folder = point.path(out_dir)
-    if not (folder / "ensemble.json").exists():
+    if not (folder / MANIFEST_NAME).exists():
         return False
     try:
         there = read_manifest(folder)
@@ -110,14 +113,23 @@ def _run_point(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None
     run_ensemble(ensemble, folder, workers=1, progress=False, retry_failed=retry_failed)
 
 
-def _ignore_sigint() -> None:  # pool workers: the parent handles Ctrl-C and stops them
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(1)  # the parent died (SIGKILL, SIGTERM): do not run on as an orphan
+
+
+def _init_worker(parent: int) -> None:
+    """Pool workers leave Ctrl-C to the parent (which stops them) and end with it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
 def _run_pool(jobs: Sequence[tuple[EnsembleSpec, Path, bool]], workers: int) -> Iterator[int]:
     """Run whole points on ``workers`` spawned processes; yields as each point finishes."""
     ctx = multiprocessing.get_context("spawn")
-    pool = ctx.Pool(processes=min(workers, len(jobs)), initializer=_ignore_sigint)
+    pool = ctx.Pool(processes=min(workers, len(jobs)), initializer=_init_worker,
+                    initargs=(os.getpid(),))
     try:
         results = [pool.apply_async(_run_point, job) for job in jobs]
         for res in results:
