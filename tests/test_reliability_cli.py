@@ -55,7 +55,7 @@ ZERO_OK = NEGATIVE_OK | {
     ("simulate", "--eps"), ("ensemble", "--eps"),  # an uncoupled array
     ("simulate", "--coupling-decay"),  # equal weights r^0
     ("simulate", "--seed"), ("ensemble", "--seed"), ("phase-model", "--seed"),
-    ("demo", "--seed"),
+    ("demo", "--seed"), ("sweep", "--seed"),
 }
 #: ... for which a huge value (1e308, 10^30) is harmless (and therefore accepted).
 HUGE_OK = {
@@ -67,13 +67,15 @@ HUGE_OK = {
     ("phase-model", "--t-max"), ("phase-model", "--tol"),  # a run stops when converged
     ("ensemble", "--workers"), ("reproduce", "--workers"),  # capped at the number of tasks
     ("ensemble", "--connect-timeout"),  # only a bound on the wait
+    ("sweep", "--window-periods"), ("sweep", "--tol-period-fraction"),  # as in ensemble
+    ("sweep", "--workers"), ("sweep", "--connect-timeout"),
 }
 #: Paths written by a command: a file, or a folder.
 OUTPUT_FILES = {("simulate", "--out"): ".nc", ("analyze", "--delays-out"): ".nc",
                 ("plot", "--output"): ".png", ("stability", "--plot"): ".png",
                 ("phase-model", "--out"): ".nc", ("phase-reduce", "--out"): ".nc"}
 OUTPUT_DIRS = {("demo", "--out"), ("phase-reduce", "--plot"), ("ensemble", "--out"),
-               ("reproduce", "--out")}
+               ("reproduce", "--out"), ("sweep", "--out")}
 #: Paths read by a command (``run`` is the positional run file).
 INPUT_FILES = {("simulate", "--initial"), ("simulate", "--config"), ("analyze", "run"),
                ("plot", "run"), ("stability", "--gamma"), ("phase-model", "--gamma")}
@@ -84,11 +86,23 @@ STRINGS = {
     ("ensemble", "--bc"): ("", "bogus", "periodic,periodic", "periodic;open"),
     ("ensemble", "--scheduler"): ("bogus", "tcp://127.0.0.1:1"),
     ("reproduce", "--scheduler"): ("bogus",),
+    ("sweep", "--n-flagella"): ("", "abc", "nan", "1e308", "-1", "0", "1", "4,4", "1.5",
+                                "4,,6", "1" + "0" * 30, "4:8:0", "4:8:3.5", "4:5:3"),
+    ("sweep", "--bc"): ("", "bogus", "periodic,periodic", "periodic;open"),
+    ("sweep", "--scheduler"): ("bogus", "tcp://127.0.0.1:1"),
+    **{("sweep", opt): ("", "abc", "nan", "inf", "-1", "1e308", "0.1,0.1", "0.1:0.4",
+                        "0.1:0.4:0", "0.1:0.4:-2", "0.1:nan:3")
+       for opt in ("--eps", "--c", "--length", "--dx", "--amplitude", "--coupling-range",
+                   "--coupling-decay")},
+    # plot: a run file is not a sweep (--phase-diagram); --quantity only with --phase-diagram
+    ("plot", "--phase-diagram"): ("", "eps", "eps,n_flagella", "a,b,c", ","),
+    ("plot", "--quantity"): ("share_metachronal", "bogus", ""),
 }
 #: Exit statuses of a normal end (stability: 1 when no twisted state is stable; phase-model:
 #: 1 when a sample has not converged; ensemble: 1 when a sample failed, e.g. eps = 0 never
 #: synchronizes).
-OK_STATUS = {"stability": {0, 1}, "phase-model": {0, 1}, "ensemble": {0, 1}}
+OK_STATUS = {"stability": {0, 1}, "phase-model": {0, 1}, "ensemble": {0, 1},
+             "sweep": {0, 1}}
 #: Raised instead of starting the computation of ``reproduce`` (minutes even with --quick):
 #: everything before it (validation, folders, manifests) runs for real.
 ACCEPTED = "computation would start now"
@@ -115,6 +129,9 @@ def bases(tmp: Path, run_file: Path) -> dict[str, list[str]]:
                      str(tmp / "ens")],
         "reproduce": ["reproduce", "fig3", "--quick", "--no-progress", "--out",
                       str(tmp / "rep")],
+        "sweep": ["sweep", "--n-flagella", "4", "--samples", "1", "--t-max", "4",
+                  "--workers", "1", "--connect-timeout", "1", "--no-progress", "--out",
+                  str(tmp / "sw")],
     }
 
 

@@ -42,7 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "X (columns) and Y (rows), with the sample count per cell; with X alone, lines "
         "against X",
     )
-    p.add_argument("--quantity", default="share_metachronal",
+    p.add_argument("--quantity", default=None,
                    help="with --phase-diagram: a variable of sweep.nc (default share_metachronal)")
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
@@ -59,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
         from metachron.cli.sweep import plot_sweep
 
         return plot_sweep(args)
+    if args.quantity is not None:
+        raise ParameterError("--quantity", args.quantity, "only with --phase-diagram")
     if args.snapshot is None and not args.kymograph:
         raise ParameterError("--snapshot/--kymograph", "neither", "give at least one of them")
     if args.snapshot is not None and not math.isfinite(args.snapshot):

@@ -11,6 +11,8 @@ from typing import Any
 from metachron.cli._common import MODEL_DEFAULTS, add_execution_arguments, print_json
 from metachron.errors import ParameterError
 
+#: One-line summary in ``metachron --help``.
+HELP = "ensembles over a grid of parameter values (phase diagrams); resumable"
 #: Model options that take LIST|RANGE, with their help texts.
 _MODEL_OPTIONS: tuple[tuple[str, str], ...] = (
     ("eps", "coupling strength eps"),
@@ -24,7 +26,7 @@ _MODEL_OPTIONS: tuple[tuple[str, str], ...] = (
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
-    """Register ``sweep``."""
+    """Register ``sweep`` (the numerical stack is imported here, not at the module's top)."""
     from metachron.ensemble import AnalysisSettings
     from metachron.schemes import scheme_names
     from metachron.sweep.spec import MAX_RUNS_UNCONFIRMED
@@ -32,7 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     d, a = MODEL_DEFAULTS, AnalysisSettings()
     p = subparsers.add_parser(
         "sweep",
-        help="ensembles over a grid of parameter values (phase diagrams); resumable",
+        help=HELP,
         description="Run an ensemble of SAMPLES random initial conditions (Eq. 4) at every "
         "point of the Cartesian product of the values given, and write DIR/sweep.nc (an "
         "xarray Dataset with one dimension per swept parameter plus 'sample', and the shares "
@@ -137,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
 
 def plot_sweep(args: argparse.Namespace) -> int:
     """``metachron plot SWEEP.nc --phase-diagram X[,Y] --quantity Q -o FILE`` (see ``plot``)."""
+    from metachron.errors import RunFileError
     from metachron.io import atomic_path, check_writable
     from metachron.sweep import read_sweep
 
@@ -145,13 +148,17 @@ def plot_sweep(args: argparse.Namespace) -> int:
         raise ParameterError("--phase-diagram", args.phase_diagram,
                              "X (lines) or X,Y (heat map): swept parameters of the sweep")
     check_writable(args.output)
-    ds = read_sweep(args.run)
+    try:
+        ds = read_sweep(args.run)
+    except RunFileError as exc:
+        raise RunFileError(f"--phase-diagram needs a sweep's sweep.nc: {exc}") from None
     from metachron.plotting.sweep import phase_diagram_figure, sweep_line_figure
 
+    quantity = args.quantity or "share_metachronal"
     if len(names) == 2:
-        fig = phase_diagram_figure(ds, names[0], names[1], args.quantity)
+        fig = phase_diagram_figure(ds, names[0], names[1], quantity)
     else:
-        fig = sweep_line_figure(ds, names[0], args.quantity)
+        fig = sweep_line_figure(ds, names[0], quantity)
     with atomic_path(args.output) as tmp:
         fig.savefig(tmp, format=args.output.suffix.lower()[1:], dpi=150)
     return 0
