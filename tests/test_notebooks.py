@@ -14,14 +14,15 @@ ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "examples" / "notebooks"
 #: The notebooks (each runs in 5-11 s on 2 cores, so none is marked slow).
 NAMES = ["01_tour.ipynb", "02_ensemble.ipynb", "03_phase_reduction.ipynb", "04_sweep.ipynb"]
-#: A text each notebook's outputs must show (numbers the model fixes exactly).
+#: Texts each notebook's outputs must show (numbers the model fixes exactly).
 EXPECTED = {
-    "01_tour.ipynb": "'in-phase'",
-    "02_ensemble.ipynb": "(12, 0)",  # 12 samples computed, none failed
+    "01_tour.ipynb": ("'in-phase'",),
+    "02_ensemble.ipynb": ("(12, 0)",),  # 12 samples computed, none failed
     # the sinusoidal Gamma: the twisted state n is stable exactly for |n| < N_c / 4
-    "03_phase_reduction.ipynb": "stable winding numbers of a ring of 30: "
-                                "[-7, -6, -5, -4, -3, -2, -1, 0, 1, 2, 3, 4, 5, 6, 7]",
-    "04_sweep.ipynb": "n_flagella: 2, bc: 1, eps: 2, sample: 2",
+    "03_phase_reduction.ipynb": ("stable winding numbers of a ring of 30: "
+                                 "[-7, -6, -5, -4, -3, -2, -1, 0, 1, 2, 3, 4, 5, 6, 7]",
+                                 "converged: 40 of 40"),
+    "04_sweep.ipynb": ("n_flagella: 2, bc: 1, eps: 2, sample: 2",),
 }
 
 
@@ -69,4 +70,5 @@ def _outputs(nb: object) -> list[str]:
 def test_notebook_runs(name: str, tmp_path: Path) -> None:
     out = _outputs(execute(name, tmp_path))
     assert "<png>" in out  # every notebook draws its figures
-    assert any(EXPECTED[name] in t for t in out), out
+    for text in EXPECTED[name]:
+        assert any(text in t for t in out), (text, out)
