@@ -1,0 +1,8 @@
+"""Exact states of Eq. (1) at finite coupling, beyond the phase reduction of Sec. IV.
+
+Twisted states of a ring as periodic orbits by harmonic balance in time
+(:mod:`metachron.finite.twisted`, :mod:`metachron.finite.equations`,
+:mod:`metachron.finite.harmonic`), their Floquet-Bloch stability by Hill's method
+(:mod:`metachron.finite.bloch`) and their continuation in ``eps``
+(:mod:`metachron.finite.continuation`). Import the sub-modules directly.
+"""
