@@ -343,3 +343,25 @@ def twisted_state(
         coeffs, omega = state.coefficients, state.omega
     assert state is not None
     return state
+
+
+def closure_error(state: TwistedState, steps_per_period: int = 4096,
+                  scheme: str = "sbdf2") -> float:
+    """Closure of the state in the simulation's sense: integrate the whole ring from
+    ``h_j(0) = H(j tau)`` over one period ``T`` with a time-stepping scheme of the simulator
+    (``dt = T / steps_per_period``) and return ``max |h(T) - h(0)| / max |h(0)|``.
+
+    It measures the scheme's time error over one period (``O(dt^2)`` for ``sbdf2``) plus the
+    harmonic-balance error; the latter alone is :attr:`TwistedState.residual`.
+    """
+    from metachron.model import ArrayModel
+    from metachron.schemes import get_scheme
+
+    if not 16 <= steps_per_period <= 10**7:
+        raise ParameterError("steps_per_period", steps_per_period, "must be in [16, 1e7]")
+    model = ArrayModel(state.params)
+    h0 = state.array_state(0.0)
+    stepper = get_scheme(scheme)(model, state.period / steps_per_period, h0)
+    stepper.advance(steps_per_period)
+    h_end = model.basis.from_modes(stepper.u)
+    return float(np.max(np.abs(h_end - h0)) / np.max(np.abs(h0)))
