@@ -26,6 +26,7 @@ COMMANDS: tuple[str, ...] = (
     "phase_reduce",
     "ensemble",
     "reproduce",
+    "twisted",
 )
 
 
