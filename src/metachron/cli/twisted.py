@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import math
 import shlex
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -201,6 +200,16 @@ def _plot(windings: list[int], eps: Any, omega: Any, stable: Any, n_flagella: in
     plt.close(fig)
 
 
+def _command(args: argparse.Namespace) -> str:
+    """The command line that reproduces this computation (for the files' provenance)."""
+    parts = ["metachron", "twisted", "--n-flagella", str(args.n_flagella), "--winding",
+             args.winding, "--eps", args.eps, "--c", repr(args.c), "--length", repr(args.length),
+             "--dx", repr(args.dx), "--closure-steps", str(args.closure_steps)]
+    if args.harmonics is not None:
+        parts += ["--harmonics", str(args.harmonics)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
 def run(args: argparse.Namespace) -> int:
     """Compute one state or the branches; returns the exit status."""
     from metachron.io import check_writable
@@ -215,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
     for path in (args.out, args.plot):
         if path is not None:
             check_writable(path)
-    command = "metachron " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = _command(args)
     if single:
         return _single(args, windings[0], eps[0], command)
     return _branches(args, windings, eps, command)
