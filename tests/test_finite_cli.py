@@ -22,7 +22,7 @@ def test_one_state_json_and_waveform(capsys: pytest.CaptureFixture[str], tmp_pat
                "--closure-steps", "1024", "--json", "--out", str(out)])
     d = json.loads(capsys.readouterr().out)
     assert rc == 0
-    assert KEYS <= set(d)
+    assert set(d) >= KEYS
     assert d["format_version"] == 1
     assert d["period"] == pytest.approx(2 * math.pi / d["omega"], rel=1e-14)
     assert d["psi0"] == pytest.approx(2 * math.pi / 6, rel=1e-14)
