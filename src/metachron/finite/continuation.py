@@ -21,7 +21,7 @@ import scipy.sparse.linalg as spla
 
 from metachron.errors import NotConvergedError, ParameterError
 from metachron.finite.equations import TwistedEquations
-from metachron.finite.twisted import TwistedState, newton_solve, twisted_state
+from metachron.finite.twisted import TwistedState, harmonic_tail, newton_solve, twisted_state
 from metachron.operators import FlagellumGrid
 from metachron.types import FloatArray
 
@@ -96,10 +96,9 @@ def continue_in_eps(
     def solve_fixed(guess: FloatArray, e: float) -> TwistedState:
         sol = newton_solve(eqs, guess[:n], float(guess[n]), e, start.coefficients[1].copy())
         coeffs = eqs.basis.unpack(sol.x)
-        amp = np.max(np.abs(coeffs), axis=1)
         return TwistedState(dataclasses.replace(p, eps=e), start.winding, coeffs, sol.omega,
-                            sol.residual, sol.iterations,
-                            float(np.max(amp[-2:]) / np.max(amp)), start.omega_isolated)
+                            sol.residual, sol.iterations, harmonic_tail(coeffs),
+                            start.omega_isolated)
 
     for i, e in enumerate(targets):
         if abs(e - p.eps) <= 1e-14:

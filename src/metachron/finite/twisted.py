@@ -219,7 +219,8 @@ class TwistedState:
         }
 
 
-def _tail(coeffs: ComplexArray) -> float:
+def harmonic_tail(coeffs: ComplexArray) -> float:
+    """``max_{m > K - 2} max_xi |c_m| / max_m max_xi |c_m|`` (the convergence test)."""
     amp = np.max(np.abs(coeffs), axis=1)
     return float(np.max(amp[-2:]) / np.max(amp))
 
@@ -276,7 +277,7 @@ def solve_at(
                                params.coupling_decay)
         sol = newton_solve(eqs, eqs.basis.pack(guess), omega, params.eps, guess[1].copy())
         found = eqs.basis.unpack(sol.x)
-        tail = _tail(found)
+        tail = harmonic_tail(found)
         if n_harmonics is not None or tail <= tail_tol or k >= MAX_HARMONICS:
             return TwistedState(params, winding, found, sol.omega, sol.residual,
                                 sol.iterations, tail, omega_isolated)
