@@ -71,17 +71,18 @@ def test_bloch_spectrum_equals_the_full_arrays_floquet_spectrum(state: TwistedSt
     mono, closure = _array_monodromy(state, 160)
     assert np.max(np.abs(closure)) < 1e-8 * np.max(np.abs(state.coefficients))
     mu_full = np.linalg.eigvals(mono)
-    mu_full = mu_full[np.argsort(-np.abs(mu_full))][:12]
+    mu_full = mu_full[np.argsort(-np.abs(mu_full))][:11]  # 1 and five conjugate pairs
     lam = np.concatenate([
-        leading_exponents(state, k) if k <= N_C // 2 else np.conj(leading_exponents(state, N_C - k))
+        leading_exponents(state, k, 16) if k <= N_C // 2
+        else np.conj(leading_exponents(state, N_C - k, 16))
         for k in range(N_C)
     ])
     mu_bloch = np.exp(lam * state.period)
-    mu_bloch = mu_bloch[np.argsort(-np.abs(mu_bloch))][:12]
+    mu_bloch = mu_bloch[np.argsort(-np.abs(mu_bloch))]
     assert abs(mu_full[0] - 1.0) < 1e-9
     for mu in mu_full:  # each brute-force multiplier is one of the Bloch multipliers
         assert np.min(np.abs(mu_bloch - mu)) < 1e-7
-    np.testing.assert_allclose(np.sort(np.abs(mu_bloch)), np.sort(np.abs(mu_full)), atol=1e-7)
+    np.testing.assert_allclose(np.abs(mu_bloch[:11]), np.abs(mu_full), atol=1e-7)
 
 
 def test_weak_coupling_limit_is_the_phase_model() -> None:

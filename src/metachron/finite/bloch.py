@@ -40,23 +40,29 @@ from metachron.types import FloatArray
 
 #: Relative size below which harmonics of ``3 (D_2 H)^2`` are dropped from the Hill matrix.
 Q_DROP = 1e-15
+#: Default Hill truncation ``K_h`` (at most the state's ``K``): the leading exponents agree
+#: with ``K_h = K`` to round-off at the paper's parameters (docs/finite-coupling.md).
+HILL_HARMONICS = 15
 #: Default absolute tolerance of ``stable``: every growth rate below ``STABLE_TOL * omega``.
 STABLE_TOL = 1e-8
 
 
-def hill_matrix(state: TwistedState, k: int) -> sp.csc_matrix:
+def hill_matrix(state: TwistedState, k: int, n_harmonics: int | None = None) -> sp.csc_matrix:
     """Sparse Hill matrix ``S_k`` of Bloch block ``k`` (module docstring).
 
-    Unknowns ``p_m(xi_i)``, ``m = -K..K``, ordered grid-point-major
-    (``index = i (2K + 1) + m + K``).
+    Unknowns ``p_m(xi_i)``, ``m = -K_h..K_h``, ordered grid-point-major
+    (``index = i (2K_h + 1) + m + K_h``); ``K_h`` = ``n_harmonics`` (default
+    :data:`HILL_HARMONICS`), at most the state's ``K``; the coefficients ``Q_p`` always come
+    from the whole state.
     """
     p = state.params
     eqs = state.equations()
     kk = state.n_harmonics
+    kh = min(HILL_HARMONICS if n_harmonics is None else int(n_harmonics), kk)
     n = eqs.grid.n
     qp = eqs.cubic_harmonics(state.coefficients)
     q_full = np.concatenate([np.conj(qp[:0:-1]), qp])  # p = -(2K+1)..2K+1
-    m = np.arange(-kk, kk + 1)
+    m = np.arange(-kh, kh + 1)
     dof = m.size
     g = gains(m, state.psi0, p.eps, 2.0 * math.pi * k / p.n_flagella, p.coupling_range,
               p.coupling_decay)
@@ -102,25 +108,30 @@ def _select(values: ComplexArray, vectors: ComplexArray, omega: float, n_harmoni
     return vals, share
 
 
-def hill_spectrum(state: TwistedState, k: int) -> ComplexArray:
+def hill_spectrum(state: TwistedState, k: int, n_harmonics: int | None = None) -> ComplexArray:
     """All resolved exponents of block ``k`` in ``|Im lambda| <= omega/2`` (dense eigensolver;
     small grids), sorted by decreasing real part."""
-    vals, vecs = scipy.linalg.eig(hill_matrix(state, k).toarray())
-    sel, share = _select(vals, vecs, state.omega, state.n_harmonics)
+    mat = hill_matrix(state, k, n_harmonics)
+    vals, vecs = scipy.linalg.eig(mat.toarray())
+    kh = (mat.shape[0] // state.params.n_intervals - 1) // 2
+    sel, share = _select(vals, vecs, state.omega, kh)
     sel = sel[share > 0.5]
     out: ComplexArray = sel[np.argsort(-sel.real)]
     return out
 
 
 def leading_exponents(state: TwistedState, k: int, n_eigs: int = 10,
-                      sigma: float | None = None) -> ComplexArray:
+                      sigma: float | None = None, n_harmonics: int | None = None,
+                      ) -> ComplexArray:
     """Exponents of block ``k`` with the largest real parts, in ``|Im| <= omega/2``.
 
     Shift-invert Arnoldi about ``sigma`` (default ``0.05 omega``) for the ``n_eigs``
     eigenvalues of the Hill matrix nearest it, keeping the resolved ones (more than half of
-    the eigenvector on ``|m| <= K/2``); sorted by decreasing real part.
+    the eigenvector on ``|m| <= K/2``); sorted by decreasing real part. ``n_harmonics``: the
+    Hill truncation ``K_h`` (:func:`hill_matrix`).
     """
-    mat = hill_matrix(state, k)
+    mat = hill_matrix(state, k, n_harmonics)
+    kh = (mat.shape[0] // state.params.n_intervals - 1) // 2
     shift = 0.05 * state.omega if sigma is None else sigma
     nev = min(n_eigs, mat.shape[0] - 2)
     shifted = (mat - shift * sp.identity(mat.shape[0], format="csc")).tocsc()
@@ -132,7 +143,7 @@ def leading_exponents(state: TwistedState, k: int, n_eigs: int = 10,
     except spla.ArpackNoConvergence as exc:
         raise NotConvergedError(f"Hill eigenvalues of block k = {k} did not converge") from exc
     vals = shift + 1.0 / nu
-    sel, share = _select(vals, vecs, state.omega, state.n_harmonics)
+    sel, share = _select(vals, vecs, state.omega, kh)
     sel = sel[share > 0.5]
     out: ComplexArray = sel[np.argsort(-sel.real)]
     return out
@@ -194,17 +205,23 @@ class BlochSpectrum:
 
 
 def bloch_spectrum(state: TwistedState, n_eigs: int = 10, tol: float = STABLE_TOL,
-                   neutral_tol: float = 1e-7) -> BlochSpectrum:
+                   neutral_tol: float = 1e-7, n_harmonics: int | None = None,
+                   blocks: dict[int, ComplexArray] | None = None) -> BlochSpectrum:
     """Leading Floquet exponent of each Bloch block ``k = 0..N_c - 1`` (module docstring).
 
     ``neutral_tol`` (relative to ``omega``) decides which exponents count as neutral; exactly
     one is expected (block 0). Raises :class:`NotConvergedError` if none is found.
+    ``n_harmonics``: the Hill truncation (:func:`hill_matrix`); ``blocks``: already computed
+    :func:`leading_exponents` by ``k`` (``0..N_c/2``), reused.
     """
     n_c = state.params.n_flagella
     half = n_c // 2
     lead: dict[int, ComplexArray] = {}
     for k in range(half + 1):
-        lead[k] = leading_exponents(state, k, n_eigs)
+        if blocks is not None and k in blocks:
+            lead[k] = blocks[k]
+        else:
+            lead[k] = leading_exponents(state, k, n_eigs, n_harmonics=n_harmonics)
     atol = neutral_tol * state.omega
     n_neutral = 0
     for k in range(n_c):
