@@ -1,0 +1,293 @@
+"""Generate docs/finite-coupling.md: exact twisted states and their stability at finite eps.
+
+Usage: ``python benchmarks/finite_coupling.py docs/`` (about 15-25 min on 2 cores).
+Writes ``docs/finite-coupling.md``, ``docs/figures/finite_*.png`` and
+``docs/finite_data/*.csv``. Every number in the page comes from this script.
+
+States with the same ``psi_0 = 2 pi n / N_c`` are the same orbit, and Bloch blocks with the
+same ``(psi_0, q = 2 pi k / N_c)`` the same eigenproblem, so both are cached by the reduced
+fractions ``n / N_c`` and ``k / N_c`` (N_c = 50 is then free given N_c = 100).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import sys
+import time
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from metachron.finite.bloch import leading_exponents
+from metachron.finite.twisted import TwistedState, closure_error, twisted_state
+from metachron.phase.reduction import phase_reduce
+from metachron.phase.stability import twisted_state_stability
+
+EPS = 0.4
+RINGS = (10, 30, 50, 70, 100)
+#: Largest |n| each ring reached in the simulations (docs/theory.md, Sec. 4).
+SIM_MAX_N = {10: 0, 30: 1, 50: 2, 70: 2, 100: 2}
+BAND_RINGS = (10, 30)
+BAND_EPS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.45)
+TOL = 1e-8  # stable: every growth rate < TOL * omega
+
+_states: dict[tuple[Fraction, float], TwistedState] = {}
+_blocks: dict[tuple[Fraction, Fraction, float], np.ndarray] = {}
+
+
+def state(n_c: int, n: int, eps: float) -> TwistedState:
+    key = (Fraction(n, n_c), eps)
+    if key not in _states:
+        f = key[0]
+        _states[key] = twisted_state(f.denominator, f.numerator, eps=eps)
+    base = _states[key]
+    return dataclasses.replace(base, params=dataclasses.replace(base.params, n_flagella=n_c),
+                               winding=n)
+
+
+def block(st: TwistedState, k: int) -> np.ndarray:
+    n_c = st.params.n_flagella
+    key = (Fraction(st.winding, n_c), Fraction(k, n_c), st.params.eps)
+    if key not in _blocks:
+        _blocks[key] = leading_exponents(st, k)
+    return _blocks[key]
+
+
+@dataclasses.dataclass
+class Row:
+    n_c: int
+    n: int
+    eps: float
+    psi0: float
+    omega: float
+    max_growth: float
+    critical_k: int
+    critical_freq: float
+    stable: bool
+
+
+def analyse(n_c: int, n: int, eps: float) -> Row:
+    st = state(n_c, n, eps)
+    best, best_k, best_f = -math.inf, -1, math.nan
+    for k in range(n_c // 2 + 1):
+        vals = block(st, k)
+        if k == 0:  # leave out the neutral phase mode
+            vals = vals[np.abs(vals) > 1e-7 * st.omega]
+        if vals.size and vals[0].real > best:
+            best, best_k, best_f = float(vals[0].real), k, float(abs(vals[0].imag))
+    return Row(n_c, n, eps, st.psi0, st.omega, best, best_k, best_f, best < TOL * st.omega)
+
+
+def kind(row: Row) -> str:
+    if row.stable:
+        return ""
+    ratio = row.critical_freq / row.omega
+    if ratio < 1e-6:
+        return "real exponent (steady bifurcation)"
+    if abs(ratio - 0.5) < 1e-6:
+        return "exponent at omega/2 (period doubling)"
+    return f"complex pair, Im = {ratio:.3f} omega (torus / Neimark-Sacker)"
+
+
+def perturbed_growth(n_c: int, n: int, t_end: float = 50.0) -> tuple[float, float]:
+    """Simulate the ring from the exact state plus a relative kick of 1e-4 (sbdf2, T/2000)
+    and fit the growth rate of its distance from the orbit, after removing the neutral global
+    time shift: ``min_s max |h(t) - h_twisted(t + s)| / max |h|`` (fit over t in [10, 50],
+    values above 3e-2, where the growth saturates, left out)."""
+    from metachron.model import ArrayModel
+    from metachron.schemes import get_scheme
+
+    st = state(n_c, n, EPS)
+    model = ArrayModel(st.params)
+    rng = np.random.default_rng(np.random.SeedSequence(2026))
+    h0 = st.array_state(0.0)
+    scale = float(np.max(np.abs(h0)))
+    h0 = h0 + 1e-4 * scale * rng.standard_normal(h0.shape)
+    dt = st.period / 2000
+    stepper = get_scheme("sbdf2")(model, dt, h0)
+    per = max(1, round(0.5 / dt))
+    times, dist = [], []
+    shift = 0.0
+    for i in range(int(t_end / (per * dt))):
+        stepper.advance(per)
+        t = (i + 1) * per * dt
+        h = model.basis.from_modes(stepper.u)
+        for _ in range(4):  # Gauss-Newton for the global time shift
+            a = st.array_state(t + shift)
+            da = (st.array_state(t + shift + 1e-6) - st.array_state(t + shift - 1e-6)) / 2e-6
+            shift += float(np.sum((h - a) * da) / np.sum(da * da))
+        times.append(t)
+        dist.append(float(np.max(np.abs(h - st.array_state(t + shift)))) / scale)
+    tt, dd = np.asarray(times), np.asarray(dist)
+    sel = (tt >= 10.0) & (dd < 3e-2)
+    slope = float(np.polyfit(tt[sel], np.log(dd[sel]), 1)[0]) if sel.sum() >= 5 else math.nan
+    return slope, float(dd[-1])
+
+
+def main(out: Path) -> None:
+    t_start = time.perf_counter()
+    red = phase_reduce((12.0, 1.5, 0.15), n_theta=256, check_closure=False)
+    gamma, omega_iso = red.gamma, red.omega
+    data = out / "finite_data"
+    figs = out / "figures"
+    data.mkdir(parents=True, exist_ok=True)
+    figs.mkdir(parents=True, exist_ok=True)
+
+    # 1. stable winding numbers at eps = 0.4
+    rows: list[Row] = []
+    for n_c in RINGS:
+        for n in range(0, n_c // 4 + 2):
+            rows.append(analyse(n_c, n, EPS))
+            print(f"  N_c={n_c} n={n}: {rows[-1].max_growth:+.4g} (k={rows[-1].critical_k}) "
+                  f"[{time.perf_counter() - t_start:.0f} s]", flush=True)
+    t_rings = time.perf_counter() - t_start
+    # 2. band against eps
+    band: list[Row] = []
+    for n_c in BAND_RINGS:
+        for eps in BAND_EPS:
+            for n in range(0, n_c // 4 + 2):
+                band.append(rows[[r.n_c for r in rows].index(n_c) + n] if eps == EPS
+                            else analyse(n_c, n, eps))
+    # 3. direct simulation of unstable and stable states
+    checks = []
+    for n_c, n in ((10, 1), (30, 3), (30, 1)):
+        r = next(x for x in rows if (x.n_c, x.n) == (n_c, n))
+        slope, final = perturbed_growth(n_c, n)
+        checks.append((n_c, n, r.max_growth, slope, final))
+    closure = {(n_c, n): closure_error(state(n_c, n, EPS)) for n_c, n in ((30, 1), (100, 1))}
+    t_all = time.perf_counter() - t_start
+
+    with (data / "stability_eps0.4.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([f.name for f in dataclasses.fields(Row)] + ["omega_gain", "omega_gamma_gain"])
+        for r in rows:
+            g1 = omega_iso / (1 - 2 * EPS * math.cos(r.psi0))
+            gg = omega_iso / (1 - EPS * float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0))))
+            w.writerow([*dataclasses.astuple(r), g1, gg])
+    with (data / "stability_band.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([f.name for f in dataclasses.fields(Row)])
+        for r in band:
+            w.writerow(dataclasses.astuple(r))
+
+    # figures
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n_c in RINGS:
+        rr = [r for r in rows if r.n_c == n_c]
+        ax.plot([r.psi0 for r in rr], [r.max_growth for r in rr], "o-", ms=3, label=f"N_c = {n_c}")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("psi_0 = 2 pi n / N_c")
+    ax.set_ylabel("max growth rate over Bloch k")
+    ax.set_title(f"exact twisted states, eps = {EPS}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figs / "finite_growth.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n_c in BAND_RINGS:
+        for n in range(0, n_c // 4 + 2):
+            rr = [r for r in band if r.n_c == n_c and r.n == n]
+            if n_c != 30:
+                continue
+            e = np.array([r.eps for r in rr])
+            om = np.array([r.omega for r in rr])
+            st = np.array([r.stable for r in rr])
+            line = ax.plot(e, om, ":", lw=1)[0]
+            ax.plot(e, np.where(st, om, np.nan), "-", lw=2, color=line.get_color(), label=f"n={n}")
+    ax.set_xlabel("eps")
+    ax.set_ylabel("omega")
+    ax.set_title("twisted states of N_c = 30 against eps (solid: stable)")
+    ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    fig.savefig(figs / "finite_branches.png", dpi=110)
+    plt.close(fig)
+
+    # page
+    L: list[str] = []
+    L.append("# Exact twisted states at finite coupling\n")
+    L.append("*Generated by `python benchmarks/finite_coupling.py docs/` "
+             f"({t_all / 60:.0f} min on this machine); do not edit by hand.*\n")
+    L.append("The phase reduction of Sec. IV holds for eps -> 0. This page computes the "
+             "twisted states of a ring exactly at the paper's eps = 0.4 (up to the grid: "
+             "L = 12, dx = 0.15, c = 1.5) as periodic orbits by harmonic balance in time "
+             "(`metachron twisted`, `metachron.finite`), and their stability by Floquet-Bloch "
+             "analysis (Hill's method; block k = Bloch wave number q = 2 pi k / N_c). "
+             f"Stable means every growth rate is below {TOL:g} omega. The checks behind the "
+             "method (Eq. 8 for n = 0 to 1e-11, the ensemble's omega for N_c = 30, n = 1, the "
+             "Bloch spectrum against the brute-force monodromy of a 6-ring, the weak-coupling "
+             "limit against the phase model) are tests in `tests/test_finite_*.py`.\n")
+    L.append(f"Isolated flagellum on this grid: omega_iso = {omega_iso:.6f}. Closure of the "
+             "exact states in the simulator (sbdf2, 4096 steps per period, one period): "
+             + ", ".join(f"N_c = {a}, n = {b}: {v:.2e}" for (a, b), v in closure.items())
+             + " (the scheme's O(dt^2) error).\n")
+    L.append("## 1. Which winding numbers are stable at eps = 0.4\n")
+    L.append("| N_c | exactly stable n (n >= 0; -n is the mirror image) | phase model "
+             "(reduced Gamma) | largest abs n in the simulations (docs/theory.md) |")
+    L.append("| --- | --- | --- | --- |")
+    for n_c in RINGS:
+        st_n = [r.n for r in rows if r.n_c == n_c and r.stable]
+        ph = twisted_state_stability(red.coupling, n_c, EPS, omega_iso)
+        ph_n = [m for m in ph.stable if m >= 0]
+        L.append(f"| {n_c} | {st_n} | 0..{max(ph_n)} (abs n < N_c/4) | {SIM_MAX_N[n_c]} |")
+    L.append("")
+    L.append("Per state (max growth rate over all Bloch blocks, the block that is most "
+             "unstable, and the kind of its exponent):\n")
+    L.append("| N_c | n | psi_0 | omega | max growth rate | critical k | kind |")
+    L.append("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        L.append(f"| {r.n_c} | {r.n} | {r.psi0:.4f} | {r.omega:.6f} | {r.max_growth:+.4e} | "
+                 f"{r.critical_k} | {kind(r) or 'stable'} |")
+    L.append("")
+    L.append("![growth](figures/finite_growth.png)\n")
+    L.append("**Direct check in the simulator.** The ring started on the exact state plus a "
+             "random relative kick of 1e-4 (sbdf2, dt = T/2000); the distance from the twisted "
+             "orbit, after removing the neutral global time shift, grows or decays at the "
+             "fitted rate (t = 10 to 50):\n")
+    L.append("| N_c | n | Bloch max growth rate | fitted growth in the simulation | "
+             "distance at t = 50 |")
+    L.append("| --- | --- | --- | --- | --- |")
+    for n_c, n, pred, slope, final in checks:
+        L.append(f"| {n_c} | {n} | {pred:+.4f} | {slope:+.4f} | {final:.2e} |")
+    L.append("")
+    L.append("## 2. The stable band from eps = 0 to 0.45\n")
+    L.append("| N_c | eps | stable n >= 0 | first unstable n: critical k, kind |")
+    L.append("| --- | --- | --- | --- |")
+    for n_c in BAND_RINGS:
+        for eps in BAND_EPS:
+            rr = [r for r in band if r.n_c == n_c and r.eps == eps]
+            stab = [r.n for r in rr if r.stable]
+            first = next((r for r in rr if not r.stable), None)
+            desc = (f"n = {first.n}: k = {first.critical_k}, {kind(first)}" if first
+                    else "none up to N_c/4 + 1")
+            L.append(f"| {n_c} | {eps:g} | {stab} | {desc} |")
+    L.append("")
+    L.append("![branches](figures/finite_branches.png)\n")
+    L.append("## 3. omega(n) against the gain formulas of docs/theory.md\n")
+    L.append("| N_c | n | psi_0 | omega exact | gain omega/(1 - 2 eps cos psi_0) | "
+             "Gamma-weighted gain |")
+    L.append("| --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        if r.n_c not in (30, 100) or r.n > 8:
+            continue
+        g1 = omega_iso / (1 - 2 * EPS * math.cos(r.psi0))
+        gg = omega_iso / (1 - EPS * float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0))))
+        L.append(f"| {r.n_c} | {r.n} | {r.psi0:.4f} | {r.omega:.6f} | {g1:.6f} "
+                 f"({g1 / r.omega - 1:+.2e}) | {gg:.6f} ({gg / r.omega - 1:+.2e}) |")
+    L.append("")
+    L.append(f"Timing: all rings at eps = 0.4 took {t_rings:.0f} s, everything {t_all:.0f} s "
+             "(2 shared cores).\n")
+    (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
+    print(f"done in {t_all:.0f} s")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs"))
