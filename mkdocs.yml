@@ -81,6 +81,7 @@ nav:
       - Reproduction report: reproduction/report.md
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
+      - Exact twisted states at finite coupling: finite-coupling.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - API reference:
@@ -92,5 +93,6 @@ nav:
       - Ensembles: api/ensemble.md
       - Phase reduction: api/phase-reduction.md
       - Phase model and theory: api/phase-model.md
+      - Finite coupling: api/finite.md
       - Plotting: api/plotting.md
       - Reproduction: api/reproduce.md

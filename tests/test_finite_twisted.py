@@ -125,3 +125,17 @@ def test_bad_parameters_are_refused(kwargs: dict[str, object], name: str) -> Non
     with pytest.raises(ParameterError) as info:
         twisted_state(**args)  # type: ignore[arg-type]
     assert info.value.name == name
+
+
+@pytest.mark.slow
+def test_continuation_lands_on_the_direct_solutions() -> None:
+    """Pseudo-arclength from eps = 0.05 reaches the same orbits as Newton from the isolated
+    cycle at each eps (the branch is the one the direct solve finds)."""
+    from metachron.finite.continuation import branch
+
+    br = branch(10, 1, np.array([0.05, 0.25, 0.4]), dx=0.3, n_harmonics=15)
+    assert br.folds == ()
+    for st in br.states:
+        direct = twisted_state(10, 1, eps=st.params.eps, dx=0.3, n_harmonics=15)
+        assert st.omega == pytest.approx(direct.omega, rel=1e-11)
+        assert st.params.eps == direct.params.eps
