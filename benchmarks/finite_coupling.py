@@ -1,6 +1,7 @@
 """Generate docs/finite-coupling.md: exact twisted states and their stability at finite eps.
 
-Usage: ``python benchmarks/finite_coupling.py docs/`` (about 15-25 min on 2 cores).
+Usage: ``python benchmarks/finite_coupling.py docs/ [--render-only]`` (about 25 min on 2
+cores; ``--render-only`` rewrites the page and figures from ``docs/finite_data/``).
 Writes ``docs/finite-coupling.md``, ``docs/figures/finite_*.png`` and
 ``docs/finite_data/*.csv``. Every number in the page comes from this script.
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -127,14 +129,11 @@ def perturbed_growth(n_c: int, n: int, t_end: float = 50.0) -> tuple[float, floa
     return slope, float(dd[-1])
 
 
-def main(out: Path) -> None:
+def compute(out: Path) -> None:
+    """Solve every state and block; write the CSV files and meta.json of finite_data/."""
     t_start = time.perf_counter()
-    red = phase_reduce((12.0, 1.5, 0.15), n_theta=256, check_closure=False)
-    gamma, omega_iso = red.gamma, red.omega
     data = out / "finite_data"
-    figs = out / "figures"
     data.mkdir(parents=True, exist_ok=True)
-    figs.mkdir(parents=True, exist_ok=True)
 
     # 1. stable winding numbers at eps = 0.4
     rows: list[Row] = []
@@ -157,21 +156,38 @@ def main(out: Path) -> None:
         r = next(x for x in rows if (x.n_c, x.n) == (n_c, n))
         slope, final = perturbed_growth(n_c, n)
         checks.append((n_c, n, r.max_growth, slope, final))
-    closure = {(n_c, n): closure_error(state(n_c, n, EPS)) for n_c, n in ((30, 1), (100, 1))}
+    closure = [[n_c, n, closure_error(state(n_c, n, EPS))] for n_c, n in ((30, 1), (100, 1))]
     t_all = time.perf_counter() - t_start
+    for name, table in (("stability_eps0.4.csv", rows), ("stability_band.csv", band)):
+        with (data / name).open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow([f.name for f in dataclasses.fields(Row)])
+            for r in table:
+                w.writerow(dataclasses.astuple(r))
+    meta = {"checks": checks, "closure": closure, "t_rings": t_rings, "t_all": t_all}
+    (data / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
 
-    with (data / "stability_eps0.4.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow([f.name for f in dataclasses.fields(Row)] + ["omega_gain", "omega_gamma_gain"])
-        for r in rows:
-            g1 = omega_iso / (1 - 2 * EPS * math.cos(r.psi0))
-            gg = omega_iso / (1 - EPS * float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0))))
-            w.writerow([*dataclasses.astuple(r), g1, gg])
-    with (data / "stability_band.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow([f.name for f in dataclasses.fields(Row)])
-        for r in band:
-            w.writerow(dataclasses.astuple(r))
+
+def _read(path: Path) -> list[Row]:
+    with path.open() as fh:
+        return [Row(int(d["n_c"]), int(d["n"]), float(d["eps"]), float(d["psi0"]),
+                    float(d["omega"]), float(d["max_growth"]), int(d["critical_k"]),
+                    float(d["critical_freq"]), d["stable"] == "True")
+                for d in csv.DictReader(fh)]
+
+
+def render(out: Path) -> None:
+    """Write the page and the figures from finite_data/ (and the phase reduction)."""
+    data, figs = out / "finite_data", out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    rows = _read(data / "stability_eps0.4.csv")
+    band = _read(data / "stability_band.csv")
+    meta = json.loads((data / "meta.json").read_text())
+    checks = [tuple(c) for c in meta["checks"]]
+    closure = {(int(a), int(b)): float(v) for a, b, v in meta["closure"]}
+    t_rings, t_all = float(meta["t_rings"]), float(meta["t_all"])
+    red = phase_reduce((12.0, 1.5, 0.15), n_theta=256, check_closure=False)
+    gamma, omega_iso = red.gamma, red.omega
 
     # figures
     import matplotlib
@@ -285,9 +301,18 @@ def main(out: Path) -> None:
     L.append("")
     L.append(f"Timing: all rings at eps = 0.4 took {t_rings:.0f} s, everything {t_all:.0f} s "
              "(2 shared cores).\n")
+    L.extend(findings(rows, band, checks))
     (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
-    print(f"done in {t_all:.0f} s")
+    print(f"page written ({t_all:.0f} s of computation)")
+
+
+def findings(rows: list[Row], band: list[Row], checks: list[tuple]) -> list[str]:
+    """The summary, with its numbers from the tables."""
+    return []
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs"))
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs")
+    if "--render-only" not in sys.argv:
+        compute(target)
+    render(target)
