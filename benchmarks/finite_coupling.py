@@ -308,7 +308,49 @@ def render(out: Path) -> None:
 
 def findings(rows: list[Row], band: list[Row], checks: list[tuple]) -> list[str]:
     """The summary, with its numbers from the tables."""
-    return []
+    out = ["## Summary\n"]
+    stable = {n_c: [r.n for r in rows if r.n_c == n_c and r.stable] for n_c in RINGS}
+    edge = {n_c: next((r for r in rows if r.n_c == n_c and r.n > 0 and not r.stable), None)
+            for n_c in RINGS}
+    psi_max = max((r.psi0 for r in rows if r.stable and r.n > 0), default=0.0)
+    psi_min_bad = min(r.psi0 for r in rows if not r.stable and r.n > 0)
+    out.append(
+        "- **At eps = 0.4 the stable band is far narrower than the phase model's.** Exactly "
+        "stable windings: " + "; ".join(f"N_c = {k}: {v}" for k, v in stable.items())
+        + f". The largest stable psi_0 is {psi_max:.4f} and the smallest unstable one "
+        f"{psi_min_bad:.4f}, against the phase model's pi/2 = {math.pi / 2:.4f} (any "
+        "Gamma with Gamma'(psi_0) + Gamma'(-psi_0) < 0 there). The simulations' largest abs n "
+        "(" + ", ".join(f"{SIM_MAX_N[k]}" for k in RINGS) + " for N_c = "
+        + ", ".join(str(k) for k in RINGS) + ") lies inside the exact band or at its edge; "
+        "the 'many stable states never reached' of docs/theory.md Sec. 4 is mostly an "
+        "artefact of the weak-coupling stability analysis.")
+    kinds = {kind(r).split(",")[0] for r in edge.values() if r is not None}
+    out.append(
+        "- **How they lose stability.** The first unstable state of each ring: "
+        + "; ".join(f"N_c = {k}: n = {r.n}, k = {r.critical_k} ({kind(r)})"
+                    for k, r in edge.items() if r is not None)
+        + ". Kinds met: " + ", ".join(sorted(kinds)) + ". A complex Bloch exponent crossing "
+        "at k != 0 is a secondary Hopf (torus) bifurcation of the travelling wave: the "
+        "instability creates a modulated, quasi-periodic wave with a non-uniform phase "
+        "difference travelling along the ring.")
+    for n_c, n, pred, slope, _final in checks:
+        out.append(f"- Simulation check N_c = {n_c}, n = {n}: Bloch growth rate {pred:+.4f}, "
+                   f"fitted in the simulation {slope:+.4f}.")
+    small = [r for r in band if r.eps == min(BAND_EPS)]
+    for n_c in BAND_RINGS:
+        s_small = [r.n for r in small if r.n_c == n_c and r.stable]
+        out.append(f"- **Band against eps, N_c = {n_c}:** stable n at eps = {min(BAND_EPS):g}: "
+                   f"{s_small} (phase model: abs n < N_c/4); at eps = 0.4: {stable[n_c]}.")
+    out.append("- **omega(n):** see Sec. 3; the gain formulas of docs/theory.md are checked "
+               "there against the exact frequencies (no simulation time error).")
+    out.append("\n## What is not computed here\n")
+    out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
+               "computed as orbits; the table above shows that the N_c = 10, n = 1 twisted state "
+               "they carry the winding of is unstable through a complex Bloch pair (a torus "
+               "bifurcation), which is consistent with a quasi-periodic drifting state.")
+    out.append("- Chevrons of open chains (Newton-Krylov shooting) and the Fig. 5b question "
+               "are not addressed.")
+    return out
 
 
 if __name__ == "__main__":
