@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import json
 import math
 import sys
 import time
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -301,12 +303,12 @@ def render(out: Path) -> None:
     L.append("")
     L.append(f"Timing: all rings at eps = 0.4 took {t_rings:.0f} s, everything {t_all:.0f} s "
              "(2 shared cores).\n")
-    L.extend(findings(rows, band, checks))
+    L.extend(findings(rows, band, checks, gamma))
     (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
     print(f"page written ({t_all:.0f} s of computation)")
 
 
-def findings(rows: list[Row], band: list[Row], checks: list[tuple]) -> list[str]:
+def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) -> list[str]:
     """The summary, with its numbers from the tables."""
     out = ["## Summary\n"]
     stable = {n_c: [r.n for r in rows if r.n_c == n_c and r.stable] for n_c in RINGS}
@@ -314,35 +316,75 @@ def findings(rows: list[Row], band: list[Row], checks: list[tuple]) -> list[str]
             for n_c in RINGS}
     psi_max = max((r.psi0 for r in rows if r.stable and r.n > 0), default=0.0)
     psi_min_bad = min(r.psi0 for r in rows if not r.stable and r.n > 0)
+    ph_max = {n_c: n_c // 4 if n_c % 4 else n_c // 4 - 1 for n_c in RINGS}
     out.append(
         "- **At eps = 0.4 the stable band is far narrower than the phase model's.** Exactly "
-        "stable windings: " + "; ".join(f"N_c = {k}: {v}" for k, v in stable.items())
+        "stable windings n >= 0: " + "; ".join(f"N_c = {k}: 0..{max(v)}" for k, v in stable.items())
+        + ", against the phase model's 0.." + "/".join(str(ph_max[k]) for k in RINGS)
         + f". The largest stable psi_0 is {psi_max:.4f} and the smallest unstable one "
-        f"{psi_min_bad:.4f}, against the phase model's pi/2 = {math.pi / 2:.4f} (any "
-        "Gamma with Gamma'(psi_0) + Gamma'(-psi_0) < 0 there). The simulations' largest abs n "
-        "(" + ", ".join(f"{SIM_MAX_N[k]}" for k in RINGS) + " for N_c = "
-        + ", ".join(str(k) for k in RINGS) + ") lies inside the exact band or at its edge; "
-        "the 'many stable states never reached' of docs/theory.md Sec. 4 is mostly an "
-        "artefact of the weak-coupling stability analysis.")
+        f"{psi_min_bad:.4f} (over these rings), against the phase model's edge pi/2. The "
+        "simulations' largest abs n (" + "/".join(str(SIM_MAX_N[k]) for k in RINGS)
+        + ") is inside the exact band everywhere. For "
+        + ", ".join(f"N_c = {k}" for k in RINGS if max(stable[k]) == SIM_MAX_N[k])
+        + " the simulations reach the whole stable band; for "
+        + ", ".join(f"N_c = {k}" for k in RINGS if max(stable[k]) > SIM_MAX_N[k])
+        + " stable states with larger abs n exist that the simulations never reached, so "
+        "basins still matter there, but the states 'stable and never reached' are "
+        + ", ".join(f"{2 * (max(stable[k]) - SIM_MAX_N[k])}" for k in RINGS)
+        + " rather than the phase model's "
+        + ", ".join(f"{2 * (ph_max[k] - SIM_MAX_N[k])}" for k in RINGS)
+        + " (docs/theory.md Sec. 4).")
     kinds = {kind(r).split(",")[0] for r in edge.values() if r is not None}
     out.append(
         "- **How they lose stability.** The first unstable state of each ring: "
         + "; ".join(f"N_c = {k}: n = {r.n}, k = {r.critical_k} ({kind(r)})"
                     for k, r in edge.items() if r is not None)
         + ". Kinds met: " + ", ".join(sorted(kinds)) + ". A complex Bloch exponent crossing "
-        "at k != 0 is a secondary Hopf (torus) bifurcation of the travelling wave: the "
-        "instability creates a modulated, quasi-periodic wave with a non-uniform phase "
-        "difference travelling along the ring.")
-    for n_c, n, pred, slope, _final in checks:
-        out.append(f"- Simulation check N_c = {n_c}, n = {n}: Bloch growth rate {pred:+.4f}, "
-                   f"fitted in the simulation {slope:+.4f}.")
+        "at k != 0 is a secondary Hopf (torus, Neimark-Sacker) bifurcation of the travelling "
+        "wave: if it is supercritical it creates a modulated, quasi-periodic wave whose "
+        "phase differences are non-uniform and travel along the ring (whether it is super- "
+        "or subcritical is not computed here).")
+    for n_c, n, pred, slope, final in checks:
+        if pred > 0:
+            out.append(f"- Simulation check N_c = {n_c}, n = {n}: Bloch growth rate "
+                       f"{pred:+.4f}, fitted in the simulation {slope:+.4f} "
+                       f"({slope / pred - 1:+.0%}; the fit window also holds the decay of the "
+                       "kick's stable components).")
+        else:
+            out.append(f"- Simulation check N_c = {n_c}, n = {n} (stable): the kick decays "
+                       f"to {final:.1e} by t = 50, the offset of sbdf2's own orbit from the "
+                       "exact one (O(dt^2)); the fitted rate is limited by that floor, not a "
+                       "measurement of the exponent.")
     small = [r for r in band if r.eps == min(BAND_EPS)]
     for n_c in BAND_RINGS:
         s_small = [r.n for r in small if r.n_c == n_c and r.stable]
         out.append(f"- **Band against eps, N_c = {n_c}:** stable n at eps = {min(BAND_EPS):g}: "
                    f"{s_small} (phase model: abs n < N_c/4); at eps = 0.4: {stable[n_c]}.")
-    out.append("- **omega(n):** see Sec. 3; the gain formulas of docs/theory.md are checked "
-               "there against the exact frequencies (no simulation time error).")
+    for n_c in BAND_RINGS:
+        counts = [len([r for r in band if r.n_c == n_c and r.eps == e and r.stable])
+                  for e in BAND_EPS]
+        if any(b > a for a, b in itertools.pairwise(counts)):
+            out.append(f"- The band of N_c = {n_c} is not monotone in eps (stable counts "
+                       f"{counts} at eps = {list(BAND_EPS)}): a state can lose and regain "
+                       "stability as eps grows (the critical block's exponent crosses back).")
+    sel = [r for r in rows if r.n_c in (30, 100) and 0 < r.n <= 8]
+    iso = rows[0].omega * (1 - 2 * EPS)  # n = 0: omega_iso / (1 - 2 eps)
+    err_g = [iso / (1 - 2 * EPS * math.cos(r.psi0)) / r.omega - 1 for r in sel]
+
+    def gw(r: Row) -> float:
+        total = float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0)))
+        return iso / (1 - EPS * total) / r.omega - 1
+
+    err_w = [gw(r) for r in sel]
+    n1 = next(r for r in sel if (r.n_c, r.n) == (30, 1))
+    out.append(
+        f"- **omega(n):** against the exact frequencies (0 < n <= 8 of N_c = 30 and 100) "
+        f"the plain gain formula is off by {min(err_g):+.1e} to {max(err_g):+.1e}, the "
+        f"Gamma-weighted gain by {min(err_w):+.1e} to {max(err_w):+.1e} (Sec. 3). At "
+        f"N_c = 30, n = 1 the Gamma-weighted gain is {gw(n1):+.1e} off the exact omega: "
+        "its closer agreement with the simulated 5.1340 (docs/theory.md Sec. 2) is partly "
+        "the simulation's own time error of about that size (sbdf2 at dt = 4e-3 puts the "
+        "in-phase state 1.75e-4 low), which the exact states do not have.")
     out.append("\n## What is not computed here\n")
     out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
                "computed as orbits; the table above shows that the N_c = 10, n = 1 twisted state "

@@ -10,7 +10,8 @@ having nearly one harmonic, gives the guess ``omega = omega_iso / g_1`` (docs/th
 Sec. 2); if Newton does not converge from there the state is continued in ``eps`` from
 ``eps = 0``.
 
-The number of harmonics ``K`` is chosen by a convergence test: ``K`` grows until the
+The number of harmonics ``K`` is chosen by a convergence test: ``K`` grows (from
+:data:`START_HARMONICS`, by 4) until the
 coefficients' tail ``max_{m > K - 2} |c_m| / max_m |c_m|`` is below ``tail_tol``.
 """
 
@@ -34,6 +35,8 @@ from metachron.types import FloatArray
 
 #: Largest number of harmonics accepted.
 MAX_HARMONICS = 128
+#: First ``K`` of the convergence test (the paper's parameters need 23 to 31).
+START_HARMONICS = 19
 #: Default relative size of the dropped harmonics at which ``K`` is accepted.
 TAIL_TOL = 1e-12
 
@@ -264,11 +267,11 @@ def solve_at(
 ) -> TwistedState:
     """Newton from ``(coeffs, omega)`` at ``params.eps``, growing ``K`` until converged.
 
-    With ``n_harmonics`` given, ``K`` is fixed; otherwise it starts at the guess's ``K`` and
-    grows by 4 until :attr:`TwistedState.tail` is below ``tail_tol`` (at most
-    :data:`MAX_HARMONICS`).
+    With ``n_harmonics`` given, ``K`` is fixed; otherwise it starts at the guess's ``K`` (at
+    least :data:`START_HARMONICS`) and grows by 4 until :attr:`TwistedState.tail` is below
+    ``tail_tol`` (at most :data:`MAX_HARMONICS`).
     """
-    k = n_harmonics if n_harmonics is not None else max(7, coeffs.shape[0] - 1)
+    k = n_harmonics if n_harmonics is not None else max(START_HARMONICS, coeffs.shape[0] - 1)
     grid = FlagellumGrid(params.length, params.dx)
     psi0 = 2.0 * math.pi * winding / params.n_flagella
     guess = _resize(coeffs, k)
@@ -326,7 +329,8 @@ def twisted_state(
     winding = check_winding(params.n_flagella, winding)
     n_harmonics = check_harmonics(n_harmonics)
     samples, omega_iso = isolated_cycle(params.length, params.c, params.dx)
-    start = coefficients_from_samples(samples, 7 if n_harmonics is None else n_harmonics)
+    start = coefficients_from_samples(
+        samples, START_HARMONICS if n_harmonics is None else n_harmonics)
     eqs = TwistedEquations(FlagellumGrid(params.length, params.dx), params.c,
                            2.0 * math.pi * winding / params.n_flagella, 1,
                            params.coupling_range, params.coupling_decay)
