@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from metachron.finite import validation
 from metachron.finite.bloch import leading_exponents
 from metachron.finite.twisted import TwistedState, closure_error, twisted_state
 from metachron.phase.reduction import phase_reduce
@@ -96,39 +97,11 @@ def kind(row: Row) -> str:
     return f"complex pair, Im = {ratio:.3f} omega (torus / Neimark-Sacker)"
 
 
-def perturbed_growth(n_c: int, n: int, t_end: float = 50.0) -> tuple[float, float]:
-    """Simulate the ring from the exact state plus a relative kick of 1e-4 (sbdf2, T/2000)
-    and fit the growth rate of its distance from the orbit, after removing the neutral global
-    time shift: ``min_s max |h(t) - h_twisted(t + s)| / max |h|`` (fit over t in [10, 50],
-    values above 3e-2, where the growth saturates, left out)."""
-    from metachron.model import ArrayModel
-    from metachron.schemes import get_scheme
-
-    st = state(n_c, n, EPS)
-    model = ArrayModel(st.params)
-    rng = np.random.default_rng(np.random.SeedSequence(2026))
-    h0 = st.array_state(0.0)
-    scale = float(np.max(np.abs(h0)))
-    h0 = h0 + 1e-4 * scale * rng.standard_normal(h0.shape)
-    dt = st.period / 2000
-    stepper = get_scheme("sbdf2")(model, dt, h0)
-    per = max(1, round(0.5 / dt))
-    times, dist = [], []
-    shift = 0.0
-    for i in range(int(t_end / (per * dt))):
-        stepper.advance(per)
-        t = (i + 1) * per * dt
-        h = model.basis.from_modes(stepper.u)
-        for _ in range(4):  # Gauss-Newton for the global time shift
-            a = st.array_state(t + shift)
-            da = (st.array_state(t + shift + 1e-6) - st.array_state(t + shift - 1e-6)) / 2e-6
-            shift += float(np.sum((h - a) * da) / np.sum(da * da))
-        times.append(t)
-        dist.append(float(np.max(np.abs(h - st.array_state(t + shift)))) / scale)
-    tt, dd = np.asarray(times), np.asarray(dist)
-    sel = (tt >= 10.0) & (dd < 3e-2)
-    slope = float(np.polyfit(tt[sel], np.log(dd[sel]), 1)[0]) if sel.sum() >= 5 else math.nan
-    return slope, float(dd[-1])
+def perturbed_growth(n_c: int, n: int) -> tuple[float, float]:
+    """Fitted growth rate of a kicked run and its final distance
+    (:func:`metachron.finite.validation.perturbed_growth`, kick 1e-4, sbdf2 at T/2000)."""
+    run = validation.perturbed_growth(state(n_c, n, EPS))
+    return run.growth_rate, float(run.distance[-1])
 
 
 def compute(out: Path) -> None:

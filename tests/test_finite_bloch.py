@@ -98,3 +98,17 @@ def test_weak_coupling_limit_is_the_phase_model() -> None:
     assert errors[0] < 0.1 * float(np.max(np.abs(phase))) / 0.02
     assert 1.7 < errors[1] / errors[0] < 2.4
     assert 1.7 < errors[2] / errors[1] < 2.4
+
+
+def test_an_unstable_state_grows_at_its_bloch_rate_in_the_simulator() -> None:
+    """N_c = 10, n = 1 at eps = 0.4 is unstable (a complex pair in block k = 2): kicked by 1e-4
+    in the simulator (sbdf2), its distance from the orbit grows at the Bloch rate within 15 %
+    (the fit window still holds decaying components of the kick)."""
+    from metachron.finite.validation import perturbed_growth
+
+    st = twisted_state(10, 1, eps=0.4, dx=DX)
+    spec = bloch_spectrum(st)
+    assert not spec.stable
+    assert spec.critical_k in (2, 8)
+    run = perturbed_growth(st, t_end=40.0)
+    assert run.growth_rate == pytest.approx(spec.max_growth_rate, rel=0.15)

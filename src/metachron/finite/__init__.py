@@ -3,6 +3,7 @@
 Twisted states of a ring as periodic orbits by harmonic balance in time
 (:mod:`metachron.finite.twisted`, :mod:`metachron.finite.equations`,
 :mod:`metachron.finite.harmonic`), their Floquet-Bloch stability by Hill's method
-(:mod:`metachron.finite.bloch`) and their continuation in ``eps``
+(:mod:`metachron.finite.bloch`, checked in the simulator by :mod:`metachron.finite.validation`)
+and their continuation in ``eps``
 (:mod:`metachron.finite.continuation`). Import the sub-modules directly.
 """
