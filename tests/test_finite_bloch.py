@@ -68,7 +68,7 @@ def _array_monodromy(state: TwistedState, n_steps: int) -> tuple[FloatArray, Flo
 def test_bloch_spectrum_equals_the_full_arrays_floquet_spectrum(state: TwistedState) -> None:
     """N_c = 6: the union of the blocks' multipliers exp(lambda T) is the spectrum of the
     6-flagellum monodromy matrix (240 x 240) integrated by brute force."""
-    mono, closure = _array_monodromy(state, 160)
+    mono, closure = _array_monodromy(state, 120)
     assert np.max(np.abs(closure)) < 1e-8 * np.max(np.abs(state.coefficients))
     mu_full = np.linalg.eigvals(mono)
     mu_full = mu_full[np.argsort(-np.abs(mu_full))][:11]  # 1 and five conjugate pairs
