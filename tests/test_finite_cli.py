@@ -65,7 +65,7 @@ def test_branches_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> No
     [(["--winding", "4"], "winding"), (["--winding", "x"], "--winding"),
      (["--eps", "0.5"], "eps"), (["--eps", "0.3:0.1:3"], "--eps"),
      (["--harmonics", "1"], "n_harmonics"), (["--closure-steps", "3"], "--closure-steps"),
-     (["--plot", "p.png"], "--plot")],
+     (["--plot", "p.png"], "--plot"), (["--n-flagella", "1001"], "--n-flagella")],
 )
 def test_refusals(capsys: pytest.CaptureFixture[str], tmp_path: Path, argv: list[str],
                   name: str) -> None:

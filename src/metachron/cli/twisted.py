@@ -23,6 +23,9 @@ from metachron.errors import ParameterError
 
 #: Most grid points of a branch computation (windings x eps values).
 MAX_BRANCH_POINTS = 2000
+#: Largest ring: the Bloch spectrum solves N_c/2 + 1 blocks (about 0.3 s each on the paper's
+#: grid), so 1000 flagella take a few minutes per state.
+MAX_RING = 1000
 
 
 def add_parser(subparsers: Any) -> None:
@@ -85,8 +88,9 @@ def _check(args: argparse.Namespace, windings: list[int], eps: list[float]) -> N
     from metachron.finite.twisted import check_harmonics, check_winding
     from metachron.params import ModelParams
 
-    if not 2 <= args.n_flagella <= 100_000:
-        raise ParameterError("--n-flagella", args.n_flagella, "must be in [2, 100000]")
+    if not 2 <= args.n_flagella <= MAX_RING:
+        raise ParameterError("--n-flagella", args.n_flagella, f"must be in [2, {MAX_RING}] "
+                             "(one Bloch block per k)")
     for e in (eps[0], eps[-1]):
         ModelParams(n_flagella=args.n_flagella, bc="periodic", c=args.c, eps=e,
                     length=args.length, dx=args.dx)
