@@ -104,6 +104,43 @@ def perturbed_growth(n_c: int, n: int) -> tuple[float, float]:
     return run.growth_rate, float(run.distance[-1])
 
 
+def drift_probe(t_end: float = 300.0) -> dict[str, Any]:
+    """Where the unstable N_c = 10, n = 1 state goes: kick it by 1e-4 (sbdf2, dt = 2e-3), run
+    to ``t_end`` and measure, over the last third, each flagellum's mean frequency (upward
+    zero crossings of its free end) and the free end's strongest spectral peaks."""
+    from metachron.model import ArrayModel
+    from metachron.schemes import get_scheme
+
+    st = state(10, 1, EPS)
+    model = ArrayModel(st.params)
+    rng = np.random.default_rng(np.random.SeedSequence(2026))
+    h0 = st.array_state(0.0)
+    h0 = h0 + 1e-4 * np.max(np.abs(h0)) * rng.standard_normal(h0.shape)
+    dt, every = 2e-3, 5
+    stepper = get_scheme("sbdf2")(model, dt, h0)
+    ends, times = [], []
+    for i in range(int(t_end / (every * dt))):
+        stepper.advance(every)
+        ends.append(model.basis.from_modes(stepper.u)[:, -1].copy())
+        times.append((i + 1) * every * dt)
+    x, t = np.asarray(ends), np.asarray(times)
+    late = t >= 2.0 * t_end / 3.0
+    freqs = []
+    for j in range(x.shape[1]):
+        s = x[late, j] - x[late, j].mean()
+        up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+        tc = t[late][up] - s[up] * (every * dt) / (s[up + 1] - s[up])
+        freqs.append(2 * math.pi * (tc.size - 1) / (tc[-1] - tc[0]))
+    sig = x[late, 0] - x[late, 0].mean()
+    w = np.fft.rfftfreq(sig.size, d=every * dt) * 2 * math.pi
+    power = np.abs(np.fft.rfft(sig * np.hanning(sig.size)))
+    peaks = [i for i in range(1, power.size - 1) if power[i] >= power[i - 1]
+             and power[i] >= power[i + 1]]
+    peaks = sorted(peaks, key=lambda i: -power[i])[:4]
+    return {"omega_twisted": st.omega, "freqs": freqs, "t_end": t_end,
+            "peaks": [(float(w[i]), float(power[i] / power[peaks[0]])) for i in peaks]}
+
+
 def compute(out: Path) -> None:
     """Solve every state and block; write the CSV files and meta.json of finite_data/."""
     t_start = time.perf_counter()
@@ -276,7 +313,28 @@ def render(out: Path) -> None:
     L.append("")
     L.append(f"Timing: all rings at eps = 0.4 took {t_rings:.0f} s, everything {t_all:.0f} s "
              "(2 shared cores).\n")
-    L.extend(findings(rows, band, checks, gamma))
+    summary = findings(rows, band, checks, gamma)
+    cut = summary.index("\n## What is not computed here\n")
+    L.extend(summary[:cut])
+    drift = drift_probe()
+    f = np.asarray(drift["freqs"])
+    L.append("\n## The drifting states of N_c = 10\n")
+    L.append(
+        "docs/theory.md Sec. 4 found, from limit-cycle starts at N_c = 10, drifting "
+        "non-uniform states with winding +-1 and omega of about 3.28. The exact n = 1 state "
+        f"of N_c = 10 beats at {drift['omega_twisted']:.4f} and is unstable (Sec. 1). Kicked "
+        f"by 1e-4 (sbdf2, dt = 2e-3) and run to t = {drift['t_end']:g}, it leaves the twisted "
+        "state; over the last third of the run its flagella beat at mean frequencies "
+        f"{f.min():.4f} to {f.max():.4f} (mean {f.mean():.4f}), and the free end of "
+        "flagellum 0 has its strongest spectral peaks at omega = "
+        + ", ".join(f"{a:.3f} ({b:.2f})" for a, b in drift["peaks"])
+        + " (relative power): not one frequency with its harmonics. So the drifting states "
+        "are most likely what the torus bifurcation of the n = 1 twisted state leads to: "
+        "a non-uniform state with more than one frequency, at the frequency the earlier "
+        "runs measured. Whether it is a quasi-periodic torus, a relative periodic orbit in "
+        "a rotating frame, or chaotic was not determined (that needs its own orbit "
+        "computation), and its stability is therefore not known either.\n")
+    L.extend(summary[cut:])
     (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
     print(f"page written ({t_all:.0f} s of computation)")
 
@@ -360,9 +418,7 @@ def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) 
         "in-phase state 1.75e-4 low), which the exact states do not have.")
     out.append("\n## What is not computed here\n")
     out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
-               "computed as orbits; the table above shows that the N_c = 10, n = 1 twisted state "
-               "they carry the winding of is unstable through a complex Bloch pair (a torus "
-               "bifurcation), which is consistent with a quasi-periodic drifting state.")
+               "computed as orbits (see the last section for what a simulation shows).")
     out.append("- Chevrons of open chains (Newton-Krylov shooting) and the Fig. 5b question "
                "are not addressed.")
     return out
