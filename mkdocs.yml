@@ -90,6 +90,7 @@ nav:
       - Reproduction report: reproduction/report.md
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
+      - Exact twisted states at finite coupling: finite-coupling.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - Notebooks:
@@ -108,5 +109,6 @@ nav:
       - Phase reduction: api/phase-reduction.md
       - Phase model and theory: api/phase-model.md
       - Lattices and carpets: api/lattice.md
+      - Finite coupling: api/finite.md
       - Plotting: api/plotting.md
       - Reproduction: api/reproduce.md

@@ -33,6 +33,7 @@ COMMANDS: tuple[str, ...] = (
     "ensemble",
     "sweep",
     "reproduce",
+    "twisted",
 )
 
 

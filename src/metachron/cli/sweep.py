@@ -27,9 +27,8 @@ _MODEL_OPTIONS: tuple[tuple[str, str], ...] = (
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``sweep`` (the numerical stack is imported here, not at the module's top)."""
-    from metachron.ensemble import AnalysisSettings
-    from metachron.schemes import scheme_names
-    from metachron.sweep.spec import MAX_RUNS_UNCONFIRMED
+    from metachron.config import MAX_RUNS_UNCONFIRMED, SCHEME_NAMES
+    from metachron.ensemble.spec import AnalysisSettings
 
     d, a = MODEL_DEFAULTS, AnalysisSettings()
     p = subparsers.add_parser(
@@ -61,7 +60,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     r = p.add_argument_group("run (as in 'metachron ensemble')")
     r.add_argument("--t-max", type=float, default=200.0,
                    help="final time of a sample that has not converged (time units; default 200)")
-    r.add_argument("--scheme", choices=scheme_names(), default="sbdf2",
+    r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
                    help="time-stepper (default sbdf2)")
     r.add_argument("--dt", type=float, default=4e-3, help="time step (default 4e-3)")
     r.add_argument("--record-every", type=float, default=a.record_every,
@@ -87,7 +86,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
 
 def spec_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~metachron.sweep.SweepSpec` of the command-line options (validated)."""
-    from metachron.ensemble import AnalysisSettings
+    from metachron.ensemble.spec import AnalysisSettings
     from metachron.sweep import SweepSpec, parse_values
 
     axes: dict[str, tuple[Any, ...]] = {

@@ -9,6 +9,7 @@ are the xarray Dataset ``DIR/sweep.nc`` and the table ``DIR/summary.csv``
 
 from __future__ import annotations
 
+from metachron.config import MAX_RUNS_UNCONFIRMED
 from metachron.sweep.dataset import (
     SWEEP_DATASET_NAME,
     SWEEP_SUMMARY_NAME,
@@ -18,7 +19,6 @@ from metachron.sweep.dataset import (
 )
 from metachron.sweep.runner import SweepResult, point_done, run_sweep
 from metachron.sweep.spec import (
-    MAX_RUNS_UNCONFIRMED,
     MODEL_AXES,
     SWEEP_MANIFEST_NAME,
     SweepPoint,

@@ -46,8 +46,6 @@ MODEL_AXES: tuple[str, ...] = ("eps", "c", "length", "dx", "amplitude", "couplin
                                "coupling_decay")
 #: Axes whose values are integers.
 INTEGER_AXES: tuple[str, ...] = ("n_flagella", "coupling_range")
-#: Largest number of runs (grid points x samples) started without ``--yes`` / ``allow_large``.
-MAX_RUNS_UNCONFIRMED = 1000
 #: Largest number of runs of any sweep (a guard against typos such as ``0:1:1e6``).
 MAX_RUNS = 1_000_000
 #: Significant digits a swept value is rounded to (``0.1:0.45:8`` gives 0.15, not

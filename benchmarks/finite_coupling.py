@@ -1,0 +1,431 @@
+"""Generate docs/finite-coupling.md: exact twisted states and their stability at finite eps.
+
+Usage: ``python benchmarks/finite_coupling.py docs/ [--render-only]`` (about 25 min on 2
+cores; ``--render-only`` rewrites the page and figures from ``docs/finite_data/``).
+Writes ``docs/finite-coupling.md``, ``docs/figures/finite_*.png`` and
+``docs/finite_data/*.csv``. Every number in the page comes from this script.
+
+States with the same ``psi_0 = 2 pi n / N_c`` are the same orbit, and Bloch blocks with the
+same ``(psi_0, q = 2 pi k / N_c)`` the same eigenproblem, so both are cached by the reduced
+fractions ``n / N_c`` and ``k / N_c`` (N_c = 50 is then free given N_c = 100).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import sys
+import time
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metachron.finite import validation
+from metachron.finite.bloch import leading_exponents
+from metachron.finite.twisted import TwistedState, closure_error, twisted_state
+from metachron.phase.reduction import phase_reduce
+from metachron.phase.stability import twisted_state_stability
+
+EPS = 0.4
+RINGS = (10, 30, 50, 70, 100)
+#: Largest |n| each ring reached in the simulations (docs/theory.md, Sec. 4).
+SIM_MAX_N = {10: 0, 30: 1, 50: 2, 70: 2, 100: 2}
+BAND_RINGS = (10, 30)
+BAND_EPS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.45)
+TOL = 1e-8  # stable: every growth rate < TOL * omega
+
+_states: dict[tuple[Fraction, float], TwistedState] = {}
+_blocks: dict[tuple[Fraction, Fraction, float], np.ndarray] = {}
+
+
+def state(n_c: int, n: int, eps: float) -> TwistedState:
+    key = (Fraction(n, n_c), eps)
+    if key not in _states:
+        f = key[0]
+        _states[key] = twisted_state(f.denominator, f.numerator, eps=eps)
+    base = _states[key]
+    return dataclasses.replace(base, params=dataclasses.replace(base.params, n_flagella=n_c),
+                               winding=n)
+
+
+def block(st: TwistedState, k: int) -> np.ndarray:
+    n_c = st.params.n_flagella
+    key = (Fraction(st.winding, n_c), Fraction(k, n_c), st.params.eps)
+    if key not in _blocks:
+        _blocks[key] = leading_exponents(st, k)
+    return _blocks[key]
+
+
+@dataclasses.dataclass
+class Row:
+    n_c: int
+    n: int
+    eps: float
+    psi0: float
+    omega: float
+    max_growth: float
+    critical_k: int
+    critical_freq: float
+    stable: bool
+
+
+def analyse(n_c: int, n: int, eps: float) -> Row:
+    st = state(n_c, n, eps)
+    best, best_k, best_f = -math.inf, -1, math.nan
+    for k in range(n_c // 2 + 1):
+        vals = block(st, k)
+        if k == 0:  # leave out the neutral phase mode
+            vals = vals[np.abs(vals) > 1e-7 * st.omega]
+        if vals.size and vals[0].real > best:
+            best, best_k, best_f = float(vals[0].real), k, float(abs(vals[0].imag))
+    return Row(n_c, n, eps, st.psi0, st.omega, best, best_k, best_f, best < TOL * st.omega)
+
+
+def kind(row: Row) -> str:
+    if row.stable:
+        return ""
+    ratio = row.critical_freq / row.omega
+    if ratio < 1e-6:
+        return "real exponent (steady bifurcation)"
+    if abs(ratio - 0.5) < 1e-6:
+        return "exponent at omega/2 (period doubling)"
+    return f"complex pair, Im = {ratio:.3f} omega (torus / Neimark-Sacker)"
+
+
+def perturbed_growth(n_c: int, n: int) -> tuple[float, float]:
+    """Fitted growth rate of a kicked run and its final distance
+    (:func:`metachron.finite.validation.perturbed_growth`, kick 1e-4, sbdf2 at T/2000)."""
+    run = validation.perturbed_growth(state(n_c, n, EPS))
+    return run.growth_rate, float(run.distance[-1])
+
+
+def drift_probe(t_end: float = 300.0) -> dict[str, Any]:
+    """Where the unstable N_c = 10, n = 1 state goes: kick it by 1e-4 (sbdf2, dt = 2e-3), run
+    to ``t_end`` and measure, over the last third, each flagellum's mean frequency (upward
+    zero crossings of its free end) and the free end's strongest spectral peaks."""
+    from metachron.model import ArrayModel
+    from metachron.schemes import get_scheme
+
+    st = state(10, 1, EPS)
+    model = ArrayModel(st.params)
+    rng = np.random.default_rng(np.random.SeedSequence(2026))
+    h0 = st.array_state(0.0)
+    h0 = h0 + 1e-4 * np.max(np.abs(h0)) * rng.standard_normal(h0.shape)
+    dt, every = 2e-3, 5
+    stepper = get_scheme("sbdf2")(model, dt, h0)
+    ends, times = [], []
+    for i in range(int(t_end / (every * dt))):
+        stepper.advance(every)
+        ends.append(model.basis.from_modes(stepper.u)[:, -1].copy())
+        times.append((i + 1) * every * dt)
+    x, t = np.asarray(ends), np.asarray(times)
+    late = t >= 2.0 * t_end / 3.0
+    freqs = []
+    for j in range(x.shape[1]):
+        s = x[late, j] - x[late, j].mean()
+        up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+        tc = t[late][up] - s[up] * (every * dt) / (s[up + 1] - s[up])
+        freqs.append(2 * math.pi * (tc.size - 1) / (tc[-1] - tc[0]))
+    sig = x[late, 0] - x[late, 0].mean()
+    w = np.fft.rfftfreq(sig.size, d=every * dt) * 2 * math.pi
+    power = np.abs(np.fft.rfft(sig * np.hanning(sig.size)))
+    peaks = [i for i in range(1, power.size - 1) if power[i] >= power[i - 1]
+             and power[i] >= power[i + 1]]
+    peaks = sorted(peaks, key=lambda i: -power[i])[:4]
+    return {"omega_twisted": st.omega, "freqs": freqs, "t_end": t_end,
+            "peaks": [(float(w[i]), float(power[i] / power[peaks[0]])) for i in peaks]}
+
+
+def compute(out: Path) -> None:
+    """Solve every state and block; write the CSV files and meta.json of finite_data/."""
+    t_start = time.perf_counter()
+    data = out / "finite_data"
+    data.mkdir(parents=True, exist_ok=True)
+
+    # 1. stable winding numbers at eps = 0.4
+    rows: list[Row] = []
+    for n_c in RINGS:
+        for n in range(0, n_c // 4 + 2):
+            rows.append(analyse(n_c, n, EPS))
+            print(f"  N_c={n_c} n={n}: {rows[-1].max_growth:+.4g} (k={rows[-1].critical_k}) "
+                  f"[{time.perf_counter() - t_start:.0f} s]", flush=True)
+    t_rings = time.perf_counter() - t_start
+    # 2. band against eps
+    band: list[Row] = []
+    for n_c in BAND_RINGS:
+        for eps in BAND_EPS:
+            for n in range(0, n_c // 4 + 2):
+                band.append(rows[[r.n_c for r in rows].index(n_c) + n] if eps == EPS
+                            else analyse(n_c, n, eps))
+    # 3. direct simulation of unstable and stable states
+    checks = []
+    for n_c, n in ((10, 1), (30, 3), (30, 1)):
+        r = next(x for x in rows if (x.n_c, x.n) == (n_c, n))
+        slope, final = perturbed_growth(n_c, n)
+        checks.append((n_c, n, r.max_growth, slope, final))
+    closure = [[n_c, n, closure_error(state(n_c, n, EPS))] for n_c, n in ((30, 1), (100, 1))]
+    t_all = time.perf_counter() - t_start
+    for name, table in (("stability_eps0.4.csv", rows), ("stability_band.csv", band)):
+        with (data / name).open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow([f.name for f in dataclasses.fields(Row)])
+            for r in table:
+                w.writerow(dataclasses.astuple(r))
+    meta = {"checks": checks, "closure": closure, "t_rings": t_rings, "t_all": t_all}
+    (data / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+
+
+def _read(path: Path) -> list[Row]:
+    with path.open() as fh:
+        return [Row(int(d["n_c"]), int(d["n"]), float(d["eps"]), float(d["psi0"]),
+                    float(d["omega"]), float(d["max_growth"]), int(d["critical_k"]),
+                    float(d["critical_freq"]), d["stable"] == "True")
+                for d in csv.DictReader(fh)]
+
+
+def render(out: Path) -> None:
+    """Write the page and the figures from finite_data/ (and the phase reduction)."""
+    data, figs = out / "finite_data", out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    rows = _read(data / "stability_eps0.4.csv")
+    band = _read(data / "stability_band.csv")
+    meta = json.loads((data / "meta.json").read_text())
+    checks = [tuple(c) for c in meta["checks"]]
+    closure = {(int(a), int(b)): float(v) for a, b, v in meta["closure"]}
+    t_rings, t_all = float(meta["t_rings"]), float(meta["t_all"])
+    red = phase_reduce((12.0, 1.5, 0.15), n_theta=256, check_closure=False)
+    gamma, omega_iso = red.gamma, red.omega
+
+    # figures
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n_c in RINGS:
+        rr = [r for r in rows if r.n_c == n_c]
+        ax.plot([r.psi0 for r in rr], [r.max_growth for r in rr], "o-", ms=3, label=f"N_c = {n_c}")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("psi_0 = 2 pi n / N_c")
+    ax.set_ylabel("max growth rate over Bloch k")
+    ax.set_title(f"exact twisted states, eps = {EPS}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figs / "finite_growth.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for n_c in BAND_RINGS:
+        for n in range(0, n_c // 4 + 2):
+            rr = [r for r in band if r.n_c == n_c and r.n == n]
+            if n_c != 30:
+                continue
+            e = np.array([r.eps for r in rr])
+            om = np.array([r.omega for r in rr])
+            st = np.array([r.stable for r in rr])
+            line = ax.plot(e, om, ":", lw=1)[0]
+            ax.plot(e, np.where(st, om, np.nan), "-", lw=2, color=line.get_color(), label=f"n={n}")
+    ax.set_xlabel("eps")
+    ax.set_ylabel("omega")
+    ax.set_title("twisted states of N_c = 30 against eps (solid: stable)")
+    ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    fig.savefig(figs / "finite_branches.png", dpi=110)
+    plt.close(fig)
+
+    # page
+    L: list[str] = []
+    L.append("# Exact twisted states at finite coupling\n")
+    L.append("*Generated by `python benchmarks/finite_coupling.py docs/` "
+             f"({t_all / 60:.0f} min on this machine); do not edit by hand.*\n")
+    L.append("The phase reduction of Sec. IV holds for eps -> 0. This page computes the "
+             "twisted states of a ring exactly at the paper's eps = 0.4 (up to the grid: "
+             "L = 12, dx = 0.15, c = 1.5) as periodic orbits by harmonic balance in time "
+             "(`metachron twisted`, `metachron.finite`), and their stability by Floquet-Bloch "
+             "analysis (Hill's method; block k = Bloch wave number q = 2 pi k / N_c). "
+             f"Stable means every growth rate is below {TOL:g} omega. The checks behind the "
+             "method (Eq. 8 for n = 0 to 1e-11, the ensemble's omega for N_c = 30, n = 1, the "
+             "Bloch spectrum against the brute-force monodromy of a 6-ring, the weak-coupling "
+             "limit against the phase model) are tests in `tests/test_finite_*.py`.\n")
+    L.append(f"Isolated flagellum on this grid: omega_iso = {omega_iso:.6f}. Closure of the "
+             "exact states in the simulator (sbdf2, 4096 steps per period, one period): "
+             + ", ".join(f"N_c = {a}, n = {b}: {v:.2e}" for (a, b), v in closure.items())
+             + " (the scheme's O(dt^2) error).\n")
+    L.append("## 1. Which winding numbers are stable at eps = 0.4\n")
+    L.append("| N_c | exactly stable n (n >= 0; -n is the mirror image) | phase model "
+             "(reduced Gamma) | largest abs n in the simulations (docs/theory.md) |")
+    L.append("| --- | --- | --- | --- |")
+    for n_c in RINGS:
+        st_n = [r.n for r in rows if r.n_c == n_c and r.stable]
+        ph = twisted_state_stability(red.coupling, n_c, EPS, omega_iso)
+        ph_n = [m for m in ph.stable if m >= 0]
+        L.append(f"| {n_c} | {st_n} | 0..{max(ph_n)} (abs n < N_c/4) | {SIM_MAX_N[n_c]} |")
+    L.append("")
+    L.append("Per state (max growth rate over all Bloch blocks, the block that is most "
+             "unstable, and the kind of its exponent):\n")
+    L.append("| N_c | n | psi_0 | omega | max growth rate | critical k | kind |")
+    L.append("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        L.append(f"| {r.n_c} | {r.n} | {r.psi0:.4f} | {r.omega:.6f} | {r.max_growth:+.4e} | "
+                 f"{r.critical_k} | {kind(r) or 'stable'} |")
+    L.append("")
+    L.append("![growth](figures/finite_growth.png)\n")
+    L.append("**Direct check in the simulator.** The ring started on the exact state plus a "
+             "random relative kick of 1e-4 (sbdf2, dt = T/2000); the distance from the twisted "
+             "orbit, after removing the neutral global time shift, grows or decays at the "
+             "fitted rate (t = 10 to 50):\n")
+    L.append("| N_c | n | Bloch max growth rate | fitted growth in the simulation | "
+             "distance at t = 50 |")
+    L.append("| --- | --- | --- | --- | --- |")
+    for n_c, n, pred, slope, final in checks:
+        L.append(f"| {n_c} | {n} | {pred:+.4f} | {slope:+.4f} | {final:.2e} |")
+    L.append("")
+    L.append("## 2. The stable band from eps = 0 to 0.45\n")
+    L.append("| N_c | eps | stable n >= 0 | first unstable n: critical k, kind |")
+    L.append("| --- | --- | --- | --- |")
+    for n_c in BAND_RINGS:
+        for eps in BAND_EPS:
+            rr = [r for r in band if r.n_c == n_c and r.eps == eps]
+            stab = [r.n for r in rr if r.stable]
+            first = next((r for r in rr if not r.stable), None)
+            desc = (f"n = {first.n}: k = {first.critical_k}, {kind(first)}" if first
+                    else "none up to N_c/4 + 1")
+            L.append(f"| {n_c} | {eps:g} | {stab} | {desc} |")
+    L.append("")
+    L.append("![branches](figures/finite_branches.png)\n")
+    L.append("## 3. omega(n) against the gain formulas of docs/theory.md\n")
+    L.append("| N_c | n | psi_0 | omega exact | gain omega/(1 - 2 eps cos psi_0) | "
+             "Gamma-weighted gain |")
+    L.append("| --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        if r.n_c not in (30, 100) or r.n > 8:
+            continue
+        g1 = omega_iso / (1 - 2 * EPS * math.cos(r.psi0))
+        gg = omega_iso / (1 - EPS * float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0))))
+        L.append(f"| {r.n_c} | {r.n} | {r.psi0:.4f} | {r.omega:.6f} | {g1:.6f} "
+                 f"({g1 / r.omega - 1:+.2e}) | {gg:.6f} ({gg / r.omega - 1:+.2e}) |")
+    L.append("")
+    L.append(f"Timing: all rings at eps = 0.4 took {t_rings:.0f} s, everything {t_all:.0f} s "
+             "(2 shared cores).\n")
+    summary = findings(rows, band, checks, gamma)
+    cut = summary.index("\n## What is not computed here\n")
+    L.extend(summary[:cut])
+    drift = drift_probe()
+    f = np.asarray(drift["freqs"])
+    L.append("\n## The drifting states of N_c = 10\n")
+    L.append(
+        "docs/theory.md Sec. 4 found, from limit-cycle starts at N_c = 10, drifting "
+        "non-uniform states with winding +-1 and omega of about 3.28. The exact n = 1 state "
+        f"of N_c = 10 beats at {drift['omega_twisted']:.4f} and is unstable (Sec. 1). Kicked "
+        f"by 1e-4 (sbdf2, dt = 2e-3) and run to t = {drift['t_end']:g}, it leaves the twisted "
+        "state; over the last third of the run its flagella beat at mean frequencies "
+        f"{f.min():.4f} to {f.max():.4f} (mean {f.mean():.4f}), and the free end of "
+        "flagellum 0 has its strongest spectral peaks at omega = "
+        + ", ".join(f"{a:.3f} ({b:.2f})" for a, b in drift["peaks"])
+        + " (relative power): not one frequency with its harmonics. So the drifting states "
+        "are most likely what the torus bifurcation of the n = 1 twisted state leads to: "
+        "a non-uniform state with more than one frequency, at the frequency the earlier "
+        "runs measured. Whether it is a quasi-periodic torus, a relative periodic orbit in "
+        "a rotating frame, or chaotic was not determined (that needs its own orbit "
+        "computation), and its stability is therefore not known either.\n")
+    L.extend(summary[cut:])
+    (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
+    print(f"page written ({t_all:.0f} s of computation)")
+
+
+def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) -> list[str]:
+    """The summary, with its numbers from the tables."""
+    out = ["## Summary\n"]
+    stable = {n_c: [r.n for r in rows if r.n_c == n_c and r.stable] for n_c in RINGS}
+    edge = {n_c: next((r for r in rows if r.n_c == n_c and r.n > 0 and not r.stable), None)
+            for n_c in RINGS}
+    psi_max = max((r.psi0 for r in rows if r.stable and r.n > 0), default=0.0)
+    psi_min_bad = min(r.psi0 for r in rows if not r.stable and r.n > 0)
+    ph_max = {n_c: n_c // 4 if n_c % 4 else n_c // 4 - 1 for n_c in RINGS}
+    out.append(
+        "- **At eps = 0.4 the stable band is far narrower than the phase model's.** Exactly "
+        "stable windings n >= 0: " + "; ".join(f"N_c = {k}: 0..{max(v)}" for k, v in stable.items())
+        + ", against the phase model's 0.." + "/".join(str(ph_max[k]) for k in RINGS)
+        + f". The largest stable psi_0 is {psi_max:.4f} and the smallest unstable one "
+        f"{psi_min_bad:.4f} (over these rings), against the phase model's edge pi/2. The "
+        "simulations' largest abs n (" + "/".join(str(SIM_MAX_N[k]) for k in RINGS)
+        + ") is inside the exact band everywhere. For "
+        + ", ".join(f"N_c = {k}" for k in RINGS if max(stable[k]) == SIM_MAX_N[k])
+        + " the simulations reach the whole stable band; for "
+        + ", ".join(f"N_c = {k}" for k in RINGS if max(stable[k]) > SIM_MAX_N[k])
+        + " stable states with larger abs n exist that the simulations never reached, so "
+        "basins still matter there, but the states 'stable and never reached' are "
+        + ", ".join(f"{2 * (max(stable[k]) - SIM_MAX_N[k])}" for k in RINGS)
+        + " rather than the phase model's "
+        + ", ".join(f"{2 * (ph_max[k] - SIM_MAX_N[k])}" for k in RINGS)
+        + " (docs/theory.md Sec. 4).")
+    kinds = {kind(r).split(",")[0] for r in edge.values() if r is not None}
+    out.append(
+        "- **How they lose stability.** The first unstable state of each ring: "
+        + "; ".join(f"N_c = {k}: n = {r.n}, k = {r.critical_k} ({kind(r)})"
+                    for k, r in edge.items() if r is not None)
+        + ". Kinds met: " + ", ".join(sorted(kinds)) + ". A complex Bloch exponent crossing "
+        "at k != 0 is a secondary Hopf (torus, Neimark-Sacker) bifurcation of the travelling "
+        "wave: if it is supercritical it creates a modulated, quasi-periodic wave whose "
+        "phase differences are non-uniform and travel along the ring (whether it is super- "
+        "or subcritical is not computed here).")
+    for n_c, n, pred, slope, final in checks:
+        if pred > 0:
+            out.append(f"- Simulation check N_c = {n_c}, n = {n}: Bloch growth rate "
+                       f"{pred:+.4f}, fitted in the simulation {slope:+.4f} "
+                       f"({slope / pred - 1:+.0%}; the fit window also holds the decay of the "
+                       "kick's stable components).")
+        else:
+            out.append(f"- Simulation check N_c = {n_c}, n = {n} (stable): the kick decays "
+                       f"to {final:.1e} by t = 50, the offset of sbdf2's own orbit from the "
+                       "exact one (O(dt^2)); the fitted rate is limited by that floor, not a "
+                       "measurement of the exponent.")
+    small = [r for r in band if r.eps == min(BAND_EPS)]
+    for n_c in BAND_RINGS:
+        s_small = [r.n for r in small if r.n_c == n_c and r.stable]
+        out.append(f"- **Band against eps, N_c = {n_c}:** stable n at eps = {min(BAND_EPS):g}: "
+                   f"{s_small} (phase model: abs n < N_c/4); at eps = 0.4: {stable[n_c]}.")
+    for n_c in BAND_RINGS:
+        counts = [len([r for r in band if r.n_c == n_c and r.eps == e and r.stable])
+                  for e in BAND_EPS]
+        if any(b > a for a, b in itertools.pairwise(counts)):
+            out.append(f"- The band of N_c = {n_c} is not monotone in eps (stable counts "
+                       f"{counts} at eps = {list(BAND_EPS)}): a state can lose and regain "
+                       "stability as eps grows (the critical block's exponent crosses back).")
+    sel = [r for r in rows if r.n_c in (30, 100) and 0 < r.n <= 8]
+    iso = rows[0].omega * (1 - 2 * EPS)  # n = 0: omega_iso / (1 - 2 eps)
+    err_g = [iso / (1 - 2 * EPS * math.cos(r.psi0)) / r.omega - 1 for r in sel]
+
+    def gw(r: Row) -> float:
+        total = float(gamma(np.array(r.psi0)) + gamma(np.array(-r.psi0)))
+        return iso / (1 - EPS * total) / r.omega - 1
+
+    err_w = [gw(r) for r in sel]
+    n1 = next(r for r in sel if (r.n_c, r.n) == (30, 1))
+    out.append(
+        f"- **omega(n):** against the exact frequencies (0 < n <= 8 of N_c = 30 and 100) "
+        f"the plain gain formula is off by {min(err_g):+.1e} to {max(err_g):+.1e}, the "
+        f"Gamma-weighted gain by {min(err_w):+.1e} to {max(err_w):+.1e} (Sec. 3). At "
+        f"N_c = 30, n = 1 the Gamma-weighted gain is {gw(n1):+.1e} off the exact omega: "
+        "its closer agreement with the simulated 5.1340 (docs/theory.md Sec. 2) is partly "
+        "the simulation's own time error of about that size (sbdf2 at dt = 4e-3 puts the "
+        "in-phase state 1.75e-4 low), which the exact states do not have.")
+    out.append("\n## What is not computed here\n")
+    out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
+               "computed as orbits (see the last section for what a simulation shows).")
+    out.append("- Chevrons of open chains (Newton-Krylov shooting) and the Fig. 5b question "
+               "are not addressed.")
+    return out
+
+
+if __name__ == "__main__":
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs")
+    if "--render-only" not in sys.argv:
+        compute(target)
+    render(target)
