@@ -1,30 +1,55 @@
 """The online analysis of an ensemble sample: an observer that decides when it has converged.
 
-:class:`OnlineAnalysis` observes the time loop: every ``record_every`` the current state goes
-into a ring buffer that holds the last ``buffer_time``; every ``analysis_every`` the beat
-frequency ``omega`` is measured on the buffer (:func:`metachron.observables.beat_frequency`),
-the time delays ``tau_j(t)`` of Eq. (5) are computed (:func:`metachron.observables.time_delays`,
-search window one period ``2 pi/omega``) at the new ``tau_every``-spaced times whose window is
-in the buffer, appended to the history, and the observables' verdict
+:class:`OnlineAnalysis` observes the time loop: every ``record_every`` the current state,
+scaled by the square root of the quadrature weights, goes into a ring buffer that holds the
+last ``buffer_time`` (and the few columns ``h_j(xi_k, t)`` that the beat frequency is fitted
+to into a small one); every ``analysis_every`` the beat frequency ``omega`` is measured on the
+buffered columns (:func:`metachron.observables.beat_frequency`, the same numbers as on the
+whole frames), the time delays ``tau_j(t)`` of Eq. (5) are extended to the new
+``tau_every``-spaced times whose window is in the buffer, and the observables' verdict
 (:func:`metachron.observables.states.steady_state`, the rule
 :func:`metachron.observables.analyze` applies: every twice period-averaged ``tau_j`` inside a
 band ``tol_period_fraction * T`` for ``window_periods * T``) is taken; once the history has
 converged, the run is asked to stop (reason ``"converged"``). Memory is the buffer plus the
 coarse history, whatever ``t_max``.
+
+The delays are tracked rather than searched afresh (the discrete minimum of ``I_j`` over the
+whole period window, :func:`metachron.observables.time_delays`, costs ``2 w + 2 q + 1``
+inner products per pair and time, 65 at the defaults). Every :data:`CHECK_EVERY`-th time is
+searched over the whole window, as :func:`~metachron.observables.time_delays` does; at the
+times between two such checks the minimum is searched only among the shifts that the two
+checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5 shifts instead of 59).
+A minimum on the edge of that range is not trusted: the stretch is searched over the whole
+window again. The refinement below the shift step is the same polynomial one, so the delays
+agree with :func:`~metachron.observables.time_delays` to round-off wherever the minimum of
+``I_j`` over the window is the one the checks enclose (a steady or slowly drifting state); a
+second, deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY *
+tau_every`` apart, is missed. The verdict is taken on the end of the history only, as long
+as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`).
 """
 
 from __future__ import annotations
 
 import inspect
+import itertools
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 
 from metachron.ensemble.spec import AnalysisSettings
 from metachron.errors import MetachronError
 from metachron.observables import beat_frequency, pair_indices, time_delays
-from metachron.observables.delays import _shift_step
-from metachron.observables.states import SteadyState, steady_state
+from metachron.observables.delays import (
+    IntArray,
+    banded_xcorr,
+    discrete_minimum,
+    refine_minimum,
+    search_window,
+    wrap_delay,
+)
+from metachron.observables.frequency import _MAX_FLAGELLA, _XI_FRACTIONS
+from metachron.observables.states import AVERAGE_PASSES, SteadyState, steady_state
 from metachron.observers import Observer, RunContext
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
@@ -34,6 +59,10 @@ from metachron.types import FloatArray
 #: grid: the observables' defaults.
 _HALF_STENCIL: int = inspect.signature(time_delays).parameters["half_stencil"].default
 _SHIFT_PHASE_STEP: float = inspect.signature(time_delays).parameters["shift_phase_step"].default
+#: Delay outputs from one search over the whole period window to the next.
+CHECK_EVERY = 25
+#: Shifts the tracked search adds on each side of the range its two checks span.
+TRACK_MARGIN = 2
 
 
 def delay_margin(record_interval: float, period: float) -> int:
@@ -44,13 +73,25 @@ def delay_margin(record_interval: float, period: float) -> int:
     ``w = max(1, floor(T / (2 c dt)))`` and the refinement stencil ``q``:
     ``c (w + q) + c - 1``.
     """
-    c = _shift_step(record_interval, period, _SHIFT_PHASE_STEP)
-    half_window = max(1, int(np.floor(0.5 * period / (c * record_interval))))
+    c, half_window = search_window(record_interval, period, _SHIFT_PHASE_STEP)
     return c * (half_window + _HALF_STENCIL) + c - 1
 
 
+def omega_columns(n_flagella: int, n_xi: int) -> tuple[IntArray, IntArray]:
+    """Flagella and points ``xi_k`` whose ``h_j(xi_k, t)`` :func:`beat_frequency` fits.
+
+    The selection its ``(time, flagellum, xi)`` form makes: at most 8 flagella spread over the
+    array, the points at a quarter, half, three quarters and all of the flagellum. The beat
+    frequency of just these columns, shape ``(time, flagella, points)``, is the same number.
+    """
+    count = min(n_flagella, _MAX_FLAGELLA)
+    flagella = np.unique(np.linspace(0, n_flagella - 1, count).round().astype(int))
+    points = np.unique([max(0, round(f * n_xi) - 1) for f in _XI_FRACTIONS])
+    return flagella.astype(np.intp), points.astype(np.intp)
+
+
 class OnlineAnalysis(Observer):
-    """Ring buffer of recent frames, ``tau_j(t)`` history and the convergence check.
+    """Ring buffer of recent frames, tracked ``tau_j(t)`` history and the convergence check.
 
     Parameters
     ----------
@@ -66,15 +107,24 @@ class OnlineAnalysis(Observer):
         self.interval = settings.record_every
         grid = FlagellumGrid(params.length, params.dx)
         self.weights = np.asarray(grid.quadrature_weights(), dtype=float)
+        self.sqrt_weights = np.sqrt(self.weights)
         self.n_pairs = pair_indices(params.n_flagella, params.bc)[0].size
         self.capacity = math.ceil(settings.buffer_time / settings.record_every) + 1
-        self.buffer = np.zeros((self.capacity, params.n_flagella, grid.n))
+        # pair p compares row p + 1 with row p: the first flagellum repeated for a ring; each
+        # frame is written twice, at slots k and k + capacity, so that any stretch is a view
+        self.buffer = np.zeros((self.n_pairs + 1, 2 * self.capacity, grid.n))
+        self.norms = np.zeros((self.n_pairs + 1, 2 * self.capacity))
+        self.columns = omega_columns(params.n_flagella, grid.n)
+        self.signals = np.zeros((self.capacity, self.columns[0].size, self.columns[1].size))
         self.stride = round(settings.tau_every / settings.record_every)
         self.analysis_frames = round(settings.analysis_every / settings.record_every)
         self.frames_seen = 0  # global index of the next frame
+        self.frames_synced = 0  # frames whose norms and mirror copy are made
         self.next_output = 0  # global frame index of the next tau output
-        self.tau_times: list[float] = []
-        self.tau_rows: list[FloatArray] = []
+        self._times = np.zeros(0)
+        self._tau = np.zeros((0, self.n_pairs))
+        self._rows = 0
+        self._track: tuple[int, int, IntArray] | None = None  # (frame, c, shifts) of the last
         self.omega_times: list[float] = []
         self.omegas: list[float] = []
         self.t_converged: float | None = None
@@ -84,16 +134,36 @@ class OnlineAnalysis(Observer):
 
     # -- buffer -------------------------------------------------------------------------
 
-    def _window(self, first: int, stop: int) -> FloatArray:
-        """Frames with global indices ``first .. stop - 1`` (all must be in the buffer)."""
-        idx = np.arange(first, stop) % self.capacity
-        return self.buffer[idx]
+    def _window(self, data: FloatArray, first: int, stop: int) -> FloatArray:
+        """Frames ``first .. stop - 1`` of a ring buffer (a view unless they wrap)."""
+        lo, n = first % self.capacity, stop - first
+        if lo + n <= self.capacity:
+            return data[lo : lo + n]
+        return np.concatenate([data[lo:], data[: lo + n - self.capacity]])
+
+    def _sync(self) -> None:
+        """Norms and mirror copies of the frames buffered since the last analysis."""
+        first = max(self.frames_synced, self.frames_seen - self.capacity)
+        lo, hi = first % self.capacity, (self.frames_seen - 1) % self.capacity + 1
+        for a, b in ([(lo, hi)] if lo < hi else [(lo, self.capacity), (0, hi)]):
+            frames = self.buffer[:, a:b]
+            self.norms[:, a:b] = np.einsum("ftx,ftx->ft", frames, frames)
+            self.buffer[:, a + self.capacity : b + self.capacity] = frames
+            self.norms[:, a + self.capacity : b + self.capacity] = self.norms[:, a:b]
+        self.frames_synced = self.frames_seen
 
     def _oldest(self) -> int:
         return max(0, self.frames_seen - self.capacity)
 
     def observe(self, run: RunContext) -> None:
-        self.buffer[self.frames_seen % self.capacity] = run.stepper.h
+        slot = self.frames_seen % self.capacity
+        h = run.stepper.h
+        n = h.shape[0]
+        frame = self.buffer[:, slot]
+        np.multiply(h, self.sqrt_weights, out=frame[:n])
+        if frame.shape[0] > n:
+            frame[n] = frame[0]
+        self.signals[slot] = h[self.columns[0]][:, self.columns[1]]
         self.frames_seen += 1
         if self.frames_seen % self.analysis_frames == 0:
             self.analyze(run)
@@ -105,7 +175,7 @@ class OnlineAnalysis(Observer):
 
     def current_omega(self) -> float | None:
         """``omega`` of the buffered frames (None if they show no beating)."""
-        frames = self._window(self._oldest(), self.frames_seen)
+        frames = self._window(self.signals, self._oldest(), self.frames_seen)
         if frames.shape[0] < 16 or not np.any(frames):
             return None
         try:
@@ -131,15 +201,11 @@ class OnlineAnalysis(Observer):
         rows = np.full((targets.size, self.n_pairs), np.nan)
         ok = targets - m >= self._oldest()
         if omega is not None and ok.any():
-            first = int(targets[ok][0])
-            window = self._window(first - m, int(targets[-1]) + m + 1)
-            frames, tau = time_delays(window, self.weights, ri, period, self.params.bc,
-                                      stride=self.stride, half_stencil=_HALF_STENCIL)
-            if frames.size != int(ok.sum()) or frames[0] != m:
-                raise MetachronError("internal: time_delays returned unexpected frames")
-            rows[ok] = tau
-        self.tau_times.extend(float(g) * ri for g in targets)
-        self.tau_rows.extend(rows)
+            self._sync()
+            rows[ok] = self._delays_at(targets[ok], period)
+        if not ok.all() or omega is None:
+            self._track = None
+        self._append(targets.astype(float) * ri, rows)
         self.next_output = int(targets[-1]) + self.stride
         verdict = self.verdict(omega) if omega is not None else None
         if verdict is None:
@@ -149,23 +215,169 @@ class OnlineAnalysis(Observer):
         if self.converged and run is not None and self.settings.stop_on_convergence:
             run.request_stop("converged")
 
+    def _append(self, times: FloatArray, rows: FloatArray) -> None:
+        """Add rows to the history (arrays that grow by doubling)."""
+        need = self._rows + times.size
+        if need > self._times.size:
+            size = max(need, 2 * self._times.size, 256)
+            self._times = np.resize(self._times, size)
+            grown = np.empty((size, self.n_pairs))
+            grown[: self._rows] = self._tau[: self._rows]
+            self._tau = grown
+        self._times[self._rows : need] = times
+        self._tau[self._rows : need] = rows
+        self._rows = need
+
+    # -- tracked delays -----------------------------------------------------------------
+
+    def _delays_at(self, targets: IntArray, period: float) -> FloatArray:
+        """``tau_j`` at the equally spaced frames ``targets``, shape ``(targets, pairs)``."""
+        ri, q = self.settings.record_every, _HALF_STENCIL
+        c, half_window = search_window(ri, period, _SHIFT_PHASE_STEP)
+        m = half_window + q
+        first = int(targets[0]) - c * m
+        lo = first % self.capacity
+        stop = lo + int(targets[-1]) + c * m + 1 - first
+        scaled, norms = self.buffer[:, lo:stop], self.norms[:, lo:stop]
+        rows = targets - first
+        n_t, n_p = rows.size, self.n_pairs
+        shifts = np.empty((n_t, n_p), dtype=np.intp)
+        stencil = np.empty((n_t, n_p, 2 * q + 1))
+        search = _Search(scaled, norms, c, half_window, q)
+        bounds = [int(j) for j in np.arange(n_t - 1, -1, -CHECK_EVERY)[::-1]]
+        track, previous = self._track, np.zeros(n_p, dtype=np.intp)
+        if (track is not None and track[0] + self.stride == targets[0] and track[1] == c):
+            previous = np.clip(track[2], -half_window, half_window)
+        elif bounds[0] != 0:
+            bounds.insert(0, 0)
+        whole = np.full(n_p, -half_window)
+        for j in bounds:  # the checks: one time each, the whole window
+            shifts[j : j + 1], stencil[j : j + 1] = search.at(rows[j : j + 1], whole,
+                                                            2 * half_window + 1)
+        if bounds[0] != 0:
+            bounds.insert(0, -1)
+        for j0, j1 in itertools.pairwise(bounds):
+            if j1 - j0 < 2:
+                continue
+            k0 = previous if j0 < 0 else shifts[j0]
+            inner = slice(j0 + 1, j1)
+            shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
+        self._track = (int(targets[-1]), c, shifts[-1].copy())
+        frac = refine_minimum(stencil.reshape(-1, 2 * q + 1), q).reshape(n_t, n_p)
+        tau = wrap_delay((shifts + frac) * (c * ri), period)
+        if np.any(norms == 0.0):
+            tau[search.dead(rows)] = np.nan
+        return tau
+
+    # -- verdict ------------------------------------------------------------------------
+
     def verdict(self, omega: float) -> SteadyState | None:
         """Convergence, steady delays and state of the history so far, for beat ``omega``.
 
         The observables' one rule (:func:`metachron.observables.states.steady_state`), as
         :func:`metachron.observables.analyze` applies it; None before any delay is measured.
+        It is applied to the end of the history, lengthened (doubled) until the verdict is
+        the whole history's: the end holds a gap (the stretch the rule uses starts in it),
+        the stationary stretch starts after its first period-averaged time, or, not
+        converged, the end spans the window.
         """
         s = self.settings
         times, tau = self.delays()
-        if not np.isfinite(tau).all(axis=1).any():
+        valid: NDArray[np.bool_] = np.asarray(np.isfinite(tau).all(axis=1), dtype=bool)
+        if not valid.any():
             return None
         period = 2.0 * math.pi / omega
-        return steady_state(times, tau, omega, self.params.bc, step=s.tau_every,
-                            window=s.window_periods * period,
-                            tol=s.tol_period_fraction * period, tol_phase=s.tol_phase)
+        window = s.window_periods * period
+        frames = max(1, round(period / s.tau_every))
+        edge = AVERAGE_PASSES * frames + 1  # rows of the end before its first complete average
+        size = min(times.size, math.ceil(window / s.tau_every) + 2 * edge + self.analysis_frames)
+        while True:
+            end = valid[-size:]
+            if end.any():
+                verdict = steady_state(times[-size:], tau[-size:], omega, self.params.bc,
+                                       step=s.tau_every, window=window,
+                                       tol=s.tol_period_fraction * period,
+                                       tol_phase=s.tol_phase)
+                if size == times.size or not end[: np.flatnonzero(end)[-1]].all():
+                    return verdict
+                if verdict.converged and verdict.t_converged is not None and (
+                        verdict.t_converged > times[-size + edge]):
+                    return verdict
+                if not verdict.converged and math.isfinite(verdict.spread):
+                    return verdict
+            size = min(times.size, 2 * size)
 
     def delays(self) -> tuple[FloatArray, FloatArray]:
         """The ``tau_j(t)`` history: times ``(T,)`` and delays ``(T, n_pairs)``."""
-        if not self.tau_rows:
-            return np.zeros(0), np.zeros((0, self.n_pairs))
-        return np.asarray(self.tau_times), np.asarray(self.tau_rows)
+        return self._times[: self._rows], self._tau[: self._rows]
+
+
+class _Search:
+    """The minimum of ``I_j`` (Eq. 5) at equally spaced frames of a buffered stretch.
+
+    ``scaled`` (rows ``0 .. n_pairs``, time, xi) and its squared norms ``norms`` are the
+    stretch; shifts are in units of ``c`` frames and searched within ``-w .. w``.
+    """
+
+    def __init__(self, scaled: FloatArray, norms: FloatArray, c: int, half_window: int,
+                 q: int) -> None:
+        self.scaled, self.norms = scaled, norms
+        self.c, self.half_window, self.q = c, half_window, q
+        self.n_pairs = scaled.shape[0] - 1
+
+    def objective(self, rows: IntArray, lo: IntArray, width: int) -> FloatArray:
+        """``I`` at shifts ``lo[p] + k``, ``k < width``: shape ``(pairs, rows, width)``."""
+        c, n_p = self.c, self.n_pairs
+        step = int(rows[1] - rows[0]) if rows.size > 1 else 1
+        span = int(rows[-1] - rows[0]) + c * (width - 1) + 1
+        a = self.scaled[1:, rows[0] : rows[-1] + 1 : step]
+        start = int(rows[0]) + c * lo
+        if np.all(lo == lo[0]):
+            b = self.scaled[:n_p, start[0] : start[0] + span]
+            norm_b = self.norms[:n_p, start[0] : start[0] + span]
+        else:
+            pair = np.arange(n_p)[:, None]
+            frames = start[:, None] + np.arange(span)
+            b, norm_b = self.scaled[pair, frames], self.norms[pair, frames]
+        corr = banded_xcorr(a, b, step, width, c)
+        offsets = (rows - rows[0])[:, None] + c * np.arange(width)
+        return self.norms[1:, rows][..., None] - 2.0 * corr + norm_b[:, offsets]
+
+    def at(self, rows: IntArray, lo: IntArray, span: int) -> tuple[IntArray, FloatArray]:
+        """Discrete minimum among shifts ``lo .. lo + span - 1`` and its refinement stencil.
+
+        Returns the shifts, shape ``(rows, pairs)``, and ``I`` around them, shape ``(rows,
+        pairs, 2 q + 1)``.
+        """
+        q = self.q
+        objective = self.objective(rows, lo - q, span + 2 * q)
+        k, stencil = discrete_minimum(objective.reshape(-1, span + 2 * q), q, q, q + span)
+        shape = (self.n_pairs, rows.size)
+        shifts = (k.reshape(shape) - q + lo[:, None]).T
+        return shifts, stencil.reshape(*shape, 2 * q + 1).transpose(1, 0, 2)
+
+    def between(self, rows: IntArray, k0: IntArray, k1: IntArray) -> tuple[IntArray, FloatArray]:
+        """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
+
+        Searched among the shifts the two span, widened by :data:`TRACK_MARGIN`; where a
+        minimum falls on the edge of that range (short of the window's), over the whole
+        window.
+        """
+        w = self.half_window
+        lo = np.maximum(np.minimum(k0, k1) - TRACK_MARGIN, -w)
+        span = int(np.max(np.minimum(np.maximum(k0, k1) + TRACK_MARGIN, w) - lo)) + 1
+        if span < 2 * w + 1:
+            lo = np.minimum(lo, w + 1 - span)
+            shifts, stencil = self.at(rows, lo, span)
+            low_edge = (shifts == lo) & (lo > -w)
+            high_edge = (shifts == lo + span - 1) & (lo + span - 1 < w)
+            if not np.any(low_edge | high_edge):
+                return shifts, stencil
+        return self.at(rows, np.full(self.n_pairs, -w), 2 * w + 1)
+
+    def dead(self, rows: IntArray) -> FloatArray:
+        """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
+        c, m, n_p = self.c, self.half_window + self.q, self.n_pairs
+        offsets = rows[:, None] + c * np.arange(-m, m + 1)
+        window_max = self.norms[:n_p][:, offsets].max(axis=2)
+        return ((self.norms[1:, rows] == 0.0) | (window_max == 0.0)).T

@@ -75,15 +75,21 @@ def _block_size(stride: int, m: int, n_xi: int) -> int:
     return max(rows, 4)
 
 
-def _banded_xcorr(a: FloatArray, b: FloatArray, stride: int, m: int) -> FloatArray:
-    """``C[p, i, k] = a[p, i] . b[p, i stride + k]``: the band of ``a @ b^T`` per pair ``p``."""
+def banded_xcorr(
+    a: FloatArray, b: FloatArray, stride: int, width: int, shift_step: int = 1
+) -> FloatArray:
+    """``C[p, i, k] = a[p, i] . b[p, i stride + k shift_step]``, ``k < width``, per pair ``p``.
+
+    The band of ``a @ b^T`` (a read-only strided view of it); ``shift_step`` frames between
+    two shifts.
+    """
     prod = np.ascontiguousarray(np.matmul(a, b.transpose(0, 2, 1)))
     s0, s1, s2 = prod.strides
-    shape = (a.shape[0], a.shape[1], 2 * m + 1)
-    return as_strided(prod, shape=shape, strides=(s0, s1 + stride * s2, s2))
+    shape = (a.shape[0], a.shape[1], width)
+    return as_strided(prod, shape=shape, strides=(s0, s1 + stride * s2, shift_step * s2))
 
 
-def _refine(stencil: FloatArray, q: int) -> FloatArray:
+def refine_minimum(stencil: FloatArray, q: int) -> FloatArray:
     """Sub-frame minimiser ``u`` in ``[-1, 1]`` of the polynomial through ``I(-q..q)``."""
     nodes = np.arange(-q, q + 1, dtype=float)
     coef = stencil @ np.linalg.inv(np.vander(nodes, increasing=True)).T  # powers 0..2q
@@ -104,6 +110,32 @@ def _refine(stencil: FloatArray, q: int) -> FloatArray:
     return u
 
 
+def discrete_minimum(
+    objective: FloatArray, q: int, first: int, stop: int
+) -> tuple[IntArray, FloatArray]:
+    """The discrete minimum of ``I`` on rows of shifts and the stencil that refines it.
+
+    Parameters
+    ----------
+    objective
+        ``I`` at consecutive shifts, shape ``(items, n_shifts)``.
+    q
+        Half-width of the refinement stencil.
+    first, stop
+        The minimum is searched among columns ``first .. stop - 1`` (their ``q`` neighbours
+        on each side must be columns of ``objective``).
+
+    Returns
+    -------
+    k, stencil
+        The column ``k`` of each minimum, shape ``(items,)``, and ``I`` at columns
+        ``k - q .. k + q``, shape ``(items, 2 q + 1)``: :func:`refine_minimum` of it gives
+        the minimum at column ``k + u``.
+    """
+    k = np.argmin(objective[:, first:stop], axis=1) + first
+    return k, np.take_along_axis(objective, k[:, None] + np.arange(-q, q + 1), axis=1)
+
+
 def _block_delays(
     scaled: FloatArray, norms: FloatArray, rows: IntArray, half_window: int, q: int
 ) -> FloatArray:
@@ -118,16 +150,32 @@ def _block_delays(
     stride = int(rows[1] - rows[0]) if rows.size > 1 else 1
     a = scaled[1:, rows[0] : rows[-1] + 1 : stride]
     b = scaled[:n_pairs, rows[0] - m : rows[-1] + m + 1]
-    corr = _banded_xcorr(a, b, stride, m)
+    corr = banded_xcorr(a, b, stride, 2 * m + 1)
     norm_a = norms[1:, rows]
     shifted_b = sliding_window_view(norms[:n_pairs, rows[0] - m : rows[-1] + m + 1], 2 * m + 1,
                                     axis=1)[:, rows - rows[0]]
     objective = (norm_a[..., None] - 2.0 * corr + shifted_b).reshape(-1, 2 * m + 1)
-    k = np.argmin(objective[:, q : q + 2 * half_window + 1], axis=1) + q
-    stencil = np.take_along_axis(objective, k[:, None] + np.arange(-q, q + 1), axis=1)
-    frames = (k - m + _refine(stencil, q)).reshape(norm_a.shape)
+    k, stencil = discrete_minimum(objective, q, q, q + 2 * half_window + 1)
+    frames = (k - m + refine_minimum(stencil, q)).reshape(norm_a.shape)
     dead = (norm_a == 0.0) | (shifted_b.max(axis=2) == 0.0)
     return np.where(dead, np.nan, frames).T
+
+
+def search_window(record_interval: float, period: float,
+                  shift_phase_step: float = 0.16) -> tuple[int, int]:
+    """``(c, w)`` of :func:`time_delays`: frames per shift and half window in shifts.
+
+    ``c`` is the largest integer with ``omega c dt <= shift_phase_step`` (at least 1), ``w =
+    max(1, floor(T / (2 c dt)))``: the discrete minimum is searched at shifts ``-w .. w``.
+    """
+    c = _shift_step(record_interval, period, shift_phase_step)
+    return c, max(1, int(np.floor(0.5 * period / (c * record_interval))))
+
+
+def wrap_delay(tau: FloatArray, period: float) -> FloatArray:
+    """Delays wrapped into ``(-T/2, T/2]``, as :func:`time_delays` returns them."""
+    tau = np.where(tau > 0.5 * period, tau - period, tau)
+    return np.where(tau <= -0.5 * period, tau + period, tau)
 
 
 def _shift_step(record_interval: float, period: float, phase_step: float) -> int:
@@ -193,8 +241,7 @@ def time_delays(
         )
     if stride < 1 or half_stencil < 1:
         raise ParameterError("stride, half_stencil", (stride, half_stencil), "positive integers")
-    c = _shift_step(record_interval, period, shift_phase_step)
-    half_window = max(1, int(np.floor(0.5 * period / (c * record_interval))))
+    c, half_window = search_window(record_interval, period, shift_phase_step)
     m = half_window + half_stencil
     n_time = data.shape[0]
     frames = np.arange(c * m + c - 1, n_time - c * m - c + 1, stride)
@@ -224,9 +271,7 @@ def time_delays(
                 sub, sub_norms, rows, half_window, half_stencil
             )
     tau *= c * record_interval
-    tau = np.where(tau > 0.5 * period, tau - period, tau)
-    tau = np.where(tau <= -0.5 * period, tau + period, tau)
-    return frames, tau
+    return frames, wrap_delay(tau, period)
 
 
 def delays_dataarray(
