@@ -110,12 +110,13 @@ class OnlineAnalysis(Observer):
         self.sqrt_weights = np.sqrt(self.weights)
         self.n_pairs = pair_indices(params.n_flagella, params.bc)[0].size
         self.capacity = math.ceil(settings.buffer_time / settings.record_every) + 1
-        # pair p compares row p + 1 with row p: the first flagellum repeated for a ring; each
-        # frame is written twice, at slots k and k + capacity, so that any stretch is a view
-        self.buffer = np.zeros((self.n_pairs + 1, 2 * self.capacity, grid.n))
-        self.norms = np.zeros((self.n_pairs + 1, 2 * self.capacity))
+        # pair p compares row p + 1 with row p: the first flagellum repeated for a ring; slots
+        # from capacity on repeat the first ones for a stretch that wraps (_stretch)
+        self.buffer = np.zeros((2 * self.capacity, self.n_pairs + 1, grid.n))
+        self.norms = np.zeros((2 * self.capacity, self.n_pairs + 1))
         self.columns = omega_columns(params.n_flagella, grid.n)
         self.signals = np.zeros((self.capacity, self.columns[0].size, self.columns[1].size))
+        self.signal_index = (self.columns[0][:, None] * grid.n + self.columns[1]).reshape(-1)
         self.stride = round(settings.tau_every / settings.record_every)
         self.analysis_frames = round(settings.analysis_every / settings.record_every)
         self.frames_seen = 0  # global index of the next frame
@@ -142,15 +143,27 @@ class OnlineAnalysis(Observer):
         return np.concatenate([data[lo:], data[: lo + n - self.capacity]])
 
     def _sync(self) -> None:
-        """Norms and mirror copies of the frames buffered since the last analysis."""
+        """Squared norms of the frames buffered since the last analysis."""
         first = max(self.frames_synced, self.frames_seen - self.capacity)
         lo, hi = first % self.capacity, (self.frames_seen - 1) % self.capacity + 1
         for a, b in ([(lo, hi)] if lo < hi else [(lo, self.capacity), (0, hi)]):
-            frames = self.buffer[:, a:b]
-            self.norms[:, a:b] = np.einsum("ftx,ftx->ft", frames, frames)
-            self.buffer[:, a + self.capacity : b + self.capacity] = frames
-            self.norms[:, a + self.capacity : b + self.capacity] = self.norms[:, a:b]
+            frames = self.buffer[a:b]
+            self.norms[a:b] = np.einsum("tfx,tfx->tf", frames, frames)
         self.frames_synced = self.frames_seen
+
+    def _stretch(self, first: int, stop: int) -> tuple[FloatArray, FloatArray]:
+        """Scaled frames and their norms ``first .. stop - 1`` (time first): buffer views.
+
+        A stretch that wraps around the ring continues into the copy of its first slots
+        kept after it.
+        """
+        lo = first % self.capacity
+        hi = lo + stop - first
+        if hi > self.capacity:
+            wrapped = hi - self.capacity
+            self.buffer[self.capacity : hi] = self.buffer[:wrapped]
+            self.norms[self.capacity : hi] = self.norms[:wrapped]
+        return self.buffer[lo:hi], self.norms[lo:hi]
 
     def _oldest(self) -> int:
         return max(0, self.frames_seen - self.capacity)
@@ -159,11 +172,11 @@ class OnlineAnalysis(Observer):
         slot = self.frames_seen % self.capacity
         h = run.stepper.h
         n = h.shape[0]
-        frame = self.buffer[:, slot]
+        frame = self.buffer[slot]
         np.multiply(h, self.sqrt_weights, out=frame[:n])
         if frame.shape[0] > n:
             frame[n] = frame[0]
-        self.signals[slot] = h[self.columns[0]][:, self.columns[1]]
+        np.take(h, self.signal_index, out=self.signals[slot].reshape(-1))
         self.frames_seen += 1
         if self.frames_seen % self.analysis_frames == 0:
             self.analyze(run)
@@ -236,9 +249,7 @@ class OnlineAnalysis(Observer):
         c, half_window = search_window(ri, period, _SHIFT_PHASE_STEP)
         m = half_window + q
         first = int(targets[0]) - c * m
-        lo = first % self.capacity
-        stop = lo + int(targets[-1]) + c * m + 1 - first
-        scaled, norms = self.buffer[:, lo:stop], self.norms[:, lo:stop]
+        scaled, norms = self._stretch(first, int(targets[-1]) + c * m + 1)
         rows = targets - first
         n_t, n_p = rows.size, self.n_pairs
         shifts = np.empty((n_t, n_p), dtype=np.intp)
@@ -251,9 +262,12 @@ class OnlineAnalysis(Observer):
         elif bounds[0] != 0:
             bounds.insert(0, 0)
         whole = np.full(n_p, -half_window)
-        for j in bounds:  # the checks: one time each, the whole window
-            shifts[j : j + 1], stencil[j : j + 1] = search.at(rows[j : j + 1], whole,
-                                                            2 * half_window + 1)
+        checks = np.asarray(bounds)  # the checks: the whole window, equally spaced but the first
+        regular = checks[1:] if checks.size > 1 and checks[0] == 0 and (
+            checks[1] != CHECK_EVERY) else checks
+        shifts[regular], stencil[regular] = search.at(rows[regular], whole, 2 * half_window + 1)
+        if regular.size < checks.size:
+            shifts[:1], stencil[:1] = search.at(rows[:1], whole, 2 * half_window + 1)
         if bounds[0] != 0:
             bounds.insert(0, -1)
         for j0, j1 in itertools.pairwise(bounds):
@@ -315,15 +329,16 @@ class OnlineAnalysis(Observer):
 class _Search:
     """The minimum of ``I_j`` (Eq. 5) at equally spaced frames of a buffered stretch.
 
-    ``scaled`` (rows ``0 .. n_pairs``, time, xi) and its squared norms ``norms`` are the
-    stretch; shifts are in units of ``c`` frames and searched within ``-w .. w``.
+    ``scaled`` (time, rows ``0 .. n_pairs``, xi) and its squared norms ``norms`` (time,
+    rows) are the stretch; shifts are in units of ``c`` frames and searched within ``-w ..
+    w``.
     """
 
     def __init__(self, scaled: FloatArray, norms: FloatArray, c: int, half_window: int,
                  q: int) -> None:
-        self.scaled, self.norms = scaled, norms
+        self.scaled, self.norms = scaled.transpose(1, 0, 2), norms.T  # (row, time, ...)
         self.c, self.half_window, self.q = c, half_window, q
-        self.n_pairs = scaled.shape[0] - 1
+        self.n_pairs = scaled.shape[1] - 1
 
     def objective(self, rows: IntArray, lo: IntArray, width: int) -> FloatArray:
         """``I`` at shifts ``lo[p] + k``, ``k < width``: shape ``(pairs, rows, width)``."""

@@ -89,6 +89,14 @@ def banded_xcorr(
     return as_strided(prod, shape=shape, strides=(s0, s1 + stride * s2, shift_step * s2))
 
 
+def _horner(x: FloatArray, rows: FloatArray) -> FloatArray:
+    """``sum_k rows[k] x^k`` item by item: numpy's ``polyval(x, rows, tensor=False)``, op for op."""
+    value = rows[-1] + x * 0
+    for k in range(2, rows.shape[0] + 1):
+        value = rows[-k] + value * x
+    return value
+
+
 def refine_minimum(stencil: FloatArray, q: int) -> FloatArray:
     """Sub-frame minimiser ``u`` in ``[-1, 1]`` of the polynomial through ``I(-q..q)``."""
     nodes = np.arange(-q, q + 1, dtype=float)
@@ -101,9 +109,9 @@ def refine_minimum(stencil: FloatArray, q: int) -> FloatArray:
     with np.errstate(divide="ignore", invalid="ignore"):
         u = np.where(curv > 0, 0.5 * (left - right) / curv, 0.0)
     u = np.clip(u, -1.0, 1.0)
+    d1_rows, d2_rows = np.ascontiguousarray(d1.T), np.ascontiguousarray(d2.T)
     for _ in range(_NEWTON_STEPS):
-        g = np.polynomial.polynomial.polyval(u, d1.T, tensor=False)
-        gg = np.polynomial.polynomial.polyval(u, d2.T, tensor=False)
+        g, gg = _horner(u, d1_rows), _horner(u, d2_rows)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(gg > 0, g / gg, 0.0)
         u = np.clip(u - step, -1.0, 1.0)

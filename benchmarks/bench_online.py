@@ -1,0 +1,140 @@
+"""The tracked online analysis against the one it replaced, sample by sample, in one process.
+
+Runs ensemble samples of the reproduction (master seed 0, the ensemble's defaults) twice, with
+this code's :class:`metachron.ensemble.online.OnlineAnalysis` and with the former one (the
+whole-window search of every analysis, read from git at ``--reference``, default the commit
+before the tracked analysis), and compares their results: state, winding number, chevron
+index, step count, ``tau_s``, ``omega``, ``t_converged`` and the stored ``tau_j(t)``. It also
+splits each sample's CPU time (``time.process_time``, so that other processes on a loaded
+machine do not count) into the online analysis (everything the observer does: the physical
+state it asks for, buffering, omega, delays, verdict) and the rest (stepping).
+
+Usage: ``python benchmarks/bench_online.py [--samples 10:periodic:0,1 ...] [--reference REV]``
+(``N:BC:k,k,...``; the default is the 25 samples of docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metachron.ensemble import online, sample
+from metachron.ensemble.spec import EnsembleSpec
+
+DEFAULT_SAMPLES = (
+    "10:periodic:0,1", "10:open:0,1", "30:periodic:0,6,12,38", "30:open:0,3",
+    "50:periodic:0,2,5", "50:open:0,1", "70:periodic:0,1,17", "70:open:0,1",
+    "100:periodic:0,2,45", "100:open:0,1",
+)
+REFERENCE = "edd4438"
+
+
+def reference_class(rev: str) -> type:
+    """The former ``OnlineAnalysis``, from ``src/metachron/ensemble/online.py`` at ``rev``."""
+    root = Path(__file__).resolve().parents[1]
+    text = subprocess.run(["git", "show", f"{rev}:src/metachron/ensemble/online.py"],
+                          cwd=root, check=True, capture_output=True, text=True).stdout
+    module = types.ModuleType("metachron.ensemble._online_reference")
+    exec(compile(text, f"{rev}:online.py", "exec"), module.__dict__)  # noqa: S102
+    cls: type = module.OnlineAnalysis
+    return cls
+
+
+def timed(cls: type) -> type:
+    """``cls`` with the CPU time of its ``observe`` calls added up in ``cls.cpu``."""
+
+    class Timed(cls):  # type: ignore[misc, valid-type]
+        cpu = 0.0
+
+        def observe(self, run: Any) -> None:
+            start = time.process_time()
+            super().observe(run)
+            Timed.cpu += time.process_time() - start
+
+    return Timed
+
+
+def run(spec: Any, cls: type) -> tuple[dict[str, Any], float, float]:
+    """One sample with ``cls`` as the online analysis: attributes, tau, CPU total and online."""
+    sample.OnlineAnalysis = cls  # type: ignore[attr-defined]
+    cls.cpu = 0.0  # type: ignore[attr-defined]
+    start = time.process_time()
+    ds = sample.simulate_sample(spec).dataset
+    total = time.process_time() - start
+    attrs = dict(ds.attrs)
+    attrs["tau_history"] = np.asarray(ds["tau"].values, dtype=float)
+    return attrs, total, float(cls.cpu)  # type: ignore[attr-defined]
+
+
+def same(a: Any, b: Any) -> bool:
+    return bool(a == b or (isinstance(a, float) and isinstance(b, float)
+                           and np.isnan(a) and np.isnan(b)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", nargs="*", default=list(DEFAULT_SAMPLES))
+    parser.add_argument("--reference", default=REFERENCE)
+    args = parser.parse_args(argv)
+    new_cls, old_cls = timed(online.OnlineAnalysis), timed(reference_class(args.reference))
+    warm = EnsembleSpec(n_flagella=(10,), bcs=("open",), samples=1, t_max=4.0).sample_specs()
+    for cls in (new_cls, old_cls):  # imports and compiled kernels: not in the first row's time
+        run(warm[0], cls)
+    print("| N_c | bc | k | state (n / chevron) | same state, n, chevron, steps | "
+          "abs d tau_s | rel d omega | d t_conv | max abs d tau(t) | online CPU before / now "
+          "| sample CPU before / now |")
+    print("| ---: | --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    totals = np.zeros(4)
+    worst = {"tau_s": 0.0, "omega": 0.0, "tau": 0.0}
+    agree = count = 0
+    for item in args.samples:
+        n, bc, ks = item.split(":")
+        indices = [int(k) for k in ks.split(",")]
+        specs = EnsembleSpec(n_flagella=(int(n),), bcs=(bc,), samples=max(indices) + 1,
+                             master_seed=0).sample_specs()
+        for k in indices:
+            spec = specs[k]
+            new, new_total, new_online = run(spec, new_cls)
+            old, old_total, old_online = run(spec, old_cls)
+            keys = ("state", "winding_number", "chevron_index", "steps", "converged")
+            ok = all(same(old[key], new[key]) for key in keys)
+            agree += ok
+            count += 1
+            d_tau = abs(new["tau_s"] - old["tau_s"])
+            d_omega = abs(new["omega"] / old["omega"] - 1.0)
+            d_tc = abs(new["t_converged"] - old["t_converged"])
+            hist_new, hist_old = new["tau_history"], old["tau_history"]
+            d_hist = (float(np.nanmax(np.abs(hist_new - hist_old)))
+                      if hist_new.shape == hist_old.shape else float("inf"))
+            worst["tau_s"] = max(worst["tau_s"], d_tau)
+            worst["omega"] = max(worst["omega"], d_omega)
+            worst["tau"] = max(worst["tau"], d_hist)
+            totals += (old_online, new_online, old_total, new_total)
+            label = new["state"]
+            if bc == "periodic":
+                label += f" ({new['winding_number']})"
+            elif new["state"] == "chevron":
+                label += f" ({new['chevron_index']})"
+            print(f"| {n} | {bc} | {k} | {label} | {'yes' if ok else 'NO'} | {d_tau:.1e} | "
+                  f"{d_omega:.1e} | {d_tc:.2g} | {d_hist:.1e} | {old_online:.3f} / "
+                  f"{new_online:.3f} s ({old_online / old_total:.0%} / "
+                  f"{new_online / new_total:.0%}) | {old_total:.3f} / {new_total:.3f} s |",
+                  flush=True)
+    print(f"\n{agree} of {count} samples agree in state, winding number, chevron index, "
+          f"convergence and steps; max abs d tau_s {worst['tau_s']:.1e}, max rel d omega "
+          f"{worst['omega']:.1e}, max abs d tau_j(t) (float32 store) {worst['tau']:.1e}.")
+    print(f"Summed CPU: online {totals[0]:.2f} s before, {totals[1]:.2f} s now "
+          f"({totals[0] / totals[2]:.0%} and {totals[1] / totals[3]:.0%} of the samples); "
+          f"samples {totals[2]:.2f} s before, {totals[3]:.2f} s now.")
+    return 0 if agree == count else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
