@@ -42,7 +42,7 @@ def reference_class(rev: str) -> type:
     text = subprocess.run(["git", "show", f"{rev}:src/metachron/ensemble/online.py"],
                           cwd=root, check=True, capture_output=True, text=True).stdout
     module = types.ModuleType("metachron.ensemble._online_reference")
-    exec(compile(text, f"{rev}:online.py", "exec"), module.__dict__)  # noqa: S102
+    exec(compile(text, f"{rev}:online.py", "exec"), module.__dict__)
     cls: type = module.OnlineAnalysis
     return cls
 

@@ -67,7 +67,8 @@ def test_tracked_delays_equal_the_whole_window_search(bc: str,
     np.testing.assert_array_equal(np.isfinite(tau), finite)
     assert np.max(np.abs(tau[finite] - tau_ref[finite])) < 1e-12
     # the wrapped pair and the jump are in the record: the tracking had to follow both
-    assert np.nanmax(tau_ref[:, 1]) > 0.55 and np.nanmin(tau_ref[:, 1]) < -0.45
+    assert np.nanmax(tau_ref[:, 1]) > 0.55
+    assert np.nanmin(tau_ref[:, 1]) < -0.45
     assert np.nanmax(np.abs(np.diff(tau_ref[:, 3]))) > 0.4
 
 
