@@ -63,6 +63,9 @@ _SHIFT_PHASE_STEP: float = inspect.signature(time_delays).parameters["shift_phas
 CHECK_EVERY = 25
 #: Shifts the tracked search adds on each side of the range its two checks span.
 TRACK_MARGIN = 2
+#: A second local minimum of ``I_j`` at a check less than this fraction of ``I_j``'s range
+#: above the deepest one is a rival: the outputs next to that check are searched whole.
+RIVAL_DEPTH = 0.5
 
 
 def delay_margin(record_interval: float, period: float) -> int:
@@ -125,7 +128,8 @@ class OnlineAnalysis(Observer):
         self._times = np.zeros(0)
         self._tau = np.zeros((0, self.n_pairs))
         self._rows = 0
-        self._track: tuple[int, int, IntArray] | None = None  # (frame, c, shifts) of the last
+        # (frame, c, shifts, rivals) of the last output
+        self._track: tuple[int, int, IntArray, NDArray[np.bool_]] | None = None
         self.omega_times: list[float] = []
         self.omegas: list[float] = []
         self.t_converged: float | None = None
@@ -256,18 +260,20 @@ class OnlineAnalysis(Observer):
         stencil = np.empty((n_t, n_p, 2 * q + 1))
         search = _Search(scaled, norms, c, half_window, q)
         bounds = [int(j) for j in np.arange(n_t - 1, -1, -CHECK_EVERY)[::-1]]
+        rival = np.zeros((n_t, n_p), dtype=bool)
         track, previous = self._track, np.zeros(n_p, dtype=np.intp)
+        previous_rival = rival[0]
         if (track is not None and track[0] + self.stride == targets[0] and track[1] == c):
-            previous = np.clip(track[2], -half_window, half_window)
+            previous, previous_rival = np.clip(track[2], -half_window, half_window), track[3]
         elif bounds[0] != 0:
             bounds.insert(0, 0)
         whole = np.full(n_p, -half_window)
         checks = np.asarray(bounds)  # the checks: the whole window, equally spaced but the first
         regular = checks[1:] if checks.size > 1 and checks[0] == 0 and (
             checks[1] != CHECK_EVERY) else checks
-        shifts[regular], stencil[regular] = search.at(rows[regular], whole, 2 * half_window + 1)
+        shifts[regular], stencil[regular], rival[regular] = search.check(rows[regular])
         if regular.size < checks.size:
-            shifts[:1], stencil[:1] = search.at(rows[:1], whole, 2 * half_window + 1)
+            shifts[:1], stencil[:1], rival[:1] = search.check(rows[:1])
         if bounds[0] != 0:
             bounds.insert(0, -1)
         for j0, j1 in itertools.pairwise(bounds):
@@ -275,8 +281,12 @@ class OnlineAnalysis(Observer):
                 continue
             k0 = previous if j0 < 0 else shifts[j0]
             inner = slice(j0 + 1, j1)
-            shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
-        self._track = (int(targets[-1]), c, shifts[-1].copy())
+            if np.any(previous_rival if j0 < 0 else rival[j0]) or np.any(rival[j1]):
+                shifts[inner], stencil[inner] = search.at(rows[inner], whole,
+                                                          2 * half_window + 1)
+            else:
+                shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
+        self._track = (int(targets[-1]), c, shifts[-1].copy(), rival[-1].copy())
         frac = refine_minimum(stencil.reshape(-1, 2 * q + 1), q).reshape(n_t, n_p)
         tau = wrap_delay((shifts + frac) * (c * ri), period)
         if np.any(norms == 0.0):
@@ -364,12 +374,32 @@ class _Search:
         Returns the shifts, shape ``(rows, pairs)``, and ``I`` around them, shape ``(rows,
         pairs, 2 q + 1)``.
         """
+        return self._minimum(rows, lo, span)[:2]
+
+    def check(self, rows: IntArray) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        """:meth:`at` over the whole window, and where ``I_j`` has a rival minimum.
+
+        A rival is a second discrete local minimum less than :data:`RIVAL_DEPTH` of the
+        range of ``I_j`` over the window above the deepest one: the minimum may jump to it.
+        """
+        w = self.half_window
+        shifts, stencil, objective = self._minimum(rows, np.full(self.n_pairs, -w), 2 * w + 1)
+        inner = objective[..., self.q : self.q + 2 * w + 1]  # (pairs, rows, shifts)
+        padded = np.pad(inner, ((0, 0), (0, 0), (1, 1)), constant_values=np.inf)
+        local = (inner < padded[..., :-2]) & (inner <= padded[..., 2:])
+        local[np.arange(self.n_pairs)[:, None], np.arange(rows.size), (shifts + w).T] = False
+        best, top = inner.min(axis=2), inner.max(axis=2)
+        second = np.where(local, inner, np.inf).min(axis=2)
+        return shifts, stencil, ((second - best) < RIVAL_DEPTH * (top - best)).T
+
+    def _minimum(self, rows: IntArray, lo: IntArray,
+                 span: int) -> tuple[IntArray, FloatArray, FloatArray]:
         q = self.q
         objective = self.objective(rows, lo - q, span + 2 * q)
         k, stencil = discrete_minimum(objective.reshape(-1, span + 2 * q), q, q, q + span)
         shape = (self.n_pairs, rows.size)
         shifts = (k.reshape(shape) - q + lo[:, None]).T
-        return shifts, stencil.reshape(*shape, 2 * q + 1).transpose(1, 0, 2)
+        return shifts, stencil.reshape(*shape, 2 * q + 1).transpose(1, 0, 2), objective
 
     def between(self, rows: IntArray, k0: IntArray, k1: IntArray) -> tuple[IntArray, FloatArray]:
         """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
