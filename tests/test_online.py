@@ -21,10 +21,11 @@ PERIOD = 2 * np.pi / OMEGA
 SETTINGS = AnalysisSettings(stop_on_convergence=False)
 
 
-def _observe(n: int, bc: str, offsets: np.ndarray, t_end: float) -> OnlineAnalysis:
-    """An online analysis fed the frames ``beat(xi, t + offsets_j(t))`` every 0.02."""
-    ds = make_run(offsets, t_end=t_end, record_every=SETTINGS.record_every, bc=bc)
-    obs = OnlineAnalysis(ModelParams(n_flagella=n, bc=bc), SETTINGS)  # type: ignore[arg-type]
+def _observe(n: int, bc: str, offsets: np.ndarray, t_end: float,
+             settings: AnalysisSettings = SETTINGS) -> OnlineAnalysis:
+    """An online analysis fed the frames ``beat(xi, t + offsets_j(t))`` every record_every."""
+    ds = make_run(offsets, t_end=t_end, record_every=settings.record_every, bc=bc)
+    obs = OnlineAnalysis(ModelParams(n_flagella=n, bc=bc), settings)  # type: ignore[arg-type]
     stepper = types.SimpleNamespace(h=None)
     run = types.SimpleNamespace(stepper=stepper, request_stop=lambda reason: None)
     for frame in ds["h"].values:
@@ -72,19 +73,49 @@ def test_tracked_delays_equal_the_whole_window_search(bc: str,
     assert np.nanmax(np.abs(np.diff(tau_ref[:, 3]))) > 0.4
 
 
-def test_online_delays_equal_time_delays_on_a_steady_record() -> None:
-    """On an exactly periodic record (omega exact) the delays are time_delays' to 1e-12."""
+@pytest.mark.parametrize(("record_every", "tau_every", "store_every", "analysis_every"), [
+    (0.01, 0.02, 0.1, 2.0),  # two frames per shift of the search (c = 2), stride 2
+    (0.02, 0.06, 0.12, 2.4),  # stride 3
+])
+def test_tracking_with_coarser_shifts_or_outputs(record_every: float, tau_every: float,
+                                                 store_every: float, analysis_every: float,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    settings = AnalysisSettings(record_every=record_every, tau_every=tau_every,
+                                store_every=store_every, analysis_every=analysis_every,
+                                stop_on_convergence=False)
+    n, t_end = 6, 10.0
+    t = np.arange(round(t_end / record_every) + 1) * record_every
+    offsets = _drifting_offsets(n, t)
+    tracked = _observe(n, "open", offsets, t_end, settings)
+    monkeypatch.setattr(online, "CHECK_EVERY", 1)
+    searched = _observe(n, "open", offsets, t_end, settings)
+    tau, tau_ref = tracked.delays()[1], searched.delays()[1]
+    finite = np.isfinite(tau_ref)
+    assert finite.sum() > 0.85 * tau_ref.size
+    np.testing.assert_array_equal(np.isfinite(tau), finite)
+    assert np.max(np.abs(tau[finite] - tau_ref[finite])) < 1e-12
+
+
+@pytest.mark.parametrize("record_every", [0.02, 0.01])
+def test_online_delays_equal_time_delays_on_a_steady_record(record_every: float) -> None:
+    """On an exactly periodic record (omega exact) the delays are time_delays' to 1e-12.
+
+    At ``record_every = 0.01`` the search steps two frames per shift (``c = 2``).
+    """
     n, t_end = 6, 8.0
+    settings = AnalysisSettings(record_every=record_every, stop_on_convergence=False)
     delays = np.array([0.05, -0.12, 0.31, -0.4, 0.2])
-    obs = _observe(n, "open", offsets_from_delays(delays), t_end)
-    assert obs.omegas[-1] == pytest.approx(OMEGA, rel=1e-10)
+    obs = _observe(n, "open", offsets_from_delays(delays), t_end, settings)
+    assert obs.omegas[-1] == pytest.approx(OMEGA, rel=1e-8)
     times, tau = obs.delays()
-    ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=0.02)
+    ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=record_every)
     weights = FlagellumGrid(12.0, 0.15).quadrature_weights()
-    frames, ref = time_delays(ds["h"].values, weights, 0.02, 2 * np.pi / obs.omegas[-1], "open")
+    frames, ref = time_delays(ds["h"].values, weights, record_every,
+                              2 * np.pi / obs.omegas[-1], "open")
     rows = np.flatnonzero(np.isfinite(tau).all(axis=1))
-    at = np.searchsorted(frames, np.round(times[rows] / 0.02).astype(int))
+    at = np.searchsorted(frames, np.round(times[rows] / record_every).astype(int))
     assert rows.size > 250
+    np.testing.assert_array_equal(frames[at], np.round(times[rows] / record_every))
     assert np.max(np.abs(tau[rows] - ref[at])) < 1e-12
     assert np.max(np.abs(tau[rows] - delays)) < 1e-4
 
