@@ -19,12 +19,15 @@ inner products per pair and time, 65 at the defaults). Every :data:`CHECK_EVERY`
 searched over the whole window, as :func:`~metachron.observables.time_delays` does; at the
 times between two such checks the minimum is searched only among the shifts that the two
 checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5 shifts instead of 59).
-A minimum on the edge of that range is not trusted: the stretch is searched over the whole
-window again. The refinement below the shift step is the same polynomial one, so the delays
-agree with :func:`~metachron.observables.time_delays` to round-off wherever the minimum of
-``I_j`` over the window is the one the checks enclose (a steady or slowly drifting state); a
-second, deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY *
-tau_every`` apart, is missed. The verdict is taken on the end of the history only, as long
+A minimum on the edge of that range is not trusted, nor a check at which ``I_j`` has a
+rival (a second local minimum less than :data:`RIVAL_DEPTH` of its range above the deepest):
+the stretch next to it is searched over the whole window. The refinement below the shift
+step is the same polynomial one, so the delays agree with
+:func:`~metachron.observables.time_delays` to round-off wherever the minimum of ``I_j`` over
+the window is the one the checks enclose (a steady or slowly drifting state); a second,
+deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY * tau_every``
+apart, without being a rival at either, is missed (docs/benchmarks.md: the same delays in 25
+samples of the reproduction's ensemble). The verdict is taken on the end of the history only, as long
 as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`).
 """
 
