@@ -27,8 +27,8 @@ step is the same polynomial one, so the delays agree with
 the window is the one the checks enclose (a steady or slowly drifting state); a second,
 deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY * tau_every``
 apart, without being a rival at either, is missed (docs/benchmarks.md: the same delays in 25
-samples of the reproduction's ensemble). The verdict is taken on the end of the history only, as long
-as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`).
+samples of the reproduction's ensemble). The verdict is taken on the end of the history
+only, as long as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`).
 """
 
 from __future__ import annotations
