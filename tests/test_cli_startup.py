@@ -56,11 +56,7 @@ LIGHT_HELP = ("demo", "simulate", "analyze", "plot", "stability", "phase-model",
 
 @pytest.mark.parametrize("command", LIGHT_HELP)
 def test_command_help_is_light(command: str) -> None:
-    heavy = loaded([command, "--help"])
-    if command == "analyze":  # observables.delays imports xarray at its top (not numba)
-        assert set(heavy) <= {"xarray", "pandas"}
-    else:
-        assert heavy == []
+    assert loaded([command, "--help"]) == []
 
 
 def test_ensemble_help_is_light() -> None:

@@ -24,14 +24,18 @@ reach ``j + 1`` before ``j``, so the metachronal wave travels towards decreasing
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import xarray as xr
 from numpy.lib.stride_tricks import as_strided, sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.angles import winding_number as ring_winding
 from metachron.errors import ParameterError
 from metachron.types import FloatArray
+
+if TYPE_CHECKING:  # xarray is imported where a DataArray is made
+    import xarray as xr
 
 IntArray = NDArray[np.intp]
 
@@ -326,6 +330,8 @@ def delays_dataarray(
     )
     flagella = np.asarray(ds["flagellum"].values)
     lower, upper = pair_indices(flagella.size, bc)
+    import xarray as xr
+
     return xr.DataArray(
         tau,
         dims=("time", "pair"),
