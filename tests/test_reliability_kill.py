@@ -248,3 +248,65 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
     for _, dataset in results:
         assert dataset.attrs["status"] == "failed"
         assert dataset.attrs["error"].startswith("worker failure: BrokenProcessPool")
+
+
+def _wait_for_samples(proc: subprocess.Popen[bytes], samples: Path, count: int) -> None:
+    deadline = time.monotonic() + 240
+    while not samples.exists() or len(list(samples.glob("*.nc"))) < count:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no sample finished"
+        time.sleep(0.005)
+
+
+def _alive(pids: list[int]) -> list[int]:
+    psutil = pytest.importorskip("psutil")
+    alive = []
+    for pid in pids:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                alive.append(pid)
+    return alive
+
+
+@pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
+                                                      (signal.SIGINT, 130, "interrupted")])
+def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: int, code: int, word: str
+) -> None:
+    # the signal goes to the main process only (kill -TERM PID; a batch system's SIGTERM),
+    # not to its process group: the workers must be stopped by the parent
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "ens"
+    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    workers: list[int] = []
+    try:
+        _wait_for_samples(proc, out / "samples", 1)
+        workers = [p.pid for p in psutil.Process(proc.pid).children(recursive=True)]
+        assert workers, "no worker processes"
+        os.kill(proc.pid, signum)
+        _, stderr = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10  # the kernel reaps them at once; allow a slow machine
+        while _alive(workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(workers) == [], "worker processes outlived the ensemble"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        for pid in _alive(workers):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    lines = stderr.decode().strip().splitlines()
+    assert proc.returncode == code, stderr.decode()
+    assert len(lines) == 1 and lines[0].startswith(f"metachron ensemble: {word}"), lines
+    spec = read_manifest(out)
+    by_name = {s.path(out).name: s for s in spec.sample_specs()}
+    finished = sorted((out / "samples").glob("*.nc"))
+    assert 1 <= len(finished) < N_SAMPLES
+    for path in finished:  # every finished sample is whole and kept
+        assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
+    assert not (out / "summary.csv").exists()
+    capsys.readouterr()
+    assert main([*ENS_ARGS, "--workers", "1", "--json", "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["skipped"], report["computed"]) == (len(finished), N_SAMPLES - len(finished))
+    assert report["failed"] == 0

@@ -1,4 +1,9 @@
-"""``metachron ensemble``: run (or resume) an ensemble of random initial conditions."""
+"""``metachron ensemble``: run (or resume) an ensemble of random initial conditions.
+
+Ctrl-C (exit 130) or SIGTERM (exit 143, :data:`~metachron.ensemble.executors.SIGTERM_EXIT`)
+stops the workers, keeps every finished sample and the checkpoints of the samples in
+progress, and ends with one line on stderr; the same command resumes.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +20,13 @@ from metachron.ensemble import (
     parse_int_list,
     run_ensemble,
 )
-from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT
+from metachron.ensemble.executors import (
+    DEFAULT_CONNECT_TIMEOUT,
+    SIGTERM_EXIT,
+    Terminated,
+    sigterm_raises,
+)
+from metachron.ensemble.spec import SAMPLES_DIRNAME
 from metachron.errors import ParameterError
 from metachron.schemes import scheme_names
 
@@ -109,9 +120,18 @@ def run(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     if args.connect_timeout is None or not 0 < args.connect_timeout < math.inf:
         raise ParameterError("--connect-timeout", args.connect_timeout, "a finite number > 0 (s)")
-    result = run_ensemble(spec, args.out, workers=args.workers, scheduler=args.scheduler,
-                          connect_timeout=args.connect_timeout, progress=args.progress,
-                          retry_failed=args.retry_failed)
+    try:
+        with sigterm_raises():
+            result = run_ensemble(spec, args.out, workers=args.workers,
+                                  scheduler=args.scheduler, connect_timeout=args.connect_timeout,
+                                  progress=args.progress, retry_failed=args.retry_failed)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated): the workers are stopped
+        word, code = ("terminated (SIGTERM)", SIGTERM_EXIT) if isinstance(exc, Terminated) \
+            else ("interrupted", 130)
+        kept = len(list((args.out / SAMPLES_DIRNAME).glob("*.nc")))
+        print(f"metachron ensemble: {word}; {kept} sample file(s) kept in {args.out}, samples "
+              "in progress checkpointed; rerun the same command to resume", file=sys.stderr)
+        return code
     counts = result.summary["state"].value_counts().to_dict() if len(result.summary) else {}
     if args.json:
         print_json({"out": str(result.out_dir), "computed": result.computed,

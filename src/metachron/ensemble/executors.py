@@ -6,6 +6,12 @@ as samples finish; the caller writes the sample files, so workers need no shared
 system. A sample that fails inside the function comes back as a ``failed`` dataset; a sample
 whose worker dies is run again (a new local pool, or Dask's own rescheduling), and reported as
 ``failed`` only if that keeps happening.
+
+Interrupts: local workers are started with SIGINT blocked (a Ctrl-C reaches the whole
+terminal's process group, but only the parent acts on it); when the parent stops early (Ctrl-C,
+SIGTERM through :func:`sigterm_raises`, any exception), it sends SIGTERM to its workers, each
+of which checkpoints its running sample and exits (:mod:`metachron.ensemble.sample`), and
+waits for them: no worker outlives the ensemble.
 """
 
 from __future__ import annotations
@@ -14,8 +20,12 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
-from collections.abc import Iterator, Sequence
+import signal
+import socket
+import threading
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any
 
 import xarray as xr
@@ -32,6 +42,68 @@ DEFAULT_CONNECT_TIMEOUT = 10.0
 #: Environment variables pinning numerical libraries to one thread per worker process.
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                 "NUMBA_NUM_THREADS")
+#: Seconds a stopped worker has to checkpoint its sample and exit before it is killed.
+STOP_GRACE = 30.0
+#: Exit status of ``metachron ensemble`` stopped by SIGTERM (128 + 15, the shell's convention).
+SIGTERM_EXIT = 128 + signal.SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM reached the ensemble's main process (raised by :func:`sigterm_raises`).
+
+    A :class:`KeyboardInterrupt`, so that it stops the run as Ctrl-C does and no
+    ``except Exception`` on the way records it as a sample's failure.
+    """
+
+
+@contextlib.contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread (once).
+
+    Further SIGTERMs are ignored while the run stops (its workers checkpoint and exit); the
+    previous handler is restored on leaving. Outside the main thread this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in this thread: processes started meanwhile inherit the mask (never see it).
+
+    A Ctrl-C that arrives meanwhile is delivered to this process on leaving, not lost.
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
+    """Stop a pool at once: cancel its queue, SIGTERM its workers, wait, kill the stragglers."""
+    processes = list(getattr(pool, "_processes", {}).values())  # private since Python 3.2
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(STOP_GRACE)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(5.0)
 
 
 def _failed(spec: SampleSpec, exc: BaseException) -> xr.Dataset:
@@ -51,8 +123,9 @@ def check_workers(workers: int | None) -> int:
     return n
 
 
-def run_local(specs: Sequence[SampleSpec],
-              workers: int | None = None) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
+def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
+              checkpoint: Callable[[SampleSpec], Path] | None = None,
+              ) -> Generator[tuple[SampleSpec, xr.Dataset], None, None]:
     """Run samples on a local process pool of ``workers`` processes (default all cores).
 
     ``workers = 1`` runs them in this process, one after the other. Worker processes are
@@ -60,11 +133,19 @@ def run_local(specs: Sequence[SampleSpec],
     depend on the number of workers. A worker that dies (OOM killer, SIGKILL) breaks a
     ``ProcessPoolExecutor``; the samples it took down with it are then run again in a new pool,
     each up to :data:`MAX_TASK_RETRIES` times, before they are reported as failed.
+    ``checkpoint(spec)``, if given, is the sample's checkpoint file
+    (:func:`~metachron.ensemble.sample.compute_sample`). If the caller stops early (an
+    exception, Ctrl-C, :class:`Terminated`, closing the generator), the workers are stopped
+    (they checkpoint their samples) before this returns.
     """
     n = check_workers(workers)
+
+    def path(spec: SampleSpec) -> Path | None:
+        return None if checkpoint is None else checkpoint(spec)
+
     if n == 1 or len(specs) <= 1:
         for spec in specs:
-            yield spec, compute_sample(spec)
+            yield spec, compute_sample(spec, path(spec))
         return
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in _THREAD_VARS:
@@ -77,7 +158,9 @@ def run_local(specs: Sequence[SampleSpec],
             lost: list[int] = []
             with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)),
                                         mp_context=ctx) as pool:
-                futures = {pool.submit(compute_sample, specs[i]): i for i in pending}
+                with _sigint_blocked():  # the workers start with SIGINT blocked
+                    futures = {pool.submit(compute_sample, specs[i], path(specs[i])): i
+                               for i in pending}
                 try:
                     for fut in cf.as_completed(futures):
                         i = futures[fut]
@@ -93,6 +176,9 @@ def run_local(specs: Sequence[SampleSpec],
                             yield specs[i], _failed(specs[i], exc)
                         else:
                             yield specs[i], dataset
+                except BaseException:  # interrupted, or the caller stopped: stop the workers
+                    _stop_pool(pool)
+                    raise
                 finally:
                     for fut in futures:
                         fut.cancel()
@@ -105,12 +191,39 @@ def run_local(specs: Sequence[SampleSpec],
                 os.environ[k] = v
 
 
+def _probe(address: str, timeout: float) -> None:
+    """Refuse a malformed address, or a TCP/TLS one nothing listens on, in one line, fast.
+
+    ``distributed.Client`` would take the timeout and more to fail, and its ``__del__`` then
+    prints a traceback; a plain socket connection answers at once.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        protocol, location = parse_address(address, strict=True)
+        host, port = parse_host_port(location) if protocol in ("tcp", "tls") else ("", 0)
+    except ValueError as exc:
+        raise MetachronError(f"cannot reach the Dask scheduler at {address!r}: not an address "
+                             f"tcp://HOST:PORT ({exc})") from None
+    if not host:
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise MetachronError(
+            f"cannot reach the Dask scheduler at {address!r} within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}); is it running, and is the address "
+            "tcp://HOST:PORT?"
+        ) from None
+
+
 def connect(address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Any:
     """A ``distributed.Client`` of the scheduler at ``address``, or a clear MetachronError."""
     try:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - distributed is a dependency
         raise MetachronError("--scheduler needs the 'distributed' package") from exc
+    _probe(address, timeout)
     try:
         return Client(address, timeout=f"{timeout}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -122,7 +235,8 @@ def connect(address: str, timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Any:
 
 
 def run_dask(specs: Sequence[SampleSpec], address: str,
-             timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
+             timeout: float = DEFAULT_CONNECT_TIMEOUT,
+             ) -> Generator[tuple[SampleSpec, xr.Dataset], None, None]:
     """Run samples on the Dask distributed cluster whose scheduler is at ``address``.
 
     The workers must be able to import ``metachron`` (same version); they return the sample
@@ -152,8 +266,14 @@ def run_dask(specs: Sequence[SampleSpec], address: str,
 
 def execute(specs: Sequence[SampleSpec], *, workers: int | None = None,
             scheduler: str | None = None,
-            timeout: float = DEFAULT_CONNECT_TIMEOUT) -> Iterator[tuple[SampleSpec, xr.Dataset]]:
-    """Run samples locally (default) or on the Dask scheduler at ``scheduler``."""
+            timeout: float = DEFAULT_CONNECT_TIMEOUT,
+            checkpoint: Callable[[SampleSpec], Path] | None = None,
+            ) -> Generator[tuple[SampleSpec, xr.Dataset], None, None]:
+    """Run samples locally (default) or on the Dask scheduler at ``scheduler``.
+
+    ``checkpoint`` (local runs only: Dask workers need not share this file system) gives each
+    sample's checkpoint file.
+    """
     if scheduler:
         return run_dask(specs, scheduler, timeout)
-    return run_local(specs, workers)
+    return run_local(specs, workers, checkpoint)

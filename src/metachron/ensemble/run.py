@@ -6,14 +6,24 @@ that has no valid sample file yet, on a local process pool or a Dask cluster
 ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` and the table ``DIR/summary.csv``. Rerunning the same
 ensemble into the same folder resumes it: finished samples are skipped, damaged sample files
 are recomputed; another ensemble's folder is refused.
+
+While it runs, the ensemble holds an exclusive lock (``flock``) on ``DIR/.lock``: a second
+ensemble on the same folder is refused at once, naming the process that holds it; the kernel
+releases the lock when the process ends, however it ends. A local sample in progress keeps its
+state in ``DIR/partial/KEY.checkpoint.npz`` (:mod:`metachron.ensemble.sample`), which a rerun
+resumes and which is removed once the sample file is written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import math
+import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -35,12 +45,47 @@ from metachron.ensemble.summary import (
     summary_row,
     write_summary,
 )
-from metachron.errors import RunFileError
+from metachron.errors import MetachronError, RunFileError
 from metachron.model import ArrayModel
 from metachron.observables import classify_state
 from metachron.preflight import check_initial_state
 from metachron.schemes import get_scheme
 from metachron.simulate import single_threaded_blas
+
+LOCK_NAME = ".lock"
+PARTIAL_DIRNAME = "partial"
+
+
+def checkpoint_path(out_dir: str | Path, spec: SampleSpec) -> Path:
+    """The checkpoint file of a sample in progress: ``DIR/partial/KEY.checkpoint.npz``."""
+    return Path(out_dir) / PARTIAL_DIRNAME / f"{spec.key}.checkpoint.npz"
+
+
+@contextlib.contextmanager
+def folder_lock(out_dir: str | Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``DIR/.lock`` (holding our PID), or refuse at once.
+
+    Raises
+    ------
+    MetachronError
+        If another process holds it: ``... is in use by PID 1234 ...``.
+    """
+    path = Path(out_dir) / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            raise MetachronError(
+                f"{str(out_dir)!r} is in use by PID {holder} (another metachron ensemble on "
+                "this folder); wait for it to finish, or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock (the kernel does so too if the process dies)
 
 
 @dataclasses.dataclass
@@ -198,6 +243,14 @@ def run_ensemble(
         check_workers(workers)
     check_start(spec)
     prepare_directory(spec, out)
+    with folder_lock(out):
+        return _run_locked(spec, out, workers, scheduler, connect_timeout, progress,
+                           retry_failed, start)
+
+
+def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: str | None,
+                connect_timeout: float, progress: bool | None, retry_failed: bool,
+                start: float) -> EnsembleResult:
     todo, skipped, damaged = _pending(spec, out, retry_failed)
     total = len(todo) + skipped
     from tqdm.auto import tqdm
@@ -208,15 +261,20 @@ def run_ensemble(
               disable=not enabled) as bar:
         bar.set_postfix(done=skipped, failed=0)
         done = skipped
-        for s, ds in execute(todo, workers=workers, scheduler=scheduler,
-                             timeout=connect_timeout):
-            write_sample(ds, s.path(out))
-            if ds.attrs.get("status") == "failed":
-                failed_now += 1
-            else:
-                done += 1
-            bar.update(1)
-            bar.set_postfix(done=done, failed=failed_now)
+        samples = execute(todo, workers=workers, scheduler=scheduler, timeout=connect_timeout,
+                          checkpoint=lambda s: checkpoint_path(out, s))
+        with contextlib.closing(samples):  # closed at once on an interrupt: workers stop
+            for s, ds in samples:
+                write_sample(ds, s.path(out))
+                checkpoint_path(out, s).unlink(missing_ok=True)
+                if ds.attrs.get("status") == "failed":
+                    failed_now += 1
+                else:
+                    done += 1
+                bar.update(1)
+                bar.set_postfix(done=done, failed=failed_now)
+    with contextlib.suppress(OSError):  # empty once every sample has its file
+        (out / PARTIAL_DIRNAME).rmdir()
     summary = collect_summary(out, spec)
     write_summary(summary, out / SUMMARY_NAME)
     failed_total = int((summary["status"] == "failed").sum()) if len(summary) else 0

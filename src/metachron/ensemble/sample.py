@@ -5,15 +5,27 @@ The end of a sample follows :func:`metachron.observables.analyze` through the sa
 ``t_converged`` on (the last window if not converged), ``tau_s`` = their mean (Eq. 6), state,
 winding number and ``2 pi n / (omega N_c)`` (Eq. 7); ``omega`` is measured on the final
 buffer. The dataset is the sample file of :mod:`metachron.ensemble.samplefile`.
+
+A sample given a checkpoint file (the local executors give ``DIR/partial/KEY.checkpoint.npz``)
+saves its whole state there (the scheme's, the online analysis' and the recorder's) every
+:data:`CHECKPOINT_ANALYSES` analyses and, in a worker process, when the worker receives SIGTERM
+(its parent stops it: Ctrl-C, SIGTERM, an error); it resumes from that file, and a resumed
+sample is bit-identical to an uninterrupted one (only ``wall_seconds`` differs).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
 import math
+import os
+import signal
+import threading
 import time
 import traceback
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +41,94 @@ from metachron.ensemble.samplefile import (
     write_sample,
 )
 from metachron.ensemble.spec import SampleSpec
-from metachron.errors import MetachronError
+from metachron.errors import MetachronError, RunFileError
+from metachron.observers import Observer, RunContext
 from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
+
+#: A sample with a checkpoint file writes it every this many analyses (``analysis_every``,
+#: 2 time units by default: every 20 time units), and on SIGTERM in a worker process.
+CHECKPOINT_ANALYSES = 10
+#: ``stop_reason`` of a sample stopped by SIGTERM after writing its checkpoint.
+INTERRUPTED = "interrupted"
+#: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
+_CONSTRUCTED = ("params", "settings")
+
+
+class _SavedAnalysis(OnlineAnalysis):
+    """:class:`OnlineAnalysis` whose whole state goes into the run's checkpoints.
+
+    Every attribute but the constructor's arguments is saved: arrays as they are, lists and
+    deques as arrays, scalars (numbers, None, strings) as one JSON header; restored into a
+    freshly constructed observer, each to its type there. Floats round-trip exactly.
+    """
+
+    state_key = "online"
+
+    def get_state(self) -> dict[str, Any]:
+        arrays: dict[str, Any] = {}
+        scalars: dict[str, Any] = {}
+        for name, value in vars(self).items():
+            if name in _CONSTRUCTED:
+                continue
+            if isinstance(value, np.ndarray | list | deque):
+                arrays[name] = np.asarray(list(value) if isinstance(value, deque) else value)
+            elif value is None or isinstance(value, bool | int | float | str):
+                scalars[name] = value
+            else:
+                raise TypeError(f"cannot checkpoint OnlineAnalysis.{name} ({type(value)})")
+        return {**arrays, "scalars": np.array(json.dumps(scalars))}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        for name, value in json.loads(str(state["scalars"])).items():
+            setattr(self, name, value)
+        for name, array in state.items():
+            if name == "scalars":
+                continue
+            current = getattr(self, name, None)
+            if isinstance(current, list | deque):
+                items = [float(v) for v in array] if array.ndim == 1 else [np.array(r)
+                                                                            for r in array]
+                setattr(self, name, type(current)(items) if isinstance(current, list)
+                        else deque(items, maxlen=current.maxlen))
+            else:
+                setattr(self, name, np.array(array))
+
+
+class _StopOnSignal(Observer):
+    """Ask the loop to stop (:data:`INTERRUPTED`) once :data:`_STOP` is set."""
+
+    def __init__(self, interval: float) -> None:
+        self.interval = interval
+
+    def observe(self, run: RunContext) -> None:
+        if _STOP.is_set():
+            run.request_stop(INTERRUPTED)
+
+
+#: Set by SIGTERM in a worker process while it computes a sample.
+_STOP = threading.Event()
+
+
+@contextlib.contextmanager
+def _checkpoint_on_sigterm() -> Iterator[bool]:
+    """In a worker process' main thread, SIGTERM sets :data:`_STOP` (the sample checkpoints).
+
+    Yields whether it is armed (not in the main process of ``metachron``, not in a thread).
+    """
+    import multiprocessing
+
+    armed = (multiprocessing.parent_process() is not None
+             and threading.current_thread() is threading.main_thread())
+    if not armed:
+        yield False
+        return
+    _STOP.clear()
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: _STOP.set())
+    try:
+        yield True
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @dataclasses.dataclass
@@ -40,6 +137,8 @@ class SampleOutcome:
 
     dataset: xr.Dataset
     result: SimulationResult | None = None
+    #: Stopped by SIGTERM before the end; ``dataset`` is empty, the checkpoint holds the work.
+    interrupted: bool = False
 
 
 def _steady_results(obs: OnlineAnalysis, omega: float) -> dict[str, Any]:
@@ -78,6 +177,7 @@ def simulate_sample(
     frame_every: float | None = None,
     stop_on_convergence: bool | None = None,
     initial_phases: FloatArray | None = None,
+    checkpoint: Path | None = None,
 ) -> SampleOutcome:
     """Simulate one sample with the online analysis (raises on failure).
 
@@ -94,17 +194,21 @@ def simulate_sample(
         Override ``spec.analysis.stop_on_convergence``.
     initial_phases
         Phases ``theta_j^0`` of Eq. (4) instead of those drawn from the seed.
+    checkpoint
+        Checkpoint file: resumed from if it exists, written every :data:`CHECKPOINT_ANALYSES`
+        analyses and when the run stops (module docstring).
 
     Returns
     -------
     SampleOutcome
+        ``interrupted`` if SIGTERM stopped it (the checkpoint then holds the sample's work).
     """
     settings = spec.analysis
     if stop_on_convergence is not None:
         settings = dataclasses.replace(settings, stop_on_convergence=stop_on_convergence)
     params = spec.params
     t_stop = spec.t_max if t_end is None else t_end
-    obs = OnlineAnalysis(params, settings)
+    obs = (_SavedAnalysis if checkpoint is not None else OnlineAnalysis)(params, settings)
     record = frame_every if frame_every is not None else settings.analysis_every * 5
     wall = time.perf_counter()
     initial_state = None
@@ -112,8 +216,15 @@ def simulate_sample(
         from metachron.model import ArrayModel
 
         initial_state = ArrayModel(params).initial_condition(initial_phases)
+    kwargs: dict[str, Any] = {}
+    if checkpoint is not None:
+        kwargs = {"checkpoint": checkpoint, "resume": True,
+                  "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
-                      observers=[obs], initial_state=initial_state)
+                      observers=[obs, _StopOnSignal(settings.record_every)],
+                      initial_state=initial_state, **kwargs)
+    if result.diagnostics.get("stop_reason") == INTERRUPTED:
+        return SampleOutcome(xr.Dataset(), interrupted=True)
     omega = obs.current_omega()
     if omega is None:
         raise MetachronError(f"no beating by t = {result.steps * spec.dt:g}; increase t_max")
@@ -159,14 +270,30 @@ def simulate_sample(
     return SampleOutcome(with_checksum(ds), result if frame_every is not None else None)
 
 
-def compute_sample(spec: SampleSpec) -> xr.Dataset:
+def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Dataset:
     """The sample-file dataset of one sample; a failure gives a ``failed`` dataset.
 
-    Pure (no file I/O), so that any executor (process pool, Dask) can run it.
+    Without ``checkpoint``, pure (no file I/O), so that any executor (process pool, Dask) can
+    run it. With it, the sample resumes from that file if it holds a readable checkpoint (an
+    unreadable one is removed and the sample starts afresh), checkpoints there, and in a worker
+    process checkpoints and exits on SIGTERM (the process then dies by that SIGTERM).
     """
     start = time.perf_counter()
     try:
-        return simulate_sample(spec).dataset
+        if checkpoint is None:
+            return simulate_sample(spec).dataset
+        with _checkpoint_on_sigterm() as armed:
+            try:
+                outcome = simulate_sample(spec, checkpoint=checkpoint)
+            except RunFileError:  # damaged or foreign: start afresh
+                checkpoint.unlink(missing_ok=True)
+                outcome = simulate_sample(spec, checkpoint=checkpoint)
+        if outcome.interrupted:  # its work is in the checkpoint: now die by the SIGTERM
+            if armed:
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                os.kill(os.getpid(), signal.SIGTERM)
+            raise KeyboardInterrupt
+        return outcome.dataset
     except (MetachronError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         text = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, MetachronError):
