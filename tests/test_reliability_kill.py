@@ -297,7 +297,8 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
                 os.kill(pid, signal.SIGKILL)
     lines = stderr.decode().strip().splitlines()
     assert proc.returncode == code, stderr.decode()
-    assert len(lines) == 1 and lines[0].startswith(f"metachron ensemble: {word}"), lines
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"metachron ensemble: {word}"), lines
     spec = read_manifest(out)
     by_name = {s.path(out).name: s for s in spec.sample_specs()}
     finished = sorted((out / "samples").glob("*.nc"))
@@ -305,8 +306,60 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
     for path in finished:  # every finished sample is whole and kept
         assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
     assert not (out / "summary.csv").exists()
+    partial = sorted((out / "partial").glob("*.checkpoint.npz"))  # the samples in progress
+    assert 1 <= len(partial) <= 2, partial
+    for path in partial:
+        assert read_checkpoint(path)[0]["step"] > 0
     capsys.readouterr()
     assert main([*ENS_ARGS, "--workers", "1", "--json", "--out", str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
     assert (report["skipped"], report["computed"]) == (len(finished), N_SAMPLES - len(finished))
     assert report["failed"] == 0
+    assert not (out / "partial").exists()  # resumed, written, removed
+
+
+def _sample_in_worker(spec: SampleSpec, path: Path) -> None:
+    from metachron.ensemble.sample import compute_sample
+
+    compute_sample(spec, path)
+
+
+def test_sample_stopped_by_sigterm_in_a_worker_resumes_bit_identical(tmp_path: Path) -> None:
+    import multiprocessing
+
+    from metachron.ensemble.sample import CHECKPOINT_ANALYSES, compute_sample
+
+    spec = EnsembleSpec(n_flagella=(6,), samples=1, master_seed=5, t_max=120.0,
+                        analysis=AnalysisSettings(stop_on_convergence=False)).sample_specs()[0]
+    periodic = round(spec.analysis.analysis_every * CHECKPOINT_ANALYSES / spec.dt)  # 5000
+    path = tmp_path / "partial" / "s.checkpoint.npz"
+    proc = multiprocessing.get_context("spawn").Process(target=_sample_in_worker,
+                                                        args=(spec, path))
+    proc.start()
+    try:
+        deadline = time.monotonic() + 120
+        while not path.exists():  # the first periodic checkpoint, at t = 20
+            assert proc.is_alive(), "the sample ended before its first checkpoint"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        time.sleep(0.2)  # part-way between two periodic checkpoints
+        assert proc.is_alive(), "the sample ended before the signal"
+        os.kill(proc.pid, signal.SIGTERM)
+        proc.join(60)
+    finally:
+        if proc.is_alive():
+            proc.kill()
+    assert proc.exitcode == -signal.SIGTERM  # it checkpointed, then died by the signal
+    step = read_checkpoint(path)[0]["step"]
+    total = round(spec.t_max / spec.dt)
+    assert periodic < step < total, step  # the work since the periodic checkpoint is kept
+    assert step % round(spec.analysis.record_every / spec.dt) == 0
+    resumed = compute_sample(spec, path)
+    whole = compute_sample(spec)
+    assert resumed.attrs["status"] == whole.attrs["status"] == "done"
+    assert resumed.attrs["steps"] == total
+    for name in whole.variables:
+        assert resumed[name].values.tobytes() == whole[name].values.tobytes(), name
+    skip = {"wall_seconds", "checksum"}
+    assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
+        k: v for k, v in whole.attrs.items() if k not in skip}
