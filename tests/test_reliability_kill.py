@@ -306,8 +306,10 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
     for path in finished:  # every finished sample is whole and kept
         assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
     assert not (out / "summary.csv").exists()
-    partial = sorted((out / "partial").glob("*.checkpoint.npz"))  # the samples in progress
-    assert 1 <= len(partial) <= 2, partial
+    # the samples in progress, and those finished in a worker whose file the parent had not
+    # written yet (their checkpoint is at the last step: a rerun only writes them)
+    partial = sorted((out / "partial").glob("*.checkpoint.npz"))
+    assert 1 <= len(partial) <= N_SAMPLES - len(finished), partial
     for path in partial:
         assert read_checkpoint(path)[0]["step"] > 0
     capsys.readouterr()
