@@ -6,6 +6,9 @@ import json
 import math
 import os
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import netCDF4
@@ -207,7 +210,7 @@ def test_parse_bc_list() -> None:
         ({"n_flagella": (1,)}, "n_flagella"),
         ({"n_flagella": (10,), "samples": 0}, "samples"),
         ({"n_flagella": (10,), "bcs": ("ring",)}, "bc"),
-        ({"n_flagella": (10,), "dt": 3e-3}, "record_every"),
+        ({"n_flagella": (10,), "dt": 3e-3}, "dt = 0.003"),
         ({"n_flagella": (10,), "t_max": -1.0}, "t_max"),
     ],
 )
@@ -319,3 +322,78 @@ def test_wilson_interval_contains_the_share_exactly(k: int, n: int) -> None:
     assert low <= k / n <= high
     assert (low == 0.0) == (k == 0)
     assert (high == 1.0) == (k == n)
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--dt", "0.5", "dt = 0.5 is not allowed: must divide record_every = 0.02"),
+        ("--dt", "0.003", "dt = 0.003 is not allowed: must divide record_every = 0.02"),
+        ("--record-every", "10", "record_every = 10.0 is not allowed: must divide tau_every = "
+         "0.02 a whole number of times (0.02/k for k = 1, 2, 3, ...: at most 0.02)"),
+        ("--record-every", "0.03", "record_every = 0.03 is not allowed: must divide"),
+    ],
+)
+def test_cli_blames_the_time_option_given(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                          option: str, value: str, message: str) -> None:
+    out = tmp_path / "ens"
+    argv = ["ensemble", "--n-flagella", "4", "--samples", "1", option, value, "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert message in err[0]
+    assert not out.exists()
+
+
+def test_record_every_dividing_tau_every_is_accepted() -> None:
+    spec = EnsembleSpec(n_flagella=(4,), dt=5e-3, analysis=AnalysisSettings(record_every=0.01))
+    assert (spec.dt, spec.analysis.record_every) == (5e-3, 0.01)
+
+
+def test_second_ensemble_on_a_folder_in_use_is_refused_at_once(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "ens"
+    argv = ["ensemble", "--n-flagella", "6", "--samples", "1", "--t-max", "4", "--workers", "1",
+            "--no-progress", "--out", str(out)]
+    holder = subprocess.Popen(  # takes the folder's lock the way an ensemble does, and waits
+        [sys.executable, "-c", "import sys, time; from metachron.ensemble.run import folder_lock"
+         "\nwith folder_lock(sys.argv[1]):\n    print('locked', flush=True); time.sleep(600)",
+         str(out)], stdout=subprocess.PIPE, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    try:
+        out.mkdir()
+        assert holder.stdout is not None
+        assert holder.stdout.readline() == b"locked\n"
+        start = time.perf_counter()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        # no sample computed (measured: 0.9 s, the start-up probe)
+        assert time.perf_counter() - start < 10.0
+        assert err == [f"metachron ensemble: error: {str(out)!r} is in use by PID {holder.pid} "
+                       "(another metachron ensemble on this folder); wait for it to finish, or "
+                       "choose another --out"]
+        assert not (out / "samples").exists()
+    finally:
+        holder.kill()  # SIGKILL: the kernel releases the lock
+        holder.wait()
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert len(list((out / "samples").glob("*.nc"))) == 1
+
+
+def test_malformed_scheduler_is_refused_fast_in_one_line(tmp_path: Path) -> None:
+    # in a subprocess: a distributed.Client that failed to start printed a Client.__del__
+    # traceback at exit, after the right message, and took 4 s more
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "metachron.cli.main", "ensemble",
+                           "--n-flagella", "4", "--samples", "1", "--scheduler", "notaurl",
+                           "--out", str(tmp_path / "e")], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    elapsed = time.perf_counter() - start
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "metachron ensemble: error: cannot reach the Dask scheduler at 'notaurl': not an address "
+        "tcp://HOST:PORT (Invalid url scheme. Must include protocol like tcp://localhost:8000. "
+        "Got notaurl)"]
+    # start-up and imports (measured: 4.4 s on the busy 2-core machine; before: 26 s)
+    assert elapsed < 15.0
+    assert not (tmp_path / "e").exists()

@@ -54,6 +54,22 @@ def _is_multiple(name: str, value: float, unit: float, unit_name: str) -> None:
         )
 
 
+def _divides(name: str, value: float, whole: float, whole_name: str) -> None:
+    """Refuse ``value`` (naming it) unless ``whole`` is a positive whole multiple of it."""
+    ratio = whole / value
+    if not math.isfinite(ratio) or round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ParameterError(
+            name, value, f"must divide {whole_name} = {whole:g} a whole number of times "
+            f"({whole:g}/k for k = 1, 2, 3, ...: at most {whole:g})"
+        )
+
+
+#: ``tau_every`` of the default settings (a user of the command line cannot change it).
+_DEFAULT_TAU_EVERY = 0.02
+#: ``dt`` of the default ensemble.
+_DEFAULT_DT = 4e-3
+
+
 @dataclasses.dataclass(frozen=True)
 class AnalysisSettings:
     """Online analysis of a sample and its convergence criterion.
@@ -89,7 +105,7 @@ class AnalysisSettings:
     """
 
     record_every: float = 0.02
-    tau_every: float = 0.02
+    tau_every: float = _DEFAULT_TAU_EVERY
     store_every: float = 0.1
     analysis_every: float = 2.0
     buffer_time: float = 6.0
@@ -107,6 +123,8 @@ class AnalysisSettings:
             if not math.isfinite(value) or value <= 0:
                 raise ParameterError(name, value, "must be a finite number > 0")
             object.__setattr__(self, name, float(value))
+        if self.tau_every == _DEFAULT_TAU_EVERY:  # the internal cadence: blame record_every
+            _divides("record_every", self.record_every, self.tau_every, "tau_every")
         _is_multiple("tau_every", self.tau_every, self.record_every, "record_every")
         _is_multiple("store_every", self.store_every, self.tau_every, "tau_every")
         _is_multiple("analysis_every", self.analysis_every, self.store_every, "store_every")
@@ -216,7 +234,7 @@ class EnsembleSpec:
     model: ModelParams = dataclasses.field(default_factory=ModelParams)
     t_max: float = 200.0
     scheme: str = "sbdf2"
-    dt: float = 4e-3
+    dt: float = _DEFAULT_DT
     analysis: AnalysisSettings = dataclasses.field(default_factory=AnalysisSettings)
 
     def __post_init__(self) -> None:
@@ -245,6 +263,8 @@ class EnsembleSpec:
             ):
                 raise ParameterError(name, value, "must be a finite number > 0 (time units)")
             set_(self, name, float(value))
+        if self.dt != _DEFAULT_DT:  # a dt given: it must fit the recording interval
+            _divides("dt", self.dt, self.analysis.record_every, "record_every")
         _is_multiple("record_every", self.analysis.record_every, self.dt, "dt")
         try:  # a t_max / dt beyond MAX_STEPS is refused up front, not sample by sample
             total_steps(self.t_max, self.dt)
