@@ -365,3 +365,33 @@ def test_sample_stopped_by_sigterm_in_a_worker_resumes_bit_identical(tmp_path: P
     skip = {"wall_seconds", "checksum"}
     assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
         k: v for k, v in whole.attrs.items() if k not in skip}
+
+
+def test_ctrl_c_to_the_process_group_while_workers_start_prints_one_line(tmp_path: Path) -> None:
+    # a terminal's Ctrl-C reaches every process of the group: workers that are still importing
+    # (or idle) printed KeyboardInterrupt tracebacks; they start with SIGINT blocked now
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "ens"
+    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers) < 2:  # both workers spawned: they are importing metachron
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no workers started"
+            workers = [p.pid for p in psutil.Process(proc.pid).children()
+                       if "--multiprocessing-fork" in " ".join(p.cmdline())]
+            time.sleep(0.002)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10
+        while _alive(workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(workers) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    lines = stderr.decode().strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("metachron ensemble: interrupted; "), lines
