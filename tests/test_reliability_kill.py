@@ -234,7 +234,8 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
         def __exit__(self, *exc: object) -> None:
             pass
 
-        def submit(self, fn: object, spec: SampleSpec) -> cf.Future[object]:
+        def submit(self, fn: object, spec: SampleSpec,
+                   checkpoint: Path | None = None) -> cf.Future[object]:
             submitted.append(spec.sample)
             fut: cf.Future[object] = cf.Future()
             fut.set_exception(BrokenProcessPool("a worker died"))
@@ -395,3 +396,24 @@ def test_ctrl_c_to_the_process_group_while_workers_start_prints_one_line(tmp_pat
     lines = stderr.decode().strip().splitlines()
     assert len(lines) == 1, lines
     assert lines[0].startswith("metachron ensemble: interrupted; "), lines
+
+
+def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: Path) -> None:
+    # a worker that finished a sample whose file the parent had not written yet leaves the
+    # checkpoint of its end (here: of its convergence); the rerun must give the same sample
+    from metachron.ensemble.sample import compute_sample
+
+    spec = EnsembleSpec(n_flagella=(6,), samples=1, master_seed=7, t_max=60.0).sample_specs()[0]
+    path = tmp_path / "s.checkpoint.npz"
+    first = compute_sample(spec, path)
+    assert first.attrs["stop_reason"] == "converged"
+    assert first.attrs["steps"] < round(spec.t_max / spec.dt)
+    assert read_checkpoint(path)[0]["step"] == first.attrs["steps"]
+    again = compute_sample(spec, path)
+    whole = compute_sample(spec)
+    for other in (first, again):
+        for name in whole.variables:
+            assert other[name].values.tobytes() == whole[name].values.tobytes(), name
+        skip = {"wall_seconds", "checksum"}
+        assert {k: v for k, v in other.attrs.items() if k not in skip} == {
+            k: v for k, v in whole.attrs.items() if k not in skip}

@@ -65,6 +65,11 @@ class _SavedAnalysis(OnlineAnalysis):
 
     state_key = "online"
 
+    def start(self, run: RunContext) -> None:
+        # resumed from the checkpoint of a converged sample (written as it stopped): stop again
+        if getattr(self, "converged", False) and self.settings.stop_on_convergence:
+            run.request_stop("converged")
+
     def get_state(self) -> dict[str, Any]:
         arrays: dict[str, Any] = {}
         scalars: dict[str, Any] = {}
