@@ -24,7 +24,6 @@ from metachron.ensemble.executors import (
     DEFAULT_CONNECT_TIMEOUT,
     SIGTERM_EXIT,
     Terminated,
-    sigterm_raises,
 )
 from metachron.ensemble.spec import SAMPLES_DIRNAME
 from metachron.errors import ParameterError
@@ -121,10 +120,9 @@ def run(args: argparse.Namespace) -> int:
     if args.connect_timeout is None or not 0 < args.connect_timeout < math.inf:
         raise ParameterError("--connect-timeout", args.connect_timeout, "a finite number > 0 (s)")
     try:
-        with sigterm_raises():
-            result = run_ensemble(spec, args.out, workers=args.workers,
-                                  scheduler=args.scheduler, connect_timeout=args.connect_timeout,
-                                  progress=args.progress, retry_failed=args.retry_failed)
+        result = run_ensemble(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                              connect_timeout=args.connect_timeout, progress=args.progress,
+                              retry_failed=args.retry_failed)
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated): the workers are stopped
         word, code = ("terminated (SIGTERM)", SIGTERM_EXIT) if isinstance(exc, Terminated) \
             else ("interrupted", 130)

@@ -8,10 +8,10 @@ whose worker dies is run again (a new local pool, or Dask's own rescheduling), a
 ``failed`` only if that keeps happening.
 
 Interrupts: local workers are started with SIGINT blocked (a Ctrl-C reaches the whole
-terminal's process group, but only the parent acts on it); when the parent stops early (Ctrl-C,
-SIGTERM through :func:`sigterm_raises`, any exception), it sends SIGTERM to its workers, each
-of which checkpoints its running sample and exits (:mod:`metachron.ensemble.sample`), and
-waits for them: no worker outlives the ensemble.
+terminal's process group, but only the parent acts on it: :func:`_signals_deferred`); when
+the parent stops early (Ctrl-C, SIGTERM through :func:`sigterm_raises`, any exception), it
+sends SIGTERM to its workers, each of which checkpoints its running sample and exits
+(:mod:`metachron.ensemble.sample`), and waits for them: no worker outlives the ensemble.
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 STOP_GRACE = 30.0
 #: Exit status of ``metachron ensemble`` stopped by SIGTERM (128 + 15, the shell's convention).
 SIGTERM_EXIT = 128 + signal.SIGTERM
+#: Signals held back while worker processes start (:func:`_signals_deferred`).
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
 
 
 class Terminated(KeyboardInterrupt):
@@ -79,16 +81,31 @@ def sigterm_raises() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
-    """Block SIGINT in this thread: processes started meanwhile inherit the mask (never see it).
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back while worker processes are started.
 
-    A Ctrl-C that arrives meanwhile is delivered to this process on leaving, not lost.
+    SIGINT is blocked in this thread, so that a process started meanwhile inherits the mask
+    (its SIGINT stays blocked for good: a terminal's Ctrl-C reaches the whole process group,
+    and only the parent acts on it; SIGTERM, its parent's stop, kills it even while it
+    imports). In the main thread the Python handlers of both are also deferred (another
+    thread may take the signal): one that arrived is raised on leaving, so that no
+    KeyboardInterrupt cuts a worker's start in half (the worker then printed an ``EOFError``
+    traceback) nor leaves the pool's lock held.
     """
+    caught: list[int] = []
+    handlers: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in _DEFERRED:
+            handlers[signum] = signal.signal(signum, lambda n, frame: caught.append(n))
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for deferred, handler in handlers.items():
+            signal.signal(deferred, handler)
+        if caught:
+            signal.raise_signal(caught[0])
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
@@ -158,7 +175,7 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
             lost: list[int] = []
             with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)),
                                         mp_context=ctx) as pool:
-                with _sigint_blocked():  # the workers start with SIGINT blocked
+                with _signals_deferred():  # the workers start with SIGINT blocked
                     futures = {pool.submit(compute_sample, specs[i], path(specs[i])): i
                                for i in pending}
                 try:

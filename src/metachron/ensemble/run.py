@@ -35,6 +35,7 @@ from metachron.ensemble.executors import (
     check_workers,
     connect,
     execute,
+    sigterm_raises,
 )
 from metachron.ensemble.manifest import prepare_directory, read_manifest
 from metachron.ensemble.samplefile import optional_int, read_sample, write_sample
@@ -232,8 +233,12 @@ def run_ensemble(
     Raises
     ------
     MetachronError
-        If ``out_dir`` holds another ensemble, or the scheduler cannot be reached; nothing is
-        written then.
+        If ``out_dir`` holds another ensemble, is in use by another process (its lock), or the
+        scheduler cannot be reached; nothing is written then.
+    KeyboardInterrupt
+        On Ctrl-C, or :class:`~metachron.ensemble.executors.Terminated` on SIGTERM (in the main
+        thread): the workers are stopped first, their samples checkpointed, finished samples
+        kept.
     """
     start = time.perf_counter()
     out = Path(out_dir)
@@ -243,7 +248,7 @@ def run_ensemble(
         check_workers(workers)
     check_start(spec)
     prepare_directory(spec, out)
-    with folder_lock(out):
+    with folder_lock(out), sigterm_raises():  # SIGTERM: stop the workers, as Ctrl-C does
         return _run_locked(spec, out, workers, scheduler, connect_timeout, progress,
                            retry_failed, start)
 

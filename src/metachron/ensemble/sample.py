@@ -115,6 +115,12 @@ class _StopOnSignal(Observer):
 _STOP = threading.Event()
 
 
+def _die_by_sigterm() -> None:
+    """End this worker process by SIGTERM's default action, as its parent asked."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
 @contextlib.contextmanager
 def _checkpoint_on_sigterm() -> Iterator[bool]:
     """In a worker process' main thread, SIGTERM sets :data:`_STOP` (the sample checkpoints).
@@ -128,7 +134,8 @@ def _checkpoint_on_sigterm() -> Iterator[bool]:
     if not armed:
         yield False
         return
-    _STOP.clear()
+    if _STOP.is_set():  # stopped after its last sample had finished: start no other
+        _die_by_sigterm()
     previous = signal.signal(signal.SIGTERM, lambda signum, frame: _STOP.set())
     try:
         yield True
@@ -295,8 +302,7 @@ def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Datas
                 outcome = simulate_sample(spec, checkpoint=checkpoint)
         if outcome.interrupted:  # its work is in the checkpoint: now die by the SIGTERM
             if armed:
-                signal.signal(signal.SIGTERM, signal.SIG_DFL)
-                os.kill(os.getpid(), signal.SIGTERM)
+                _die_by_sigterm()
             raise KeyboardInterrupt
         return outcome.dataset
     except (MetachronError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
