@@ -225,7 +225,8 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
     submitted: list[int] = []
 
     class DeadPool:
-        def __init__(self, max_workers: int, mp_context: object) -> None:
+        def __init__(self, max_workers: int, mp_context: object, initializer: object,
+                     initargs: object) -> None:
             pass
 
         def __enter__(self) -> DeadPool:
@@ -311,8 +312,7 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
     # written yet (their checkpoint is at the last step: a rerun only writes them)
     partial = sorted((out / "partial").glob("*.checkpoint.npz"))
     assert 1 <= len(partial) <= N_SAMPLES - len(finished), partial
-    for path in partial:
-        assert read_checkpoint(path)[0]["step"] > 0
+    assert max(read_checkpoint(path)[0]["step"] for path in partial) > 0
     capsys.readouterr()
     assert main([*ENS_ARGS, "--workers", "1", "--json", "--out", str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -321,13 +321,17 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
     assert not (out / "partial").exists()  # resumed, written, removed
 
 
-def _sample_in_worker(spec: SampleSpec, path: Path) -> None:
-    from metachron.ensemble.sample import compute_sample
+def _sample_in_worker(spec: SampleSpec, path: Path, stop: object) -> None:
+    from metachron.ensemble.sample import SampleInterrupted, compute_sample, set_stop_event
 
-    compute_sample(spec, path)
+    set_stop_event(stop)  # as the local pool's initializer does
+    try:
+        compute_sample(spec, path)
+    except SampleInterrupted:
+        sys.exit(3)
 
 
-def test_sample_stopped_by_sigterm_in_a_worker_resumes_bit_identical(tmp_path: Path) -> None:
+def test_sample_stopped_in_a_worker_resumes_bit_identical(tmp_path: Path) -> None:
     import multiprocessing
 
     from metachron.ensemble.sample import CHECKPOINT_ANALYSES, compute_sample
@@ -336,8 +340,9 @@ def test_sample_stopped_by_sigterm_in_a_worker_resumes_bit_identical(tmp_path: P
                         analysis=AnalysisSettings(stop_on_convergence=False)).sample_specs()[0]
     periodic = round(spec.analysis.analysis_every * CHECKPOINT_ANALYSES / spec.dt)  # 5000
     path = tmp_path / "partial" / "s.checkpoint.npz"
-    proc = multiprocessing.get_context("spawn").Process(target=_sample_in_worker,
-                                                        args=(spec, path))
+    ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    proc = ctx.Process(target=_sample_in_worker, args=(spec, path, stop))
     proc.start()
     try:
         deadline = time.monotonic() + 120
@@ -346,13 +351,13 @@ def test_sample_stopped_by_sigterm_in_a_worker_resumes_bit_identical(tmp_path: P
             assert time.monotonic() < deadline
             time.sleep(0.005)
         time.sleep(0.2)  # part-way between two periodic checkpoints
-        assert proc.is_alive(), "the sample ended before the signal"
-        os.kill(proc.pid, signal.SIGTERM)
+        assert proc.is_alive(), "the sample ended before the stop"
+        stop.set()  # what the parent does on Ctrl-C or SIGTERM
         proc.join(60)
     finally:
         if proc.is_alive():
             proc.kill()
-    assert proc.exitcode == -signal.SIGTERM  # it checkpointed, then died by the signal
+    assert proc.exitcode == 3  # it checkpointed, then raised SampleInterrupted
     step = read_checkpoint(path)[0]["step"]
     total = round(spec.t_max / spec.dt)
     assert periodic < step < total, step  # the work since the periodic checkpoint is kept

@@ -10,8 +10,8 @@ whose worker dies is run again (a new local pool, or Dask's own rescheduling), a
 Interrupts: local workers are started with SIGINT blocked (a Ctrl-C reaches the whole
 terminal's process group, but only the parent acts on it: :func:`_signals_deferred`); when
 the parent stops early (Ctrl-C, SIGTERM through :func:`sigterm_raises`, any exception), it
-sends SIGTERM to its workers, each of which checkpoints its running sample and exits
-(:mod:`metachron.ensemble.sample`), and waits for them: no worker outlives the ensemble.
+sets its workers' stop event: each checkpoints its running sample and exits
+(:mod:`metachron.ensemble.sample`); it waits for them: no worker outlives the ensemble.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -30,7 +31,7 @@ from typing import Any
 
 import xarray as xr
 
-from metachron.ensemble.sample import compute_sample
+from metachron.ensemble.sample import compute_sample, set_stop_event
 from metachron.ensemble.samplefile import failed_dataset
 from metachron.ensemble.spec import SampleSpec
 from metachron.errors import MetachronError, ParameterError
@@ -108,19 +109,29 @@ def _signals_deferred() -> Iterator[None]:
             signal.raise_signal(caught[0])
 
 
-def _stop_pool(pool: cf.ProcessPoolExecutor) -> None:
-    """Stop a pool at once: cancel its queue, SIGTERM its workers, wait, kill the stragglers."""
+def _stop_pool(pool: cf.ProcessPoolExecutor, stop: Any) -> None:
+    """Stop a pool at once: its samples checkpoint and return, its workers exit.
+
+    ``stop`` (the workers' :func:`~metachron.ensemble.sample.set_stop_event`) is set and the
+    queue cancelled; each worker leaves through the pool's own shutdown, so that no result is
+    cut in half on the pipe (a worker killed while sending one hangs the pool). One still
+    alive after :data:`STOP_GRACE` seconds is terminated, then killed.
+    """
+    stop.set()
     processes = list(getattr(pool, "_processes", {}).values())  # private since Python 3.2
     pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + STOP_GRACE
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.terminate()
+            proc.join(max(0.0, deadline - time.monotonic()))
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.join(STOP_GRACE)
             if proc.is_alive():
-                proc.kill()
+                proc.terminate()
                 proc.join(5.0)
+                if proc.is_alive():
+                    proc.kill()
+                    proc.join(5.0)
 
 
 def _failed(spec: SampleSpec, exc: BaseException) -> xr.Dataset:
@@ -173,8 +184,9 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
         pending = list(range(len(specs)))
         while pending:
             lost: list[int] = []
-            with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)),
-                                        mp_context=ctx) as pool:
+            stop = ctx.Event()
+            with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)), mp_context=ctx,
+                                        initializer=set_stop_event, initargs=(stop,)) as pool:
                 with _signals_deferred():  # the workers start with SIGINT blocked
                     futures = {pool.submit(compute_sample, specs[i], path(specs[i])): i
                                for i in pending}
@@ -194,7 +206,7 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                         else:
                             yield specs[i], dataset
                 except BaseException:  # interrupted, or the caller stopped: stop the workers
-                    _stop_pool(pool)
+                    _stop_pool(pool, stop)
                     raise
                 finally:
                     for fut in futures:

@@ -8,24 +8,21 @@ buffer. The dataset is the sample file of :mod:`metachron.ensemble.samplefile`.
 
 A sample given a checkpoint file (the local executors give ``DIR/partial/KEY.checkpoint.npz``)
 saves its whole state there (the scheme's, the online analysis' and the recorder's) every
-:data:`CHECKPOINT_ANALYSES` analyses and, in a worker process, when the worker receives SIGTERM
-(its parent stops it: Ctrl-C, SIGTERM, an error); it resumes from that file, and a resumed
-sample is bit-identical to an uninterrupted one (only ``wall_seconds`` differs).
+:data:`CHECKPOINT_ANALYSES` analyses, at its end, and, in a worker process, when its parent
+asks it to stop (:func:`set_stop_event`: Ctrl-C, SIGTERM, an error in the parent); it
+resumes from that file, and a resumed sample is bit-identical to an uninterrupted one (only
+``wall_seconds`` differs).
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
-import os
-import signal
-import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,9 +44,9 @@ from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
 
 #: A sample with a checkpoint file writes it every this many analyses (``analysis_every``,
-#: 2 time units by default: every 20 time units), and on SIGTERM in a worker process.
+#: 2 time units by default: every 20 time units), and when its parent stops it.
 CHECKPOINT_ANALYSES = 10
-#: ``stop_reason`` of a sample stopped by SIGTERM after writing its checkpoint.
+#: ``stop_reason`` of a sample stopped by its parent (it writes its checkpoint).
 INTERRUPTED = "interrupted"
 #: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
 _CONSTRUCTED = ("params", "settings")
@@ -100,47 +97,35 @@ class _SavedAnalysis(OnlineAnalysis):
                 setattr(self, name, np.array(array))
 
 
-class _StopOnSignal(Observer):
-    """Ask the loop to stop (:data:`INTERRUPTED`) once :data:`_STOP` is set."""
+class SampleInterrupted(Exception):
+    """A sample stopped at its parent's request (:func:`set_stop_event`), checkpointed."""
+
+
+#: Set by the parent process (a ``multiprocessing.Event``) to stop its workers' samples.
+_STOP: Any = None
+
+
+def set_stop_event(event: Any) -> None:
+    """Initializer of a local worker: the event its parent sets to stop it (:func:`run_local`).
+
+    Once it is set, the running sample stops at its next ``record_every``, writes its
+    checkpoint and raises :class:`SampleInterrupted`; a sample that starts afterwards stops at
+    once. The worker itself exits normally (the pool's own shutdown), so that no result is cut
+    in half on its way to the parent.
+    """
+    global _STOP
+    _STOP = event
+
+
+class _StopOnRequest(Observer):
+    """Ask the loop to stop (:data:`INTERRUPTED`) once the parent sets :data:`_STOP`."""
 
     def __init__(self, interval: float) -> None:
         self.interval = interval
 
     def observe(self, run: RunContext) -> None:
-        if _STOP.is_set():
+        if _STOP is not None and _STOP.is_set():
             run.request_stop(INTERRUPTED)
-
-
-#: Set by SIGTERM in a worker process while it computes a sample.
-_STOP = threading.Event()
-
-
-def _die_by_sigterm() -> None:
-    """End this worker process by SIGTERM's default action, as its parent asked."""
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    os.kill(os.getpid(), signal.SIGTERM)
-
-
-@contextlib.contextmanager
-def _checkpoint_on_sigterm() -> Iterator[bool]:
-    """In a worker process' main thread, SIGTERM sets :data:`_STOP` (the sample checkpoints).
-
-    Yields whether it is armed (not in the main process of ``metachron``, not in a thread).
-    """
-    import multiprocessing
-
-    armed = (multiprocessing.parent_process() is not None
-             and threading.current_thread() is threading.main_thread())
-    if not armed:
-        yield False
-        return
-    if _STOP.is_set():  # stopped after its last sample had finished: start no other
-        _die_by_sigterm()
-    previous = signal.signal(signal.SIGTERM, lambda signum, frame: _STOP.set())
-    try:
-        yield True
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 @dataclasses.dataclass
@@ -149,7 +134,7 @@ class SampleOutcome:
 
     dataset: xr.Dataset
     result: SimulationResult | None = None
-    #: Stopped by SIGTERM before the end; ``dataset`` is empty, the checkpoint holds the work.
+    #: Stopped by the parent before the end; ``dataset`` is empty, the checkpoint holds it.
     interrupted: bool = False
 
 
@@ -213,7 +198,7 @@ def simulate_sample(
     Returns
     -------
     SampleOutcome
-        ``interrupted`` if SIGTERM stopped it (the checkpoint then holds the sample's work).
+        ``interrupted`` if the parent stopped it (the checkpoint then holds its work).
     """
     settings = spec.analysis
     if stop_on_convergence is not None:
@@ -233,7 +218,7 @@ def simulate_sample(
         kwargs = {"checkpoint": checkpoint, "resume": True,
                   "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
-                      observers=[obs, _StopOnSignal(settings.record_every)],
+                      observers=[obs, _StopOnRequest(settings.record_every)],
                       initial_state=initial_state, **kwargs)
     if result.diagnostics.get("stop_reason") == INTERRUPTED:
         return SampleOutcome(xr.Dataset(), interrupted=True)
@@ -287,29 +272,33 @@ def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Datas
 
     Without ``checkpoint``, pure (no file I/O), so that any executor (process pool, Dask) can
     run it. With it, the sample resumes from that file if it holds a readable checkpoint (an
-    unreadable one is removed and the sample starts afresh), checkpoints there, and in a worker
-    process checkpoints and exits on SIGTERM (the process then dies by that SIGTERM).
+    unreadable one is removed and the sample starts afresh) and checkpoints there.
+
+    Raises
+    ------
+    SampleInterrupted
+        If the parent process stopped it (:func:`set_stop_event`), after its checkpoint.
     """
+    if _STOP is not None and _STOP.is_set():  # queued before the stop: do not start it
+        raise SampleInterrupted(f"sample {spec.key} not started: its worker is stopping")
     start = time.perf_counter()
     try:
         if checkpoint is None:
-            return simulate_sample(spec).dataset
-        with _checkpoint_on_sigterm() as armed:
+            outcome = simulate_sample(spec)
+        else:
             try:
                 outcome = simulate_sample(spec, checkpoint=checkpoint)
             except RunFileError:  # damaged or foreign: start afresh
                 checkpoint.unlink(missing_ok=True)
                 outcome = simulate_sample(spec, checkpoint=checkpoint)
-        if outcome.interrupted:  # its work is in the checkpoint: now die by the SIGTERM
-            if armed:
-                _die_by_sigterm()
-            raise KeyboardInterrupt
-        return outcome.dataset
     except (MetachronError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         text = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, MetachronError):
             text += " | " + " / ".join(traceback.format_exc().strip().splitlines()[-3:])
         return failed_dataset(spec, text, time.perf_counter() - start)
+    if outcome.interrupted:
+        raise SampleInterrupted(f"sample {spec.key} stopped; its checkpoint holds its work")
+    return outcome.dataset
 
 
 def compute_samples(specs: Sequence[SampleSpec]) -> list[xr.Dataset]:
