@@ -87,8 +87,8 @@ def _signals_deferred() -> Iterator[None]:
 
     SIGINT is blocked in this thread, so that a process started meanwhile inherits the mask
     (its SIGINT stays blocked for good: a terminal's Ctrl-C reaches the whole process group,
-    and only the parent acts on it; SIGTERM, its parent's stop, kills it even while it
-    imports). In the main thread the Python handlers of both are also deferred (another
+    and only the parent acts on it, through :func:`_stop_pool`; SIGTERM is left deliverable,
+    for a straggler). In the main thread the Python handlers of both are also deferred (another
     thread may take the signal): one that arrived is raised on leaving, so that no
     KeyboardInterrupt cuts a worker's start in half (the worker then printed an ``EOFError``
     traceback) nor leaves the pool's lock held.
