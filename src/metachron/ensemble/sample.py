@@ -5,14 +5,23 @@ The end of a sample follows :func:`metachron.observables.analyze` through the sa
 ``t_converged`` on (the last window if not converged), ``tau_s`` = their mean (Eq. 6), state,
 winding number and ``2 pi n / (omega N_c)`` (Eq. 7); ``omega`` is measured on the final
 buffer. The dataset is the sample file of :mod:`metachron.ensemble.samplefile`.
+
+A sample given a checkpoint file (the local executors give ``DIR/partial/KEY.checkpoint.npz``)
+saves its whole state there (the scheme's, the online analysis' and the recorder's) every
+:data:`CHECKPOINT_ANALYSES` analyses, at its end, and, in a worker process, when its parent
+asks it to stop (:func:`set_stop_event`: Ctrl-C, SIGTERM, an error in the parent); it
+resumes from that file, and a resumed sample is bit-identical to an uninterrupted one (only
+``wall_seconds`` differs).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
 import traceback
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -29,9 +38,94 @@ from metachron.ensemble.samplefile import (
     write_sample,
 )
 from metachron.ensemble.spec import SampleSpec
-from metachron.errors import MetachronError
+from metachron.errors import MetachronError, RunFileError
+from metachron.observers import Observer, RunContext
 from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
+
+#: A sample with a checkpoint file writes it every this many analyses (``analysis_every``,
+#: 2 time units by default: every 20 time units), and when its parent stops it.
+CHECKPOINT_ANALYSES = 10
+#: ``stop_reason`` of a sample stopped by its parent (it writes its checkpoint).
+INTERRUPTED = "interrupted"
+#: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
+_CONSTRUCTED = ("params", "settings")
+
+
+class _SavedAnalysis(OnlineAnalysis):
+    """:class:`OnlineAnalysis` whose whole state goes into the run's checkpoints.
+
+    Every attribute but the constructor's arguments is saved: arrays as they are, lists and
+    deques as arrays, scalars (numbers, None, strings) as one JSON header; restored into a
+    freshly constructed observer, each to its type there. Floats round-trip exactly.
+    """
+
+    state_key = "online"
+
+    def start(self, run: RunContext) -> None:
+        # resumed from the checkpoint of a converged sample (written as it stopped): stop again
+        if getattr(self, "converged", False) and self.settings.stop_on_convergence:
+            run.request_stop("converged")
+
+    def get_state(self) -> dict[str, Any]:
+        arrays: dict[str, Any] = {}
+        scalars: dict[str, Any] = {}
+        for name, value in vars(self).items():
+            if name in _CONSTRUCTED:
+                continue
+            if isinstance(value, np.ndarray | list | deque):
+                arrays[name] = np.asarray(list(value) if isinstance(value, deque) else value)
+            elif value is None or isinstance(value, bool | int | float | str):
+                scalars[name] = value
+            else:
+                raise TypeError(f"cannot checkpoint OnlineAnalysis.{name} ({type(value)})")
+        return {**arrays, "scalars": np.array(json.dumps(scalars))}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        for name, value in json.loads(str(state["scalars"])).items():
+            setattr(self, name, value)
+        for name, array in state.items():
+            if name == "scalars":
+                continue
+            current = getattr(self, name, None)
+            if isinstance(current, list | deque):
+                items = [float(v) for v in array] if array.ndim == 1 else [np.array(r)
+                                                                            for r in array]
+                setattr(self, name, type(current)(items) if isinstance(current, list)
+                        else deque(items, maxlen=current.maxlen))
+            else:
+                setattr(self, name, np.array(array))
+
+
+class SampleInterrupted(Exception):
+    """A sample stopped at its parent's request (:func:`set_stop_event`), checkpointed."""
+
+
+#: Set by the parent process (a ``multiprocessing.Event``) to stop its workers' samples.
+_STOP: Any = None
+
+
+def set_stop_event(event: Any) -> None:
+    """Initializer of a local worker: the event its parent sets to stop it (:func:`run_local`).
+
+    Once it is set, the running sample stops at its next ``record_every``, writes its
+    checkpoint and raises :class:`SampleInterrupted`; a sample that starts afterwards stops at
+    once. The worker itself exits normally (the pool's own shutdown), so that no result is cut
+    in half on its way to the parent.
+    """
+    global _STOP
+    _STOP = event
+
+
+class _StopOnRequest(Observer):
+    """Ask the loop to stop (:data:`INTERRUPTED`) once the parent sets :data:`_STOP`."""
+
+    def __init__(self, interval: float) -> None:
+        self.interval = interval
+
+    def observe(self, run: RunContext) -> None:
+        if _STOP is not None and _STOP.is_set():
+            run.request_stop(INTERRUPTED)
 
 
 @dataclasses.dataclass
@@ -40,6 +134,8 @@ class SampleOutcome:
 
     dataset: xr.Dataset
     result: SimulationResult | None = None
+    #: Stopped by the parent before the end; ``dataset`` is empty, the checkpoint holds it.
+    interrupted: bool = False
 
 
 def _steady_results(obs: OnlineAnalysis, omega: float) -> dict[str, Any]:
@@ -78,6 +174,7 @@ def simulate_sample(
     frame_every: float | None = None,
     stop_on_convergence: bool | None = None,
     initial_phases: FloatArray | None = None,
+    checkpoint: Path | None = None,
 ) -> SampleOutcome:
     """Simulate one sample with the online analysis (raises on failure).
 
@@ -94,17 +191,21 @@ def simulate_sample(
         Override ``spec.analysis.stop_on_convergence``.
     initial_phases
         Phases ``theta_j^0`` of Eq. (4) instead of those drawn from the seed.
+    checkpoint
+        Checkpoint file: resumed from if it exists, written every :data:`CHECKPOINT_ANALYSES`
+        analyses and when the run stops (module docstring).
 
     Returns
     -------
     SampleOutcome
+        ``interrupted`` if the parent stopped it (the checkpoint then holds its work).
     """
     settings = spec.analysis
     if stop_on_convergence is not None:
         settings = dataclasses.replace(settings, stop_on_convergence=stop_on_convergence)
     params = spec.params
     t_stop = spec.t_max if t_end is None else t_end
-    obs = OnlineAnalysis(params, settings)
+    obs = (_SavedAnalysis if checkpoint is not None else OnlineAnalysis)(params, settings)
     record = frame_every if frame_every is not None else settings.analysis_every * 5
     wall = time.perf_counter()
     initial_state = None
@@ -112,8 +213,15 @@ def simulate_sample(
         from metachron.model import ArrayModel
 
         initial_state = ArrayModel(params).initial_condition(initial_phases)
+    kwargs: dict[str, Any] = {}
+    if checkpoint is not None:
+        kwargs = {"checkpoint": checkpoint, "resume": True,
+                  "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
-                      observers=[obs], initial_state=initial_state)
+                      observers=[obs, _StopOnRequest(settings.record_every)],
+                      initial_state=initial_state, **kwargs)
+    if result.diagnostics.get("stop_reason") == INTERRUPTED:
+        return SampleOutcome(xr.Dataset(), interrupted=True)
     omega = obs.current_omega()
     if omega is None:
         raise MetachronError(f"no beating by t = {result.steps * spec.dt:g}; increase t_max")
@@ -159,19 +267,38 @@ def simulate_sample(
     return SampleOutcome(with_checksum(ds), result if frame_every is not None else None)
 
 
-def compute_sample(spec: SampleSpec) -> xr.Dataset:
+def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Dataset:
     """The sample-file dataset of one sample; a failure gives a ``failed`` dataset.
 
-    Pure (no file I/O), so that any executor (process pool, Dask) can run it.
+    Without ``checkpoint``, pure (no file I/O), so that any executor (process pool, Dask) can
+    run it. With it, the sample resumes from that file if it holds a readable checkpoint (an
+    unreadable one is removed and the sample starts afresh) and checkpoints there.
+
+    Raises
+    ------
+    SampleInterrupted
+        If the parent process stopped it (:func:`set_stop_event`), after its checkpoint.
     """
+    if _STOP is not None and _STOP.is_set():  # queued before the stop: do not start it
+        raise SampleInterrupted(f"sample {spec.key} not started: its worker is stopping")
     start = time.perf_counter()
     try:
-        return simulate_sample(spec).dataset
+        if checkpoint is None:
+            outcome = simulate_sample(spec)
+        else:
+            try:
+                outcome = simulate_sample(spec, checkpoint=checkpoint)
+            except RunFileError:  # damaged or foreign: start afresh
+                checkpoint.unlink(missing_ok=True)
+                outcome = simulate_sample(spec, checkpoint=checkpoint)
     except (MetachronError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         text = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, MetachronError):
             text += " | " + " / ".join(traceback.format_exc().strip().splitlines()[-3:])
         return failed_dataset(spec, text, time.perf_counter() - start)
+    if outcome.interrupted:
+        raise SampleInterrupted(f"sample {spec.key} stopped; its checkpoint holds its work")
+    return outcome.dataset
 
 
 def compute_samples(specs: Sequence[SampleSpec]) -> list[xr.Dataset]:
