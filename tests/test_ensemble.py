@@ -390,10 +390,10 @@ def test_malformed_scheduler_is_refused_fast_in_one_line(tmp_path: Path) -> None
                           timeout=120, env={**os.environ, "PYTHONWARNINGS": "ignore"})
     elapsed = time.perf_counter() - start
     assert proc.returncode == 2
+    # a usage error: the refusal and the pointer to --help, no traceback
     assert proc.stderr.strip().splitlines() == [
-        "metachron ensemble: error: cannot reach the Dask scheduler at 'notaurl': not an address "
-        "tcp://HOST:PORT (Invalid url scheme. Must include protocol like tcp://localhost:8000. "
-        "Got notaurl)"]
+        "metachron ensemble: error: argument --scheduler: 'notaurl' is not a Dask scheduler "
+        "address; expected tcp://HOST:PORT", "(see 'metachron ensemble --help')"]
     # start-up and imports (measured: 4.4 s on the busy 2-core machine; before: 26 s)
     assert elapsed < 15.0
     assert not (tmp_path / "e").exists()

@@ -253,6 +253,14 @@ def run_ensemble(
                            retry_failed, start)
 
 
+def _remove_checkpoint(path: Path) -> None:
+    """Remove a finished sample's checkpoint and the frame log beside it."""
+    from metachron.io import frame_log_path_for
+
+    path.unlink(missing_ok=True)
+    frame_log_path_for(path).unlink(missing_ok=True)
+
+
 def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: str | None,
                 connect_timeout: float, progress: bool | None, retry_failed: bool,
                 start: float) -> EnsembleResult:
@@ -266,12 +274,13 @@ def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: s
               disable=not enabled) as bar:
         bar.set_postfix(done=skipped, failed=0)
         done = skipped
+        (out / PARTIAL_DIRNAME).mkdir(exist_ok=True)
         samples = execute(todo, workers=workers, scheduler=scheduler, timeout=connect_timeout,
                           checkpoint=lambda s: checkpoint_path(out, s))
         with contextlib.closing(samples):  # closed at once on an interrupt: workers stop
             for s, ds in samples:
                 write_sample(ds, s.path(out))
-                checkpoint_path(out, s).unlink(missing_ok=True)
+                _remove_checkpoint(checkpoint_path(out, s))
                 if ds.attrs.get("status") == "failed":
                     failed_now += 1
                 else:

@@ -49,7 +49,8 @@ CHECKPOINT_ANALYSES = 10
 #: ``stop_reason`` of a sample stopped by its parent (it writes its checkpoint).
 INTERRUPTED = "interrupted"
 #: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
-_CONSTRUCTED = ("params", "settings")
+_CONSTRUCTED = ("params", "settings", "interval", "weights", "sqrt_weights", "n_pairs",
+                "capacity", "columns", "signal_index", "stride", "analysis_frames")
 
 
 class _SavedAnalysis(OnlineAnalysis):
@@ -77,15 +78,35 @@ class _SavedAnalysis(OnlineAnalysis):
                 arrays[name] = np.asarray(list(value) if isinstance(value, deque) else value)
             elif value is None or isinstance(value, bool | int | float | str):
                 scalars[name] = value
+            elif isinstance(value, tuple):  # e.g. the delay tracker's (int, int, array, array)
+                kinds = []
+                for i, item in enumerate(value):
+                    if isinstance(item, np.ndarray):
+                        arrays[f"{name}.{i}"] = item
+                        kinds.append("array")
+                    elif isinstance(item, bool | int | float) and not isinstance(item, np.generic):
+                        scalars[f"{name}.{i}"] = item
+                        kinds.append("scalar")
+                    else:
+                        raise TypeError(f"cannot checkpoint OnlineAnalysis.{name}[{i}] "
+                                        f"({type(item)})")
+                scalars[f"{name}.tuple"] = kinds
             else:
                 raise TypeError(f"cannot checkpoint OnlineAnalysis.{name} ({type(value)})")
         return {**arrays, "scalars": np.array(json.dumps(scalars))}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        for name, value in json.loads(str(state["scalars"])).items():
-            setattr(self, name, value)
+        scalars = json.loads(str(state["scalars"]))
+        for name, kinds in [(k[:-len(".tuple")], v) for k, v in scalars.items()
+                            if k.endswith(".tuple")]:
+            setattr(self, name, tuple(
+                np.array(state[f"{name}.{i}"]) if kind == "array" else scalars[f"{name}.{i}"]
+                for i, kind in enumerate(kinds)))
+        for name, value in scalars.items():
+            if "." not in name:
+                setattr(self, name, value)
         for name, array in state.items():
-            if name == "scalars":
+            if name == "scalars" or "." in name:
                 continue
             current = getattr(self, name, None)
             if isinstance(current, list | deque):
@@ -215,6 +236,7 @@ def simulate_sample(
         initial_state = ArrayModel(params).initial_condition(initial_phases)
     kwargs: dict[str, Any] = {}
     if checkpoint is not None:
+        Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)  # its frame log goes there too
         kwargs = {"checkpoint": checkpoint, "resume": True,
                   "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
