@@ -320,7 +320,8 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
     report = json.loads(capsys.readouterr().out)
     assert (report["skipped"], report["computed"]) == (len(finished), N_SAMPLES - len(finished))
     assert report["failed"] == 0
-    assert not (out / "partial").exists()  # resumed, written, removed
+    # resumed, written, removed
+    assert not (out / "partial").exists(), sorted((out / "partial").iterdir())
 
 
 def _sample_in_worker(spec: SampleSpec, path: Path, stop: object) -> None:

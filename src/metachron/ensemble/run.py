@@ -134,6 +134,8 @@ def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[Sa
             todo.append(s)
             continue
         skipped += 1
+        # written by a session stopped between the sample file and the removal of its checkpoint
+        _remove_checkpoint(checkpoint_path(out, s))
     return todo, skipped, damaged
 
 
