@@ -72,6 +72,7 @@ HUGE_OK = {
 }
 #: Paths written by a command: a file, or a folder.
 OUTPUT_FILES = {("simulate", "--out"): ".nc", ("analyze", "--delays-out"): ".nc",
+                ("twisted", "--out"): ".nc", ("twisted", "--plot"): ".png",
                 ("plot", "--output"): ".png", ("stability", "--plot"): ".png",
                 ("phase-model", "--out"): ".nc", ("phase-reduce", "--out"): ".nc"}
 OUTPUT_DIRS = {("demo", "--out"), ("phase-reduce", "--plot"), ("ensemble", "--out"),
@@ -97,6 +98,10 @@ STRINGS = {
     # plot: a run file is not a sweep (--phase-diagram); --quantity only with --phase-diagram
     ("plot", "--phase-diagram"): ("", "eps", "eps,n_flagella", "a,b,c", ","),
     ("plot", "--quantity"): ("share_metachronal", "bogus", ""),
+    # twisted: n must lie in (-N_c/2, N_c/2]; eps a number in [0, 1/2) or A:B:STEPS
+    ("twisted", "--winding"): ("", "abc", "nan", "1.5", "-2", "3", "2:1", "0:", "a:b"),
+    ("twisted", "--eps"): ("", "abc", "nan", "inf", "-0.1", "0.5", "1e308", "0.1:0.2",
+                           "0.2:0.1:3", "0.1:0.2:0", "0.1:0.2:1e9"),
 }
 #: Exit statuses of a normal end (stability: 1 when no twisted state is stable; phase-model:
 #: 1 when a sample has not converged; ensemble: 1 when a sample failed, e.g. eps = 0 never
@@ -129,6 +134,8 @@ def bases(tmp: Path, run_file: Path) -> dict[str, list[str]]:
                      str(tmp / "ens")],
         "reproduce": ["reproduce", "fig3", "--quick", "--no-progress", "--out",
                       str(tmp / "rep")],
+        "twisted": ["twisted", "--n-flagella", "4", "--winding", "0", "--eps", "0.1", "--dx",
+                    "0.6", "--closure-steps", "64"],
         "sweep": ["sweep", "--n-flagella", "4", "--samples", "1", "--t-max", "4",
                   "--workers", "1", "--connect-timeout", "1", "--no-progress", "--out",
                   str(tmp / "sw")],

@@ -21,6 +21,20 @@ from typing import Any
 
 from metachron.errors import ParameterError
 
+#: ``metachron twisted --help`` (plain text: no reST markup).
+DESCRIPTION = """\
+Exact twisted states of a ring at finite coupling and their stability.
+
+One state (--winding n, --eps E): the periodic orbit h_{j+1}(xi, t) = h_j(xi, t + tau),
+psi_0 = omega tau = 2 pi n / N_c, of Eq. 1 by harmonic balance in time, its closure in the
+simulator (sbdf2 over one period) and the leading Floquet exponent of every Bloch block k
+(Hill's method). stable: every growth rate below 1e-8 omega.
+
+Branches (--winding 0:K and/or --eps A:B:STEPS): each winding number continued in eps by
+pseudo-arclength, with omega, max_growth_rate and stable on the grid (n, eps) written to --out
+(netCDF) and optionally plotted (--plot).
+Exit status 0 on success, 2 for bad input or no convergence."""
+
 #: One-line summary in ``metachron --help``.
 HELP = "exact twisted states at finite coupling and their Floquet stability"
 
@@ -35,7 +49,7 @@ def add_parser(subparsers: Any) -> None:
     """Register ``metachron twisted``."""
     p = subparsers.add_parser(
         "twisted", help=HELP,
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, required=True, metavar="N",
                    help="number of flagella N_c >= 2 in the ring")
     p.add_argument("--winding", default="1", metavar="n|A:B",
@@ -48,7 +62,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--harmonics", type=int, default=None, metavar="K",
                    help="highest harmonic K (default: by the convergence test, tail < 1e-12)")
     p.add_argument("--closure-steps", type=int, default=4096, metavar="S",
-                   help="sbdf2 steps per period of the closure check (default 4096)")
+                   help="sbdf2 steps per period of the closure check, at least (raised where "
+                   "the scheme's stable dt needs more; default 4096)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", type=Path, default=None, metavar="FILE.nc",
                    help="write the waveform over one period (one state) or the branches")
@@ -111,18 +126,19 @@ def _single(args: argparse.Namespace, winding: int, eps: float, command: str) ->
     from metachron.cli._common import print_json
     from metachron.finite.bloch import bloch_spectrum
     from metachron.finite.output import FORMAT_VERSION, state_dataset
-    from metachron.finite.twisted import closure_error, twisted_state
+    from metachron.finite.twisted import closure_error, closure_steps, twisted_state
     from metachron.io import write_dataset
 
     state = twisted_state(args.n_flagella, winding, eps=eps, c=args.c, length=args.length,
                           dx=args.dx, n_harmonics=args.harmonics)
     spec = bloch_spectrum(state)
-    closure = closure_error(state, args.closure_steps)
+    steps = closure_steps(state, args.closure_steps)
+    closure = closure_error(state, steps)
     if args.out is not None:
         write_dataset(state_dataset(state, spec, closure, command), args.out)
     out = {
         "format_version": FORMAT_VERSION, **state.to_dict(), "closure_error": closure,
-        "closure_steps_per_period": args.closure_steps, "bloch": spec.to_list(),
+        "closure_steps_per_period": steps, "bloch": spec.to_list(),
         "max_growth_rate": spec.max_growth_rate, "critical_k": spec.critical_k,
         "stable": spec.stable, "stable_tolerance": spec.tolerance,
         "neutral_exponent_abs": abs(spec.neutral), "n_neutral": spec.n_neutral,
@@ -132,7 +148,7 @@ def _single(args: argparse.Namespace, winding: int, eps: float, command: str) ->
     else:
         print(f"twisted state N_c = {args.n_flagella}, n = {winding}, eps = {eps:g}: "
               f"omega = {state.omega:.10g}, T = {state.period:.10g}, tau = {state.tau:.6g}, "
-              f"K = {state.n_harmonics}\nclosure error (sbdf2, {args.closure_steps} steps) = "
+              f"K = {state.n_harmonics}\nclosure error (sbdf2, {steps} steps) = "
               f"{closure:.3g}\nmax growth rate = {spec.max_growth_rate:.6g} (k = "
               f"{spec.critical_k}): {'stable' if spec.stable else 'unstable'}")
     return 0

@@ -350,11 +350,26 @@ def twisted_state(
     return state
 
 
+def closure_steps(state: TwistedState, steps_per_period: int = 4096,
+                  scheme: str = "sbdf2") -> int:
+    """Steps per period of the closure check: ``steps_per_period``, or more where the
+    scheme's largest stable ``dt`` asks for it (a long period on a coarse grid)."""
+    from metachron.model import ArrayModel
+    from metachron.schemes import get_scheme
+
+    if not 16 <= steps_per_period <= 10**7:
+        raise ParameterError("steps_per_period", steps_per_period, "must be in [16, 1e7]")
+    limit = get_scheme(scheme).stability_limit(ArrayModel(state.params))
+    return max(steps_per_period, math.ceil(state.period / limit)) if math.isfinite(limit) \
+        else steps_per_period
+
+
 def closure_error(state: TwistedState, steps_per_period: int = 4096,
                   scheme: str = "sbdf2") -> float:
     """Closure of the state in the simulation's sense: integrate the whole ring from
     ``h_j(0) = H(j tau)`` over one period ``T`` with a time-stepping scheme of the simulator
-    (``dt = T / steps_per_period``) and return ``max |h(T) - h(0)| / max |h(0)|``.
+    (``dt = T / S`` with ``S = closure_steps(state, steps_per_period)``) and return
+    ``max |h(T) - h(0)| / max |h(0)|``.
 
     It measures the scheme's time error over one period (``O(dt^2)`` for ``sbdf2``) plus the
     harmonic-balance error; the latter alone is :attr:`TwistedState.residual`.
@@ -362,11 +377,10 @@ def closure_error(state: TwistedState, steps_per_period: int = 4096,
     from metachron.model import ArrayModel
     from metachron.schemes import get_scheme
 
-    if not 16 <= steps_per_period <= 10**7:
-        raise ParameterError("steps_per_period", steps_per_period, "must be in [16, 1e7]")
+    steps = closure_steps(state, steps_per_period, scheme)
     model = ArrayModel(state.params)
     h0 = state.array_state(0.0)
-    stepper = get_scheme(scheme)(model, state.period / steps_per_period, h0)
-    stepper.advance(steps_per_period)
+    stepper = get_scheme(scheme)(model, state.period / steps, h0)
+    stepper.advance(steps)
     h_end = model.basis.from_modes(stepper.u)
     return float(np.max(np.abs(h_end - h0)) / np.max(np.abs(h0)))
