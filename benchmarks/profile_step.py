@@ -13,7 +13,8 @@ on arrays of the step's shapes, in a compiled loop (no Python call per repetitio
   banded sweeps (:func:`~metachron.schemes.kernels.solve_modes`); the rest of the step
   (right-hand-side assembly, the transposed copies and the history shift) by difference;
 - physical path: the two Hartley FFTs (:func:`~metachron.transforms.hartley_last`), the
-  banded sweeps (one, or two for an array that differs from its ring), the capacitance
+  banded sweeps (:func:`~metachron.schemes.kernels.solve_modes` on the mirrored factors:
+  one, or two for an array that differs from its ring), the capacitance
   correction (the rest of :func:`~metachron.schemes.kernels.embedded_solve`), and the
   explicit terms (stencil, cubic, coupling of the right-hand side, history shift) by
   difference.
@@ -39,7 +40,11 @@ from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
 from metachron.schemes.imex import SBDF2
-from metachron.schemes.kernels import cubic_of_second_derivative, embedded_solve, solve_modes
+from metachron.schemes.kernels import (
+    cubic_of_second_derivative,
+    embedded_solve,
+    solve_modes,
+)
 from metachron.transforms import DENSE, hartley_last, transform_rows
 from metachron.types import FloatArray
 

@@ -16,7 +16,7 @@ from metachron.params import ModelParams
 from metachron.schemes import embedding
 from metachron.schemes.embedding import RingEmbedding, link_corrections, ring_length
 from metachron.schemes.imex import SBDF2
-from metachron.schemes.kernels import embedded_solve
+from metachron.schemes.kernels import banded_lu, embedded_solve
 from metachron.simulate import simulate
 
 DT = 2e-3
@@ -55,8 +55,9 @@ def test_link_corrections() -> None:
 
 @pytest.mark.parametrize(
     ("bc", "n", "ring", "touched"),
-    [("open", 20, 20, 2), ("open", 13, 14, 3), ("open", 37, 40, 4),
-     ("periodic", 20, 20, 0), ("periodic", 13, 14, 3), ("periodic", 37, 40, 4)],
+    [("open", 20, 20, 2), ("open", 13, 14, 3), ("open", 37, 40, 4), ("open", 25, 25, 2),
+     ("periodic", 20, 20, 0), ("periodic", 13, 14, 3), ("periodic", 37, 40, 4),
+     ("periodic", 21, 21, 0)],
 )
 @pytest.mark.parametrize("eps", [0.0, 0.4, 0.45])
 def test_embedded_solve_equals_the_dense_solve(bc: str, n: int, ring: int, touched: int,
@@ -79,6 +80,57 @@ def test_embedded_solve_equals_the_dense_solve(bc: str, n: int, ring: int, touch
     np.testing.assert_allclose(x[:, :n].T, expected, rtol=0, atol=1e-13 * scale,
                                equal_nan=False)
     assert np.abs(x[:, n:]).max(initial=0.0) <= 1e-13 * scale  # the padding stays empty
+
+
+@pytest.mark.parametrize("ring", [14, 15])
+def test_ring_factors_are_kept_once_per_mirror_pair(ring: int) -> None:
+    # modes k and M - k share lambda_k: factors of modes 0..M//2 only, equal to the full set's
+    model = chain_model(ring)
+    emb = RingEmbedding.build(ring, "periodic", model.linear, 0.4, 3.0, 2 * DT)
+    n = model.grid.n
+    assert emb.bands_t.shape == (n, 5, ring // 2 + 1)
+    for k in (1, ring // 2):
+        lam = 2.0 * np.cos(2.0 * np.pi * k / ring)
+        system = 3.0 * (1.0 - 0.4 * lam) * np.eye(n) - 2 * DT * model.linear
+        np.testing.assert_allclose(emb.bands_t[:, :, k], banded_lu(system), rtol=1e-14,
+                                   atol=1e-14)
+
+
+def test_capacitance_matrix_equals_the_dense_inverse_whatever_the_chunk(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # G = U^T B^{-1} U from the ring's dense operator B = a (I - eps A_M) x I - b I x L
+    n_c, eps, a, b = 13, 0.4, 3.0, 2 * DT
+    L = chain_model(n_c).linear
+    size = L.shape[0]
+    emb = RingEmbedding.build(n_c, "open", L, eps, a, b)
+    B = a * np.kron(np.eye(emb.ring) - eps * adjacency(emb.ring, "periodic"), np.eye(size))
+    B -= b * np.kron(np.eye(emb.ring), L)
+    rows = np.concatenate([f * size + np.arange(size) for f in emb.cut])
+    expected = np.linalg.inv(B)[np.ix_(rows, rows)]
+    half = emb.ring // 2 + 1
+    lam = 2.0 * np.cos(2.0 * np.pi * np.arange(half) / emb.ring)
+    diag, index = np.unique(np.round(a * (1.0 - eps * lam), 14), return_inverse=True)
+    for chunk in (1, 3, embedding.CAPACITANCE_CHUNK):
+        monkeypatch.setattr(embedding, "CAPACITANCE_CHUNK", chunk)
+        G = embedding.capacitance(emb.cas_cut, diag, index, L, b)
+        np.testing.assert_allclose(G, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+
+
+def test_the_embedded_path_frees_the_mode_basis_state(small_chains: None) -> None:
+    # after the start-up step only h, h_prev, cubic_prev and the ring's factors are held
+    model, h0 = saturated_chain(30, "periodic")
+    stepper = SBDF2(model, DT, h0)
+    assert stepper._solver is None
+    stepper.advance(2)
+    assert stepper._start is None
+    assert stepper.u_prev is None
+    assert stepper._u.size == 0
+    ring = stepper._ring
+    assert ring is not None
+    assert sum(v.nbytes for v in ring._arrays.values()) == 3 * h0.nbytes
+    assert ring.embedding.bands_t.nbytes == model.grid.n * 5 * (30 // 2 + 1) * 8
+    np.testing.assert_array_equal(stepper.u, model.basis.to_modes(stepper.h))
 
 
 def test_embedding_refuses_a_chain_with_eps_near_the_ring_limit() -> None:

@@ -93,8 +93,9 @@ class RingEmbedding:
     cas_cut
         Rows ``cut`` of the ring's orthonormal Hartley matrix, shape ``(F, M)``.
     bands_t
-        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for every ring mode ``k``,
-        interleaved (:func:`metachron.schemes.kernels.interleave_bands`), ``(n, 5, M)``.
+        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for the ring modes
+        ``k = 0..M//2`` (mode ``M - k`` shares mode ``k``'s), interleaved
+        (:func:`metachron.schemes.kernels.interleave_bands`), ``(n, 5, M//2 + 1)``.
     correction
         ``T``, shape ``(F n, F n)``.
     """
@@ -126,20 +127,17 @@ class RingEmbedding:
         F = len(cut)
         arg = 2.0 * np.pi * np.outer(cut, np.arange(ring)) / ring
         cas_cut = (np.cos(arg) + np.sin(arg)) / math.sqrt(ring)
-        lam = 2.0 * np.cos(2.0 * np.pi * np.arange(ring) / ring)
+        half = ring // 2 + 1  # modes k and ring - k share lambda_k, so one system per pair
+        lam = 2.0 * np.cos(2.0 * np.pi * np.arange(half) / ring)
         diag = np.round(a * (1.0 - eps * lam), 14)
         unique, index = np.unique(diag, return_inverse=True)
         eye = np.eye(n)
-        systems = [d * eye - b * linear for d in unique]
-        factors = np.stack([banded_lu(m) for m in systems])[index]
-        bands_t = interleave_bands(np.ascontiguousarray(factors))
+        factors = np.stack([banded_lu(d * eye - b * linear) for d in unique])
+        bands_h = np.ascontiguousarray(interleave_bands(np.ascontiguousarray(factors))[:, :, index])
         if F == 0:  # a ring of a 7-smooth length: nothing to correct
-            return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_t,
+            return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_h,
                        np.zeros((0, 0)))
-        inverses = np.stack([np.linalg.inv(m) for m in systems])[index]  # (M, n, n)
-        weights = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
-        G = (weights @ inverses.reshape(ring, n * n)).reshape(F, F, n, n)
-        G = G.transpose(0, 2, 1, 3).reshape(F * n, F * n)
+        G = capacitance(cas_cut, unique, index, linear, b)
         E = np.zeros((F, F))
         for i, j, w in links:
             E[position[i], position[j]] += w
@@ -147,7 +145,39 @@ class RingEmbedding:
         C = np.kron(a * eps * E, eye)
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
         return cls(n_flagella, bc == "periodic", ring, cut, np.ascontiguousarray(cas_cut),
-                   bands_t, np.ascontiguousarray(correction))
+                   bands_h, np.ascontiguousarray(correction))
+
+
+#: Distinct systems inverted at a time when the capacitance matrix is formed: bounds the
+#: set-up memory to ``CAPACITANCE_CHUNK n^2`` doubles whatever the ring's length.
+CAPACITANCE_CHUNK = 64
+
+
+def capacitance(cas_cut: FloatArray, diagonals: FloatArray, index: IntArray,
+                linear: FloatArray, b: float) -> FloatArray:
+    """``G = U^T B^{-1} U`` (shape ``(F n, F n)``), accumulated per distinct system.
+
+    Mode ``k`` of the ring (and its mirror ``M - k``) has the system ``d_u I - b L`` with
+    ``u = index[k]`` (``index`` over modes ``0..M//2``), so
+    ``G_fg = sum_u (sum_{k: u} cas_f,k cas_g,k) (d_u I - b L)^{-1}``: one inverse per distinct
+    ``d_u``, formed :data:`CAPACITANCE_CHUNK` at a time (not one ``n x n`` inverse per ring
+    mode, which for ``M = 10^5`` would be 5 GB).
+    """
+    F, ring = cas_cut.shape
+    n = linear.shape[0]
+    k = np.arange(ring)
+    mode_system = index[np.minimum(k, ring - k)]
+    weights = np.zeros((F * F, len(diagonals)))
+    pair = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
+    for row in range(F * F):
+        np.add.at(weights[row], mode_system, pair[row])
+    eye = np.eye(n)
+    G = np.zeros((F * F, n * n))
+    for start in range(0, len(diagonals), CAPACITANCE_CHUNK):
+        chunk = diagonals[start:start + CAPACITANCE_CHUNK]
+        inverses = np.stack([np.linalg.inv(d * eye - b * linear) for d in chunk])
+        G += weights[:, start:start + len(chunk)] @ inverses.reshape(len(chunk), n * n)
+    return G.reshape(F, F, n, n).transpose(0, 2, 1, 3).reshape(F * n, F * n)
 
 
 def ring_embedding(n_flagella: int, bc: str, linear: FloatArray, eps: float, a: float,
@@ -220,7 +250,7 @@ class PhysicalSBDF2:
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2
         self.shape: tuple[int, ...] = ()
-        self._arrays: dict[str, FloatArray] = {}  # each (S, N_c, n), C-contiguous
+        self._arrays: dict[str, FloatArray] = {}  # each (S, n, N_c): flagella last
 
     @property
     def started(self) -> bool:
@@ -235,20 +265,23 @@ class PhysicalSBDF2:
         """Set the state from :data:`STATE_KEYS` arrays of one shape ``(..., N_c, n)``
         (copied)."""
         self.shape = np.shape(arrays[STATE_KEYS[0]])
-        self._arrays = {
-            key: np.ascontiguousarray(np.array(arrays[key], dtype=float).reshape(
-                -1, *self.shape[-2:]))
-            for key in STATE_KEYS
-        }
+        self._arrays = {}  # one at a time, so that a large state is not held twice over
+        for key in STATE_KEYS:
+            value = np.asarray(arrays[key], dtype=float).reshape(-1, *self.shape[-2:])
+            self._arrays[key] = np.array(value.transpose(0, 2, 1), order="C")  # a copy
+
+    def _physical(self, key: str) -> FloatArray:
+        """A copy of state array ``key`` in the state's shape ``(..., N_c, n)``."""
+        return np.ascontiguousarray(self._arrays[key].transpose(0, 2, 1)).reshape(self.shape)
 
     def get(self) -> dict[str, FloatArray]:
         """Copies of the state arrays, in the state's shape."""
-        return {k: v.reshape(self.shape).copy() for k, v in self._arrays.items()}
+        return {key: self._physical(key) for key in STATE_KEYS}
 
     @property
     def h(self) -> FloatArray:
         """A copy of ``h^n``."""
-        return self._arrays["h"].reshape(self.shape).copy()
+        return self._physical("h")
 
     def is_finite(self) -> bool:
         """Whether the state holds no NaN or infinity."""
@@ -259,5 +292,5 @@ class PhysicalSBDF2:
         emb = self.embedding
         a = self._arrays
         sbdf2_physical_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.periodic,
-                               emb.bands_t, emb.cas_cut, emb.correction, self.dt, self.inv_dx2,
-                               n_steps)
+                               emb.ring, emb.bands_t, emb.cas_cut, emb.correction, self.dt,
+                               self.inv_dx2, n_steps)

@@ -44,7 +44,7 @@ class _ModalSolver:
         eye = np.eye(model.grid.n)
         factors = np.stack([banded_lu(a * eye - b_dt * g * model.linear) for g in unique])
         #: The factors interleaved for :func:`~metachron.schemes.kernels.solve_modes`.
-        self.bands_t: FloatArray = interleave_bands(np.ascontiguousarray(factors[index]))
+        self.bands_t: FloatArray = np.ascontiguousarray(interleave_bands(factors)[:, :, index])
 
     def apply(self, r: FloatArray) -> FloatArray:
         """``u_k = M_k^{-1} r_k`` for ``r`` of shape ``(..., K, n)``."""
@@ -84,13 +84,15 @@ class _TwoStep(_IMEXStepper):
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         super().__init__(model, dt, h0)
-        self._start = _ModalSolver(model, 1.0, self.dt)
+        self._start: _ModalSolver | None = None  # made by the first step that needs it
         self.u_prev: FloatArray | None = None
         self.n_prev: FloatArray | None = None
 
     def step(self) -> None:
         n_hat = self.model.modal_nonlinear(self.u)
         if self.u_prev is None or self.n_prev is None:
+            if self._start is None:
+                self._start = _ModalSolver(self.model, 1.0, self.dt)
             new = self._start.apply(self.u + self.dt * self._gains * n_hat)
         else:
             new = self._two_step(n_hat, self.u_prev, self.n_prev)
@@ -147,7 +149,6 @@ class SBDF2(_TwoStep):
     ) -> None:
         self._ring: PhysicalSBDF2 | None = None
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, SBDF2_A, SBDF2_B * self.dt)
         basis = model.basis
         self._transform = (
             (basis.transform_code, *basis.transform_matrices)
@@ -155,6 +156,9 @@ class SBDF2(_TwoStep):
         )
         if embed and embedding.applies(model):
             self._ring = PhysicalSBDF2(model, self.dt)
+        # the mode-basis factors, which the embedded path never uses
+        self._solver = None if self._ring is not None else _ModalSolver(
+            model, SBDF2_A, SBDF2_B * self.dt)
 
     # -- the state: modal, or physical on the embedded path ----------------------------
     def _started_ring(self) -> PhysicalSBDF2 | None:
@@ -189,7 +193,9 @@ class SBDF2(_TwoStep):
         basis = self.model.basis
         self._ring.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
                          "cubic_prev": basis.from_modes(self.n_prev)})
-        self.u_prev = self.n_prev = None
+        # the modal state and start-up factors are not used on the embedded path: freed
+        self.u_prev = self.n_prev = self._start = None
+        self._u = np.empty((*self._u.shape[:-1], 0))
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
@@ -219,6 +225,7 @@ class SBDF2(_TwoStep):
                          for a in (self.u, u_prev, n_hat, n_prev))
         rhs = np.empty_like(u)
         sbdf2_rhs(u, up, n, n_p, self.model.gains, self.dt, rhs)
+        assert self._solver is not None
         return self._solver.apply(rhs.reshape(shape))
 
     def step(self) -> None:
@@ -250,6 +257,7 @@ class SBDF2(_TwoStep):
             return
         assert self.u_prev is not None
         assert self.n_prev is not None
+        assert self._solver is not None
         shape = self._u.shape
         u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
         u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))

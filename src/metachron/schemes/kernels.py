@@ -85,30 +85,46 @@ def interleave_bands(bands: FloatArray) -> FloatArray:
 
 
 @numba.njit(cache=True, nogil=True)
-def solve_modes(bands_t: FloatArray, r_t: FloatArray, out_t: FloatArray) -> None:
-    """Solve ``M_k x_k = r_k`` for all modes at once: ``r_t, out_t`` of shape ``(n, K)``.
+def solve_modes(bands_h: FloatArray, r_t: FloatArray, out_t: FloatArray) -> None:
+    """Solve ``M_k x_k = r_k`` for all modes at once: ``r_t, out_t`` of shape ``(n, M)``.
 
-    ``bands_t`` comes from :func:`interleave_bands`. Each substitution is a chain of dependent
-    multiply-adds along ``xi``; running the ``K`` independent chains side by side (innermost,
-    contiguous) lets the CPU overlap and vectorise them, about 3.5x faster than one mode after
-    another, with the same operations in the same order for every element.
+    ``bands_h`` comes from :func:`interleave_bands`, shape ``(n, 5, H)``: the factors of every
+    mode (``H = M``), or, for the Hartley modes of a ring, whose systems come in mirror pairs
+    (mode ``k`` and mode ``M - k`` share ``lambda_k``), of modes ``0..M//2`` only
+    (``H = M//2 + 1``), mode ``k >= H`` reading column ``M - k``: half the factors to stream.
+    Each substitution is a chain of dependent multiply-adds along ``xi``; running the ``M``
+    independent chains side by side (innermost, contiguous) lets the CPU overlap and vectorise
+    them, about 3.5x faster than one mode after another, with the same operations in the same
+    order for every element. ``r_t`` may be ``out_t`` (each element is read before it is
+    written).
     """
-    n, K = r_t.shape
-    for k in range(K):  # forward substitution with the unit lower factor
+    n, M = r_t.shape
+    H = bands_h.shape[2]
+    for k in range(M):  # forward substitution with the unit lower factor
+        j = k if k < H else M - k
         out_t[0, k] = r_t[0, k]
-        out_t[1, k] = r_t[1, k] - bands_t[1, 1, k] * out_t[0, k]
+        out_t[1, k] = r_t[1, k] - bands_h[1, 1, j] * out_t[0, k]
     for i in range(2, n):
-        for k in range(K):
-            out_t[i, k] = (r_t[i, k] - bands_t[i, 1, k] * out_t[i - 1, k]
-                           - bands_t[i, 0, k] * out_t[i - 2, k])
-    for k in range(K):  # back substitution
-        out_t[n - 1, k] = out_t[n - 1, k] * bands_t[n - 1, 2, k]
-        out_t[n - 2, k] = (out_t[n - 2, k] - bands_t[n - 2, 3, k] * out_t[n - 1, k]
-                           ) * bands_t[n - 2, 2, k]
+        for k in range(H):
+            out_t[i, k] = (r_t[i, k] - bands_h[i, 1, k] * out_t[i - 1, k]
+                           - bands_h[i, 0, k] * out_t[i - 2, k])
+        for k in range(H, M):
+            j = M - k
+            out_t[i, k] = (r_t[i, k] - bands_h[i, 1, j] * out_t[i - 1, k]
+                           - bands_h[i, 0, j] * out_t[i - 2, k])
+    for k in range(M):  # back substitution
+        j = k if k < H else M - k
+        out_t[n - 1, k] = out_t[n - 1, k] * bands_h[n - 1, 2, j]
+        out_t[n - 2, k] = (out_t[n - 2, k] - bands_h[n - 2, 3, j] * out_t[n - 1, k]
+                           ) * bands_h[n - 2, 2, j]
     for i in range(n - 3, -1, -1):
-        for k in range(K):
-            out_t[i, k] = (out_t[i, k] - bands_t[i, 3, k] * out_t[i + 1, k]
-                           - bands_t[i, 4, k] * out_t[i + 2, k]) * bands_t[i, 2, k]
+        for k in range(H):
+            out_t[i, k] = (out_t[i, k] - bands_h[i, 3, k] * out_t[i + 1, k]
+                           - bands_h[i, 4, k] * out_t[i + 2, k]) * bands_h[i, 2, k]
+        for k in range(H, M):
+            j = M - k
+            out_t[i, k] = (out_t[i, k] - bands_h[i, 3, j] * out_t[i + 1, k]
+                           - bands_h[i, 4, j] * out_t[i + 2, k]) * bands_h[i, 2, j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -235,7 +251,7 @@ def sbdf2_advance(
 
 @numba.njit(cache=True, nogil=True)
 def embedded_solve(
-    bands_t: FloatArray,
+    bands_h: FloatArray,
     cas_cut: FloatArray,
     correction: FloatArray,
     x: FloatArray,
@@ -246,21 +262,23 @@ def embedded_solve(
     last, zero on the padding columns) becomes the solution; see
     :class:`metachron.schemes.embedding.RingEmbedding`.
 
-    ``bands_t``: the ring's factors from :func:`interleave_bands`; ``cas_cut`` (``F x M``)
-    and ``correction`` (``F n x F n``) from the embedding; ``work, y`` are work arrays shaped
-    like ``x``.
+    ``bands_h``: the ring's factors of modes ``0..M//2`` (:func:`solve_modes`);
+    ``cas_cut`` (``F x M``) and ``correction`` (``F n x F n``) from the embedding; ``work``
+    is a work array shaped like ``x``, and so is ``y`` where ``F > 0`` (unused, any shape, for
+    a ring with nothing to correct).
     """
     n, M = x.shape
     F = cas_cut.shape[0]
     hartley_last(x, work)
-    solve_modes(bands_t, work, y)  # y = B^{-1} r, in the ring's modes
     if F == 0:  # the ring is the array
-        hartley_last(y, x)
+        solve_modes(bands_h, work, work)
+        hartley_last(work, x)
         return
+    solve_modes(bands_h, work, y)  # y = B^{-1} r, in the ring's modes
     w = np.dot(y, cas_cut.T)  # w = U^T y, the solution on the cut flagella, as (n, F)
     z = np.dot(correction, w.T.copy().reshape(F * n)).reshape(F, n)
     np.dot(z.T.copy(), cas_cut, work)  # U z, in the ring's modes
-    solve_modes(bands_t, work, work)  # in place: each row is read before it is overwritten
+    solve_modes(bands_h, work, work)
     for i in range(n):  # x = y - B^{-1} U z
         for k in range(M):
             y[i, k] -= work[i, k]
@@ -274,7 +292,8 @@ def sbdf2_physical_advance(
     c_prev: FloatArray,
     eps: float,
     periodic: bool,
-    bands_t: FloatArray,
+    ring: int,
+    bands_h: FloatArray,
     cas_cut: FloatArray,
     correction: FloatArray,
     dt: float,
@@ -285,23 +304,25 @@ def sbdf2_physical_advance(
 
     ``[3 (I - eps A) - 2 dt L] h^{n+1} = (I - eps A)(4 h^n - h^{n-1}) + 2 dt (2 N^n - N^{n-1})``
     (the mode form of :func:`sbdf2_advance` multiplied by ``1 / g_k``), solved by
-    :func:`embedded_solve`. ``h, h_prev`` and the cubic term ``c_prev`` of the previous step
-    have shape ``(S, N_c, n)``; inside the loop they are held flagella-last, ``(n, N_c)``,
-    so that every stencil and substitution runs along contiguous flagella (the transposes are
-    exact, so the result does not depend on how a run is split into calls).
+    :func:`embedded_solve` in a ring of ``ring`` flagella. ``h, h_prev`` and the cubic term
+    ``c_prev`` of the previous step are held flagella-last, shape ``(S, n, N_c)``, so that
+    every stencil and substitution runs along contiguous flagella, and are updated in place (no
+    copies: the state, two work arrays of the ring's size, a third only for a corrected ring,
+    and the factors are all the memory).
     """
-    S, N, n = h.shape
-    M = bands_t.shape[2]
+    S, n, N = h.shape
+    M = ring
+    F = cas_cut.shape[0]
     x = np.zeros((n, M))
     work = np.empty((n, M))
-    y = np.empty((n, M))
+    y = np.empty((n, M) if F > 0 else (0, 0))
     cubic = np.empty(N)  # one row at a time: fewer arrays to keep in cache
     g = np.empty(N)
     two_dt = SBDF2_B * dt
     for s in range(S):
-        ht = h[s].T.copy()
-        hpt = h_prev[s].T.copy()
-        cpt = c_prev[s].T.copy()
+        ht = h[s]
+        hpt = h_prev[s]
+        cpt = c_prev[s]
         for _ in range(n_steps):
             for i in range(n):
                 if i == 0:
@@ -328,12 +349,9 @@ def sbdf2_physical_advance(
                     ab2_extrapolation(cubic[N - 1], cpt[i, N - 1]))
                 for j in range(N):
                     cpt[i, j] = cubic[j]
-            embedded_solve(bands_t, cas_cut, correction, x, work, y)
+            embedded_solve(bands_h, cas_cut, correction, x, work, y)
             for i in range(n):
                 for j in range(N):
                     ht[i, j] = x[i, j]
                 for j in range(N, M):
                     x[i, j] = 0.0
-        h[s] = ht.T
-        h_prev[s] = hpt.T
-        c_prev[s] = cpt.T
