@@ -133,7 +133,7 @@ def test_nonpositive_or_nonfinite_dt_refused(scheme: str, dt: float) -> None:
     assert info.value.name == "dt"
 
 
-@pytest.mark.parametrize("scheme", [s for s in SCHEMES if s != "paper"])
+@pytest.mark.parametrize("scheme", [s for s in SCHEMES if s not in ("paper", "sbdf2-adaptive")])
 def test_imex_dt_cap(scheme: str) -> None:
     model = ArrayModel(CHAIN)
     cls = get_scheme(scheme)

@@ -8,9 +8,11 @@
     Third-order IMEX BDF, for cross-checks.
 ``imex-euler``
     First-order IMEX Euler.
+``sbdf2-adaptive``
+    SBDF2 with sub-steps chosen from a local error estimate (``dt`` is the loop's step).
 """
 
-from metachron.schemes import explicit, imex
+from metachron.schemes import adaptive, explicit, imex
 from metachron.schemes.base import Stepper, get_scheme, register, scheme_names
 
 DEFAULT_SCHEME = "sbdf2"
@@ -18,6 +20,7 @@ DEFAULT_SCHEME = "sbdf2"
 __all__ = [
     "DEFAULT_SCHEME",
     "Stepper",
+    "adaptive",
     "explicit",
     "get_scheme",
     "imex",
