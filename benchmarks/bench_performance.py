@@ -1,20 +1,32 @@
-"""Performance targets of issue 7: one long run, scaling with N_c and grid size, Dask speed-up.
+"""Performance targets of issues 7 and 21: long runs, scaling with N_c and grid size, Dask
+speed-up, a ring of 100,000 flagella.
 
     python benchmarks/bench_performance.py [--out docs/figures] [--skip-dask]
+    python benchmarks/bench_performance.py --issue21 [--large 100000]
 
 1. One periodic N_c = 100 run to t = 200 on the paper's grid (sbdf2, dt = 4e-3), wall time.
 2. Wall time per step against N_c (grid fixed) and against the number of grid points
    (N_c fixed), with log-log slopes; a log-log plot ``scaling.png``.
 3. The same small ensemble on a Dask LocalCluster with 1 and with 2 worker processes.
 4. Samples batched into one state array against one sample at a time.
+
+With ``--issue21`` instead: a periodic N_c = 100 run to t = 200 recorded every 0.1, through
+the Python API (simulation and run-file writing timed apart) and through
+``metachron simulate --out`` (whole process); and one ring of ``--large`` flagella: seconds
+per step and memory per flagellum (resident set and traced Python allocations).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import shutil
+import subprocess
+import sys
 import tempfile
 import time
+import tracemalloc
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,6 +36,7 @@ from matplotlib.figure import Figure
 from bench_schemes import seconds_per_step, time_advance  # benchmarks/ is on sys.path
 from metachron import transforms
 from metachron.coupling import HartleyBasis, SineBasis
+from metachron.io import write_run
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import embedding, get_scheme
@@ -192,12 +205,80 @@ def dask_speedup() -> None:
     )
 
 
+def long_run_with_file(dt: float) -> None:
+    """Issue 21 item 4: N_c = 100 ring to t = 200, every 0.1, API and CLI, with the file."""
+    params = ModelParams(n_flagella=100, bc="periodic", seed=1)
+    simulate(params, 1.0, dt=dt, record_every=0.1)  # compiled kernels loaded
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        result = simulate(params, 200.0, dt=dt, record_every=0.1)
+        t1 = time.perf_counter()
+        write_run(result.to_dataset(), Path(tmp) / "api.nc")
+        t2 = time.perf_counter()
+        print(f"| API, dt = {dt:g} | {result.steps} | {t1 - t0:.2f} (loop "
+              f"{result.diagnostics['wall_seconds']:.2f}) | {t2 - t1:.2f} | {t2 - t0:.2f} |")
+        exe = shutil.which("metachron") or "metachron"
+        cmd = [exe, "simulate", "--n-flagella", "100", "--t-end", "200", "--dt", str(dt),
+               "--record-every", "0.1", "--seed", "1", "--out", str(Path(tmp) / "cli.nc")]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
+        wall = time.perf_counter() - t0
+        size = (Path(tmp) / "cli.nc").stat().st_size / 1e6
+        print(f"| `metachron simulate --out`, dt = {dt:g} | {result.steps} | | | {wall:.2f} "
+              f"(file {size:.0f} MB) |")
+
+
+def resident_kb() -> tuple[int, int]:
+    """Resident set and its peak (``VmRSS``, ``VmHWM``) of this process, in kB."""
+    lines = Path("/proc/self/status").read_text().splitlines()
+    fields = dict(line.split(":", 1) for line in lines)
+    return int(fields["VmRSS"].split()[0]), int(fields["VmHWM"].split()[0])
+
+
+def large_ring(n: int, steps: int = 5) -> None:
+    """Issue 21 item 5: one sbdf2 ring of ``n`` flagella, time per step and memory (above the
+    interpreter with every kernel loaded, by a ring of 64 first)."""
+    small = ArrayModel(ModelParams(n_flagella=64, bc="periodic"))
+    get_scheme("sbdf2")(small, 4e-3, small.initial_condition()).advance(3)
+    base, _ = resident_kb()
+    tracemalloc.start()
+    model = ArrayModel(ModelParams(n_flagella=n, bc="periodic", amplitude=1e-6))
+    h0 = model.initial_condition(np.random.default_rng(0).uniform(0.0, 2.0 * np.pi, n))
+    stepper = get_scheme("sbdf2")(model, 4e-3, h0)
+    del h0
+    stepper.advance(2)  # the start-up step and one on the physical path (compiles)
+    traced, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss, _ = resident_kb()
+    t0 = time.perf_counter()
+    stepper.advance(steps)
+    per = (time.perf_counter() - t0) / steps
+    rss_steps, hwm = resident_kb()
+    state = 3 * model.grid.n * 8  # h, h_prev, cubic_prev
+    # the peak (VmHWM) can include the small ring's and the interpreter's own earlier peak
+    print(f"ring of {n}: {per:.3f} s per step ({per * 1e6 / n:.2f} us per flagellum-step); "
+          f"bytes per flagellum: traced after start-up {traced / n:.0f} (peak during set-up "
+          f"{traced_peak / n:.0f}), resident above the interpreter "
+          f"{(rss - base) * 1e3 / n:.0f} after start-up, "
+          f"{(rss_steps - base) * 1e3 / n:.0f} while stepping, peak "
+          f"{(hwm - base) * 1e3 / n:.0f}; target 3 x the state's {state} = {3 * state}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     parser.add_argument("--skip-dask", action="store_true")
     parser.add_argument("--only-scaling", action="store_true")
+    parser.add_argument("--issue21", action="store_true")
+    parser.add_argument("--large", type=int, default=100_000)
     args = parser.parse_args()
+    if args.issue21:
+        print(f"python {sys.version.split()[0]}; N_c = 100 ring, t = 0..200, record every 0.1")
+        print("| run | steps | simulate s | write s | total s |\n|---|---:|---:|---:|---:|")
+        for dt in (4e-3, 2e-3):
+            long_run_with_file(dt)
+        large_ring(args.large)
+        return
     if args.only_scaling:
         scaling(args.out)
         return
