@@ -82,18 +82,37 @@ def test_embedded_solve_equals_the_dense_solve(bc: str, n: int, ring: int, touch
     assert np.abs(x[:, n:]).max(initial=0.0) <= 1e-13 * scale  # the padding stays empty
 
 
-@pytest.mark.parametrize("ring", [14, 15])
-def test_ring_factors_are_kept_once_per_mirror_pair(ring: int) -> None:
-    # modes k and M - k share lambda_k: factors of modes 0..M//2 only, equal to the full set's
-    model = chain_model(ring)
-    emb = RingEmbedding.build(ring, "periodic", model.linear, 0.4, 3.0, 2 * DT)
+@pytest.mark.parametrize(("bc", "n_c", "ring"), [("periodic", 14, 14), ("periodic", 15, 15),
+                                                 ("open", 13, 14)])
+def test_ring_factors_kept_once_per_mirror_pair_give_the_same_solve(
+    bc: str, n_c: int, ring: int, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # modes k and M - k share lambda_k: factors of modes 0..M//2 only (large rings), the same
+    # values as every mode's (small rings), and so a bit-identical solve
+    model = chain_model(n_c)
     n = model.grid.n
-    assert emb.bands_t.shape == (n, 5, ring // 2 + 1)
+    full = RingEmbedding.build(n_c, bc, model.linear, 0.4, 3.0, 2 * DT)
+    monkeypatch.setattr(embedding, "MIRRORED_FROM", 8)
+    half = RingEmbedding.build(n_c, bc, model.linear, 0.4, 3.0, 2 * DT)
+    assert full.bands_t.shape == (n, 5, ring)
+    assert half.bands_t.shape == (n, 5, ring // 2 + 1)
+    for k in range(1, ring):
+        np.testing.assert_array_equal(full.bands_t[:, :, k], half.bands_t[:, :, min(k, ring - k)])
     for k in (1, ring // 2):
         lam = 2.0 * np.cos(2.0 * np.pi * k / ring)
         system = 3.0 * (1.0 - 0.4 * lam) * np.eye(n) - 2 * DT * model.linear
-        np.testing.assert_allclose(emb.bands_t[:, :, k], banded_lu(system), rtol=1e-14,
+        np.testing.assert_allclose(half.bands_t[:, :, k], banded_lu(system), rtol=1e-14,
                                    atol=1e-14)
+    np.testing.assert_array_equal(full.correction, half.correction)
+    r = np.zeros((n, ring))
+    r[:, :n_c] = np.random.default_rng(1).standard_normal((n, n_c))
+    solutions = []
+    for emb in (full, half):
+        x = r.copy()
+        embedded_solve(emb.bands_t, emb.cas_cut, emb.correction, x, np.empty_like(x),
+                       np.empty_like(x))
+        solutions.append(x)
+    np.testing.assert_array_equal(solutions[0], solutions[1])
 
 
 def test_capacitance_matrix_equals_the_dense_inverse_whatever_the_chunk(
@@ -129,7 +148,7 @@ def test_the_embedded_path_frees_the_mode_basis_state(small_chains: None) -> Non
     ring = stepper._ring
     assert ring is not None
     assert sum(v.nbytes for v in ring._arrays.values()) == 3 * h0.nbytes
-    assert ring.embedding.bands_t.nbytes == model.grid.n * 5 * (30 // 2 + 1) * 8
+    assert ring.embedding.bands_t.nbytes == model.grid.n * 5 * 30 * 8  # below MIRRORED_FROM
     np.testing.assert_array_equal(stepper.u, model.basis.to_modes(stepper.h))
 
 

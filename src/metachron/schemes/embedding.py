@@ -56,6 +56,12 @@ RING_PRIME = 7
 MAX_EPS = 0.45
 
 
+#: Smallest ring whose factors are kept once per mirror pair of modes (half the memory; below
+#: it every mode's are kept, as the sweep over modes read in reverse order is slower: 0.15
+#: against 0.09 us per flagellum-step for a ring of 100, the same at 800).
+MIRRORED_FROM = 2048
+
+
 def ring_length(n_flagella: int) -> int:
     """Smallest ``M >= n_flagella`` with no prime factor above :data:`RING_PRIME`."""
     m = n_flagella
@@ -93,9 +99,11 @@ class RingEmbedding:
     cas_cut
         Rows ``cut`` of the ring's orthonormal Hartley matrix, shape ``(F, M)``.
     bands_t
-        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for the ring modes
-        ``k = 0..M//2`` (mode ``M - k`` shares mode ``k``'s), interleaved
-        (:func:`metachron.schemes.kernels.interleave_bands`), ``(n, 5, M//2 + 1)``.
+        Banded LU factors of ``a (1 - eps lambda_k) I - b L``, interleaved
+        (:func:`metachron.schemes.kernels.interleave_bands`): of every ring mode,
+        ``(n, 5, M)``, below :data:`MIRRORED_FROM` flagella, else of modes ``k = 0..M//2``
+        only, ``(n, 5, M//2 + 1)`` (mode ``M - k`` shares mode ``k``'s; the solve reads it
+        there). The values, and so the results, are the same either way.
     correction
         ``T``, shape ``(F n, F n)``.
     """
@@ -133,11 +141,14 @@ class RingEmbedding:
         unique, index = np.unique(diag, return_inverse=True)
         eye = np.eye(n)
         factors = np.stack([banded_lu(d * eye - b * linear) for d in unique])
-        bands_h = np.ascontiguousarray(interleave_bands(np.ascontiguousarray(factors))[:, :, index])
+        if ring < MIRRORED_FROM:  # every mode's factors, mode k > ring // 2 a copy of ring - k's
+            k = np.arange(ring)
+            index = index[np.minimum(k, ring - k)]
+        bands_h = np.ascontiguousarray(interleave_bands(factors)[:, :, index])
         if F == 0:  # a ring of a 7-smooth length: nothing to correct
             return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_h,
                        np.zeros((0, 0)))
-        G = capacitance(cas_cut, unique, index, linear, b)
+        G = capacitance(cas_cut, unique, index[:half], linear, b)
         E = np.zeros((F, F))
         for i, j, w in links:
             E[position[i], position[j]] += w
