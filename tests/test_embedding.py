@@ -16,7 +16,7 @@ from metachron.params import ModelParams
 from metachron.schemes import embedding
 from metachron.schemes.embedding import RingEmbedding, link_corrections, ring_length
 from metachron.schemes.imex import SBDF2
-from metachron.schemes.kernels import banded_lu, embedded_solve
+from metachron.schemes.kernels import banded_lu, embedded_solve, interleave_bands
 from metachron.simulate import simulate
 
 DT = 2e-3
@@ -130,9 +130,10 @@ def test_capacitance_matrix_equals_the_dense_inverse_whatever_the_chunk(
     half = emb.ring // 2 + 1
     lam = 2.0 * np.cos(2.0 * np.pi * np.arange(half) / emb.ring)
     diag, index = np.unique(np.round(a * (1.0 - eps * lam), 14), return_inverse=True)
+    factors = interleave_bands(np.stack([banded_lu(d * np.eye(size) - b * L) for d in diag]))
     for chunk in (1, 3, embedding.CAPACITANCE_CHUNK):
         monkeypatch.setattr(embedding, "CAPACITANCE_CHUNK", chunk)
-        G = embedding.capacitance(emb.cas_cut, diag, index, L, b)
+        G = embedding.capacitance(emb.cas_cut, factors, index)
         np.testing.assert_allclose(G, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
 
 

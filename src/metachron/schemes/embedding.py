@@ -42,6 +42,7 @@ from metachron.schemes.kernels import (
     SBDF2_B,
     banded_lu,
     interleave_bands,
+    inverse_modes,
     sbdf2_physical_advance,
 )
 from metachron.types import FloatArray
@@ -140,15 +141,15 @@ class RingEmbedding:
         diag = np.round(a * (1.0 - eps * lam), 14)
         unique, index = np.unique(diag, return_inverse=True)
         eye = np.eye(n)
-        factors = np.stack([banded_lu(d * eye - b * linear) for d in unique])
+        factors = interleave_bands(np.stack([banded_lu(d * eye - b * linear) for d in unique]))
         if ring < MIRRORED_FROM:  # every mode's factors, mode k > ring // 2 a copy of ring - k's
             k = np.arange(ring)
             index = index[np.minimum(k, ring - k)]
-        bands_h = np.ascontiguousarray(interleave_bands(factors)[:, :, index])
+        bands_h = np.ascontiguousarray(factors[:, :, index])
         if F == 0:  # a ring of a 7-smooth length: nothing to correct
             return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_h,
                        np.zeros((0, 0)))
-        G = capacitance(cas_cut, unique, index[:half], linear, b)
+        G = capacitance(cas_cut, factors, index[:half])
         E = np.zeros((F, F))
         for i, j, w in links:
             E[position[i], position[j]] += w
@@ -164,30 +165,30 @@ class RingEmbedding:
 CAPACITANCE_CHUNK = 64
 
 
-def capacitance(cas_cut: FloatArray, diagonals: FloatArray, index: IntArray,
-                linear: FloatArray, b: float) -> FloatArray:
+def capacitance(cas_cut: FloatArray, factors: FloatArray, index: IntArray) -> FloatArray:
     """``G = U^T B^{-1} U`` (shape ``(F n, F n)``), accumulated per distinct system.
 
-    Mode ``k`` of the ring (and its mirror ``M - k``) has the system ``d_u I - b L`` with
-    ``u = index[k]`` (``index`` over modes ``0..M//2``), so
-    ``G_fg = sum_u (sum_{k: u} cas_f,k cas_g,k) (d_u I - b L)^{-1}``: one inverse per distinct
-    ``d_u``, formed :data:`CAPACITANCE_CHUNK` at a time (not one ``n x n`` inverse per ring
-    mode, which for ``M = 10^5`` would be 5 GB).
+    Mode ``k`` of the ring (and its mirror ``M - k``) has the system ``u = index[k]``
+    (``index`` over modes ``0..M//2``), whose banded factors are ``factors[:, :, u]``
+    (:func:`metachron.schemes.kernels.interleave_bands`), so
+    ``G_fg = sum_u (sum_{k: u} cas_f,k cas_g,k) B_u^{-1}``: one inverse per distinct system,
+    from its banded factors (``O(n^2)``), :data:`CAPACITANCE_CHUNK` at a time (not one
+    ``n x n`` inverse per ring mode, which for ``M = 10^5`` would be 5 GB).
     """
     F, ring = cas_cut.shape
-    n = linear.shape[0]
+    n, _, systems = factors.shape
     k = np.arange(ring)
     mode_system = index[np.minimum(k, ring - k)]
-    weights = np.zeros((F * F, len(diagonals)))
+    weights = np.zeros((F * F, systems))
     pair = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
     for row in range(F * F):
         np.add.at(weights[row], mode_system, pair[row])
-    eye = np.eye(n)
     G = np.zeros((F * F, n * n))
-    for start in range(0, len(diagonals), CAPACITANCE_CHUNK):
-        chunk = diagonals[start:start + CAPACITANCE_CHUNK]
-        inverses = np.stack([np.linalg.inv(d * eye - b * linear) for d in chunk])
-        G += weights[:, start:start + len(chunk)] @ inverses.reshape(len(chunk), n * n)
+    for start in range(0, systems, CAPACITANCE_CHUNK):
+        chunk = np.ascontiguousarray(factors[:, :, start:start + CAPACITANCE_CHUNK])
+        inverses = np.empty((chunk.shape[2], n, n))
+        inverse_modes(chunk, inverses)
+        G += weights[:, start:start + len(inverses)] @ inverses.reshape(len(inverses), n * n)
     return G.reshape(F, F, n, n).transpose(0, 2, 1, 3).reshape(F * n, F * n)
 
 

@@ -128,6 +128,22 @@ def solve_modes(bands_h: FloatArray, r_t: FloatArray, out_t: FloatArray) -> None
 
 
 @numba.njit(cache=True, nogil=True)
+def inverse_modes(bands_t: FloatArray, out: FloatArray) -> None:
+    """``out[k] = M_k^{-1}`` (shape ``(K, n, n)``) from the factors of every mode
+    (:func:`interleave_bands`, ``(n, 5, K)``): :func:`solve_modes` on each column of ``I``."""
+    n, _, K = bands_t.shape
+    rhs = np.zeros((n, K))
+    x = np.empty((n, K))
+    for col in range(n):
+        rhs[col, :] = 1.0
+        solve_modes(bands_t, rhs, x)
+        rhs[col, :] = 0.0
+        for k in range(K):
+            for i in range(n):
+                out[k, i, col] = x[i, k]
+
+
+@numba.njit(cache=True, nogil=True)
 def banded_solve(bands_t: FloatArray, r: FloatArray, out: FloatArray) -> None:
     """Solve ``M_k x = r`` for every batch member and mode; ``r, out``: ``(S, K, n)``.
 
