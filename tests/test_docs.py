@@ -49,7 +49,12 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     )
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
-    assert "WARNING" not in log, log
+    # mkdocs' own warnings ("WARNING -  ..."); the notebook kernel's note that it talks to
+    # mkdocs-jupyter over local TCP ("[IPKernelApp] WARNING | Kernel is running over TCP") is
+    # about the kernel's transport, not the docs, and appears or not with the environment
+    warnings = [line for line in log.splitlines()
+                if "WARNING" in line and "Kernel is running over TCP" not in line]
+    assert warnings == [], log
     site = tmp_path / "site"
     cli_page = (site / "guide" / "cli" / "index.html").read_text()
     # the CLI page is generated from the parser: every command's help must be in it
@@ -103,10 +108,7 @@ LATEX_LABELS = ("multi-flagella", "single-flagella-main", "steady-state-main", "
                 "collective-frequency", "phase-velocity", "sync-flagella", "p-tau")
 #: Files of concurrent branches (issue 14, other helpers) still to be converted; drop each
 #: entry when its branch lands.
-NOT_YET_CONVERTED = {
-    "src/metachron/cli/phase_model.py",
-    "src/metachron/cli/phase_reduce.py", "src/metachron/cli/stability.py",
-}
+NOT_YET_CONVERTED: set[str] = set()
 
 
 def _shipped_text_files() -> list[Path]:

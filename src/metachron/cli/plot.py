@@ -6,20 +6,23 @@ import argparse
 import math
 from pathlib import Path
 
+from metachron.cli._common import output_file
 from metachron.errors import ParameterError
-from metachron.io import atomic_path, check_writable, read_run
-from metachron.observables import analyze
+from metachron.io import atomic_path, check_distinct, check_writable, read_run
 from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
 
 FORMATS = (".png", ".pdf")
+
+#: One-line summary in ``metachron --help``.
+HELP = "draw a snapshot of the waveforms and/or the kymograph of tau_j(t)"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``plot``."""
     p = subparsers.add_parser(
         "plot",
-        help="draw a snapshot of the waveforms and/or the kymograph of tau_j(t)",
+        help=HELP,
         description="Snapshot: every waveform h_j(xi) at the frame nearest T, drawn at "
         "nu = j d + h_j (Figs. 2a,b, 4a). Kymograph: tau_j(t) of Eq. (5), time horizontal, "
         "pair j vertical (Figs. 2c,d, 4b). Both options: two panels.",
@@ -37,7 +40,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help=f"display spacing d between flagella along nu (default {DEFAULT_SPACING})",
     )
     p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
+        "--phase-diagram", metavar="X[,Y]", default=None,
+        help="RUN.nc is a sweep's sweep.nc: heat map of --quantity over the swept parameters "
+        "X (columns) and Y (rows), with the sample count per cell; with X alone, lines "
+        "against X",
+    )
+    p.add_argument("--quantity", default=None,
+                   help="with --phase-diagram: a variable of sweep.nc (default share_metachronal)")
+    p.add_argument(
+        "-o", "--output", type=output_file, required=True, metavar="FILE",
+        help="FILE.png or FILE.pdf"
     )
     p.set_defaults(func=run)
 
@@ -47,15 +59,24 @@ def run(args: argparse.Namespace) -> int:
     suffix = args.output.suffix.lower()
     if suffix not in FORMATS:
         raise ParameterError("--output", str(args.output), "a file name ending in .png or .pdf")
+    if args.phase_diagram is not None:
+        from metachron.cli.sweep import plot_sweep
+
+        return plot_sweep(args)
+    if args.quantity is not None:
+        raise ParameterError("--quantity", args.quantity, "only with --phase-diagram")
     if args.snapshot is None and not args.kymograph:
         raise ParameterError("--snapshot/--kymograph", "neither", "give at least one of them")
     if args.snapshot is not None and not math.isfinite(args.snapshot):
         raise ParameterError("--snapshot", args.snapshot, "a finite time (nearest frame drawn)")
     if not 0 < args.spacing <= 1e6:
         raise ParameterError("--spacing", args.spacing, "positive, at most 1e6")
+    check_distinct("--output", args.output, args.run)
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)
+    from metachron.observables import analyze
+
     delays = analyze(ds).delays if args.kymograph else None
     from metachron.plotting.array import array_figure
 
