@@ -31,7 +31,7 @@ from metachron.params import ModelParams
 #: Names of the registered time-steppers and the default one, known without importing
 #: :mod:`metachron.schemes` (which compiles numba kernels): the command line's ``--help`` and
 #: its validation use them. A test checks them against the registry.
-SCHEME_NAMES: tuple[str, ...] = ("imex-euler", "paper", "sbdf2", "sbdf3")
+SCHEME_NAMES: tuple[str, ...] = ("imex-euler", "paper", "sbdf2", "sbdf2-adaptive", "sbdf3")
 DEFAULT_SCHEME = "sbdf2"
 #: Largest number of samples per array size of an ensemble (``ensemble``, ``phase-model``).
 MAX_SAMPLES = 1_000_000
