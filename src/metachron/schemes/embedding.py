@@ -42,6 +42,7 @@ from metachron.schemes.kernels import (
     SBDF2_B,
     banded_lu,
     interleave_bands,
+    inverse_modes,
     sbdf2_physical_advance,
 )
 from metachron.types import FloatArray
@@ -54,6 +55,12 @@ RING_PRIME = 7
 #: at ``eps = 1/2`` (the chain's only at ``1 / (2 cos(pi / (N_c + 1)))``), and near it the
 #: correction would cancel large terms. Above it the chain keeps its own sine transform.
 MAX_EPS = 0.45
+
+
+#: Smallest ring whose factors are kept once per mirror pair of modes (half the memory; below
+#: it every mode's are kept, as the sweep over modes read in reverse order is slower: 0.15
+#: against 0.09 us per flagellum-step for a ring of 100, the same at 800).
+MIRRORED_FROM = 2048
 
 
 def ring_length(n_flagella: int) -> int:
@@ -93,8 +100,11 @@ class RingEmbedding:
     cas_cut
         Rows ``cut`` of the ring's orthonormal Hartley matrix, shape ``(F, M)``.
     bands_t
-        Banded LU factors of ``a (1 - eps lambda_k) I - b L`` for every ring mode ``k``,
-        interleaved (:func:`metachron.schemes.kernels.interleave_bands`), ``(n, 5, M)``.
+        Banded LU factors of ``a (1 - eps lambda_k) I - b L``, interleaved
+        (:func:`metachron.schemes.kernels.interleave_bands`): of every ring mode,
+        ``(n, 5, M)``, below :data:`MIRRORED_FROM` flagella, else of modes ``k = 0..M//2``
+        only, ``(n, 5, M//2 + 1)`` (mode ``M - k`` shares mode ``k``'s; the solve reads it
+        there). The values, and so the results, are the same either way.
     correction
         ``T``, shape ``(F n, F n)``.
     """
@@ -126,20 +136,20 @@ class RingEmbedding:
         F = len(cut)
         arg = 2.0 * np.pi * np.outer(cut, np.arange(ring)) / ring
         cas_cut = (np.cos(arg) + np.sin(arg)) / math.sqrt(ring)
-        lam = 2.0 * np.cos(2.0 * np.pi * np.arange(ring) / ring)
+        half = ring // 2 + 1  # modes k and ring - k share lambda_k, so one system per pair
+        lam = 2.0 * np.cos(2.0 * np.pi * np.arange(half) / ring)
         diag = np.round(a * (1.0 - eps * lam), 14)
         unique, index = np.unique(diag, return_inverse=True)
         eye = np.eye(n)
-        systems = [d * eye - b * linear for d in unique]
-        factors = np.stack([banded_lu(m) for m in systems])[index]
-        bands_t = interleave_bands(np.ascontiguousarray(factors))
+        factors = interleave_bands(np.stack([banded_lu(d * eye - b * linear) for d in unique]))
+        if ring < MIRRORED_FROM:  # every mode's factors, mode k > ring // 2 a copy of ring - k's
+            k = np.arange(ring)
+            index = index[np.minimum(k, ring - k)]
+        bands_h = np.ascontiguousarray(factors[:, :, index])
         if F == 0:  # a ring of a 7-smooth length: nothing to correct
-            return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_t,
+            return cls(n_flagella, bc == "periodic", ring, cut, np.zeros((0, ring)), bands_h,
                        np.zeros((0, 0)))
-        inverses = np.stack([np.linalg.inv(m) for m in systems])[index]  # (M, n, n)
-        weights = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
-        G = (weights @ inverses.reshape(ring, n * n)).reshape(F, F, n, n)
-        G = G.transpose(0, 2, 1, 3).reshape(F * n, F * n)
+        G = capacitance(cas_cut, factors, index[:half])
         E = np.zeros((F, F))
         for i, j, w in links:
             E[position[i], position[j]] += w
@@ -147,7 +157,39 @@ class RingEmbedding:
         C = np.kron(a * eps * E, eye)
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
         return cls(n_flagella, bc == "periodic", ring, cut, np.ascontiguousarray(cas_cut),
-                   bands_t, np.ascontiguousarray(correction))
+                   bands_h, np.ascontiguousarray(correction))
+
+
+#: Distinct systems inverted at a time when the capacitance matrix is formed: bounds the
+#: set-up memory to ``CAPACITANCE_CHUNK n^2`` doubles whatever the ring's length.
+CAPACITANCE_CHUNK = 64
+
+
+def capacitance(cas_cut: FloatArray, factors: FloatArray, index: IntArray) -> FloatArray:
+    """``G = U^T B^{-1} U`` (shape ``(F n, F n)``), accumulated per distinct system.
+
+    Mode ``k`` of the ring (and its mirror ``M - k``) has the system ``u = index[k]``
+    (``index`` over modes ``0..M//2``), whose banded factors are ``factors[:, :, u]``
+    (:func:`metachron.schemes.kernels.interleave_bands`), so
+    ``G_fg = sum_u (sum_{k: u} cas_f,k cas_g,k) B_u^{-1}``: one inverse per distinct system,
+    from its banded factors (``O(n^2)``), :data:`CAPACITANCE_CHUNK` at a time (not one
+    ``n x n`` inverse per ring mode, which for ``M = 10^5`` would be 5 GB).
+    """
+    F, ring = cas_cut.shape
+    n, _, systems = factors.shape
+    k = np.arange(ring)
+    mode_system = index[np.minimum(k, ring - k)]
+    weights = np.zeros((F * F, systems))
+    pair = np.einsum("fk,gk->fgk", cas_cut, cas_cut).reshape(F * F, ring)
+    for row in range(F * F):
+        np.add.at(weights[row], mode_system, pair[row])
+    G = np.zeros((F * F, n * n))
+    for start in range(0, systems, CAPACITANCE_CHUNK):
+        chunk = np.ascontiguousarray(factors[:, :, start:start + CAPACITANCE_CHUNK])
+        inverses = np.empty((chunk.shape[2], n, n))
+        inverse_modes(chunk, inverses)
+        G += weights[:, start:start + len(inverses)] @ inverses.reshape(len(inverses), n * n)
+    return G.reshape(F, F, n, n).transpose(0, 2, 1, 3).reshape(F * n, F * n)
 
 
 def ring_embedding(n_flagella: int, bc: str, linear: FloatArray, eps: float, a: float,
@@ -220,7 +262,7 @@ class PhysicalSBDF2:
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2
         self.shape: tuple[int, ...] = ()
-        self._arrays: dict[str, FloatArray] = {}  # each (S, N_c, n), C-contiguous
+        self._arrays: dict[str, FloatArray] = {}  # each (S, n, N_c): flagella last
 
     @property
     def started(self) -> bool:
@@ -235,20 +277,23 @@ class PhysicalSBDF2:
         """Set the state from :data:`STATE_KEYS` arrays of one shape ``(..., N_c, n)``
         (copied)."""
         self.shape = np.shape(arrays[STATE_KEYS[0]])
-        self._arrays = {
-            key: np.ascontiguousarray(np.array(arrays[key], dtype=float).reshape(
-                -1, *self.shape[-2:]))
-            for key in STATE_KEYS
-        }
+        self._arrays = {}  # one at a time, so that a large state is not held twice over
+        for key in STATE_KEYS:
+            value = np.asarray(arrays[key], dtype=float).reshape(-1, *self.shape[-2:])
+            self._arrays[key] = np.array(value.transpose(0, 2, 1), order="C")  # a copy
+
+    def _physical(self, key: str) -> FloatArray:
+        """A copy of state array ``key`` in the state's shape ``(..., N_c, n)``."""
+        return np.ascontiguousarray(self._arrays[key].transpose(0, 2, 1)).reshape(self.shape)
 
     def get(self) -> dict[str, FloatArray]:
         """Copies of the state arrays, in the state's shape."""
-        return {k: v.reshape(self.shape).copy() for k, v in self._arrays.items()}
+        return {key: self._physical(key) for key in STATE_KEYS}
 
     @property
     def h(self) -> FloatArray:
         """A copy of ``h^n``."""
-        return self._arrays["h"].reshape(self.shape).copy()
+        return self._physical("h")
 
     def is_finite(self) -> bool:
         """Whether the state holds no NaN or infinity."""
@@ -259,5 +304,5 @@ class PhysicalSBDF2:
         emb = self.embedding
         a = self._arrays
         sbdf2_physical_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.periodic,
-                               emb.bands_t, emb.cas_cut, emb.correction, self.dt, self.inv_dx2,
-                               n_steps)
+                               emb.ring, emb.bands_t, emb.cas_cut, emb.correction, self.dt,
+                               self.inv_dx2, n_steps)
