@@ -20,6 +20,12 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from metachron.cli.phase_model_robust import (
+    add_robustness_arguments,
+    check_robustness_options,
+    is_stochastic,
+    run_stochastic,
+)
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
 from metachron.ensemble.spec import MAX_SAMPLES
 from metachron.errors import ParameterError
@@ -49,6 +55,7 @@ def add_parser(subparsers: Any) -> None:
                    help="largest integration time, nondimensional (default 20000)")
     p.add_argument("--tol", type=float, default=1e-6,
                    help="converged when max|dpsi/dt| < tol*eps*omega (default 1e-6)")
+    add_robustness_arguments(p)
     p.add_argument("--out", type=Path, default=None, metavar="FILE.nc",
                    help="write per-sample results and statistics to this netCDF file")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -68,6 +75,7 @@ def _check(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.tol) and args.tol > 0):
         raise ParameterError("--tol", args.tol, "must be a finite number > 0")
     check_coupling_options(args)
+    check_robustness_options(args)
     if args.out is not None:
         check_writable(args.out)
 
@@ -113,9 +121,12 @@ def run(args: argparse.Namespace) -> int:
     """Run the ensembles; returns 0 (1 if some sample did not converge)."""
     _check(args)
     gamma = gamma_from_args(args)
+    if is_stochastic(args):
+        return run_stochastic(args, gamma, _write)
     ensembles = {
         n: run_ensemble(n, args.samples, gamma, bc=args.bc, eps=args.eps, omega=args.omega,
-                        seed=args.seed, t_max=args.t_max, tol=args.tol)
+                        seed=args.seed, t_max=args.t_max, tol=args.tol,
+                        asymmetry=args.asymmetry)
         for n in args.n_flagella
     }
     if args.out is not None:

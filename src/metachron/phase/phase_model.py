@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from metachron.angles import winding_number, wrap_phase
 from metachron.errors import ParameterError
 from metachron.phase.coupling_function import CouplingFunction
+from metachron.phase.disorder import check_robustness, intrinsic_frequencies
 from metachron.seeding import derive_seed, initial_phases
 from metachron.types import FloatArray
 
@@ -111,12 +112,35 @@ def _coupling_sums(psi: FloatArray, gamma: CouplingFunction, bc: str) -> FloatAr
     return out
 
 
+def _asymmetric_sums(psi: FloatArray, gamma: CouplingFunction, bc: str,
+                     asymmetry: float) -> FloatArray:
+    """``(1 - a) Gamma(psi_{j-1}) + (1 + a) Gamma(-psi_j)`` per oscillator."""
+    forward = (1.0 - asymmetry) * gamma(psi)  # from neighbour j - 1, felt by j + 1
+    backward = (1.0 + asymmetry) * gamma(-psi)  # from neighbour j + 1, felt by j
+    if bc == "periodic":
+        return np.roll(forward, 1, axis=-1) + backward
+    out = np.zeros((*psi.shape[:-1], psi.shape[-1] + 1))
+    out[..., :-1] += backward
+    out[..., 1:] += forward
+    return out
+
+
 def phase_rates(
-    theta: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str
+    theta: ArrayLike, gamma: CouplingFunction, eps: float, omega: float, bc: str, *,
+    asymmetry: float = 0.0, detuning: FloatArray | None = None,
 ) -> FloatArray:
-    """``d theta_j/dt - omega`` of Eq. 24 (the rotating-frame velocity)."""
+    """``d theta_j/dt - omega`` of Eq. 24 (the rotating-frame velocity).
+
+    With ``asymmetry = a`` the coupling to ``j - 1`` is weighted ``1 - a`` and to ``j + 1``
+    ``1 + a``; ``detuning`` (``omega_j - omega``, broadcast against ``theta``) is added. The
+    defaults are Eq. 24 itself, computed exactly as without these options.
+    """
     psi = links_from_theta(theta, bc)
-    return (eps * omega) * _coupling_sums(psi, gamma, bc)
+    if asymmetry == 0.0:
+        rates = (eps * omega) * _coupling_sums(psi, gamma, bc)
+    else:
+        rates = (eps * omega) * _asymmetric_sums(psi, gamma, bc, asymmetry)
+    return rates if detuning is None else rates + detuning
 
 
 def psi_rates(
@@ -170,17 +194,17 @@ def default_time_step(gamma: CouplingFunction, eps: float, omega: float) -> floa
 
 
 def _max_psi_rate(phi: FloatArray, gamma: CouplingFunction, eps: float, omega: float,
-                  bc: str) -> FloatArray:
-    rates = phase_rates(phi, gamma, eps, omega, bc)
+                  bc: str, **extra: Any) -> FloatArray:
+    rates = phase_rates(phi, gamma, eps, omega, bc, **extra)
     return np.max(np.abs(links_from_theta(rates, bc)), axis=-1)
 
 
 def _rk4(phi: FloatArray, dt: float, gamma: CouplingFunction, eps: float, omega: float,
-         bc: str) -> FloatArray:
-    k1 = phase_rates(phi, gamma, eps, omega, bc)
-    k2 = phase_rates(phi + 0.5 * dt * k1, gamma, eps, omega, bc)
-    k3 = phase_rates(phi + 0.5 * dt * k2, gamma, eps, omega, bc)
-    k4 = phase_rates(phi + dt * k3, gamma, eps, omega, bc)
+         bc: str, **extra: Any) -> FloatArray:
+    k1 = phase_rates(phi, gamma, eps, omega, bc, **extra)
+    k2 = phase_rates(phi + 0.5 * dt * k1, gamma, eps, omega, bc, **extra)
+    k3 = phase_rates(phi + 0.5 * dt * k2, gamma, eps, omega, bc, **extra)
+    k4 = phase_rates(phi + dt * k3, gamma, eps, omega, bc, **extra)
     return phi + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
@@ -195,6 +219,8 @@ def integrate_phase_model(
     tol: float = 1e-6,
     dt: float | None = None,
     check_every: int = 10,
+    asymmetry: float = 0.0,
+    detuning: ArrayLike | None = None,
 ) -> PhaseModelRun:
     """Integrate Eq. 24 for a batch of initial phases until convergence.
 
@@ -217,9 +243,15 @@ def integrate_phase_model(
         RK4 step (default :func:`default_time_step`).
     check_every
         Steps between convergence checks (checks happen at the same times in every batch).
+    asymmetry, detuning
+        The noise-free extended model (:func:`phase_rates`): coupling weights ``1 -+ a`` and
+        ``omega_j - omega`` per oscillator, shape ``(N_c,)`` or ``(samples, N_c)``. A
+        frequency-disordered sample converges only if it phase-locks.
     """
     phi = np.atleast_2d(np.asarray(theta0, dtype=float)).copy()
     check_model(phi.shape[-1], bc, eps, omega)
+    detune = None if detuning is None else np.broadcast_to(
+        np.asarray(detuning, dtype=float), phi.shape)
     step = default_time_step(gamma, eps, omega) if dt is None else float(dt)
     if not (math.isfinite(step) and step > 0):
         raise ParameterError("dt", dt, "must be a finite number > 0")
@@ -229,16 +261,20 @@ def integrate_phase_model(
     threshold = tol * eps * omega
     t = np.full(phi.shape[0], n_steps * step)
     done = np.zeros(phi.shape[0], dtype=bool)
+    extra: dict[str, Any] = {"asymmetry": asymmetry, "detuning": detune}
     for i in range(n_steps + 1):
         if i % check_every == 0 or i == n_steps:
-            newly = ~done & (_max_psi_rate(phi, gamma, eps, omega, bc) < threshold)
+            newly = ~done & (_max_psi_rate(phi, gamma, eps, omega, bc, **extra) < threshold)
             t[newly] = i * step
             done |= newly
         if i == n_steps or done.all():
             break
         active = np.flatnonzero(~done)
-        phi[active] = _rk4(phi[active], step, gamma, eps, omega, bc)
-    rate = _max_psi_rate(phi, gamma, eps, omega, bc)
+        if detune is not None:
+            extra["detuning"] = detune[active]
+        phi[active] = _rk4(phi[active], step, gamma, eps, omega, bc, **extra)
+        extra["detuning"] = detune
+    rate = _max_psi_rate(phi, gamma, eps, omega, bc, **extra)
     return PhaseModelRun(phi=phi, t=t, converged=done, max_psi_rate=rate, dt=step)
 
 
@@ -294,6 +330,20 @@ def _classify_batch(
             "chevron_position": position, "left_sign": left}
 
 
+def sample_seeds(seed: int, n_flagella: int, bc: str, n_samples: int,
+                 samples: ArrayLike | None = None) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Sample indices ``k`` (``samples``, else ``0 .. n_samples - 1``) and their seeds
+    ``derive_seed(seed, n_flagella, bc, k)``."""
+    if samples is None:
+        if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 1:
+            raise ParameterError("n_samples", n_samples, "must be an integer >= 1")
+        ks = np.arange(n_samples)
+    else:
+        ks = np.asarray(samples, dtype=np.int64).ravel()
+    seeds = np.array([derive_seed(seed, n_flagella, bc, int(k)) for k in ks], dtype=np.int64)
+    return ks, seeds
+
+
 def run_phase_model_ensemble(
     n_flagella: int,
     n_samples: int,
@@ -308,6 +358,8 @@ def run_phase_model_ensemble(
     tol: float = 1e-6,
     dt: float | None = None,
     uniform_tol: float = 1e-3,
+    asymmetry: float = 0.0,
+    freq_spread: float = 0.0,
 ) -> xr.Dataset:
     """Phase-model ensemble from random initial phases (Eq. 4's uniform ``theta_j^0``).
 
@@ -325,6 +377,12 @@ def run_phase_model_ensemble(
         zero threshold of :func:`classify_chain` (chain), in rad.
     bc, eps, omega, seed, t_max, tol, dt
         As in :func:`integrate_phase_model` (``seed``: the master seed of the samples).
+    asymmetry, freq_spread
+        ``a`` and ``s`` of the extended model (:mod:`metachron.phase.disorder`); sample ``k``'s
+        ``omega_j = omega (1 + s eta_j)`` come from its seed, and a disordered sample is
+        ``converged`` only if it phase-locks. With either non-zero the Dataset also holds
+        ``intrinsic_frequencies`` (dims ``sample``, ``flagellum``) and the attrs ``asymmetry``
+        and ``freq_spread``; with both zero it is exactly Eq. 24's ensemble.
 
     Returns
     -------
@@ -335,16 +393,15 @@ def run_phase_model_ensemble(
         ``max_psi_rate``, ``seed``; attrs hold the parameters.
     """
     check_model(n_flagella, bc, eps, omega)
-    if samples is None:
-        if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 1:
-            raise ParameterError("n_samples", n_samples, "must be an integer >= 1")
-        ks = np.arange(n_samples)
-    else:
-        ks = np.asarray(samples, dtype=np.int64).ravel()
-    seeds = np.array([derive_seed(seed, n_flagella, bc, int(k)) for k in ks], dtype=np.int64)
+    ks, seeds = sample_seeds(seed, n_flagella, bc, n_samples, samples)
     theta0 = np.stack([initial_phases(int(s), n_flagella) for s in seeds])
+    check_robustness(0.0, freq_spread, asymmetry)
+    extended = asymmetry != 0.0 or freq_spread != 0.0
+    omegas = np.stack([intrinsic_frequencies(int(s), n_flagella, omega, freq_spread)
+                       for s in seeds])
     run = integrate_phase_model(theta0, gamma, eps=eps, omega=omega, bc=bc, t_max=t_max,
-                                tol=tol, dt=dt)
+                                tol=tol, dt=dt, asymmetry=asymmetry,
+                                detuning=omegas - omega if freq_spread != 0.0 else None)
     psi = psi_from_theta(run.phi, bc)
     cls = _classify_batch(psi, run.converged, bc, uniform_tol)
     data = {
@@ -361,6 +418,9 @@ def run_phase_model_ensemble(
              "gamma_cos": np.asarray(gamma.cos_coeffs),
              "gamma_sin": np.asarray(gamma.sin_coeffs),
              "reference": "Wakahara & Uchida, Eq. 24"}
+    if extended:
+        data["intrinsic_frequencies"] = (("sample", "flagellum"), omegas)
+        attrs.update(asymmetry=float(asymmetry), freq_spread=float(freq_spread))
     return xr.Dataset(data, coords={"sample": ks}, attrs=attrs)
 
 

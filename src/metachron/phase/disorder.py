@@ -1,0 +1,147 @@
+"""Noise, frequency disorder and asymmetric coupling of the phase model: parameters and draws.
+
+The extended phase model (docs/guide/phase-model.md, "Noise, disorder and asymmetry") is
+
+``d theta_j = [omega_j + eps omega ((1 - a) Gamma(theta_j - theta_{j-1})
++ (1 + a) Gamma(theta_j - theta_{j+1}))] dt + sqrt(2 D) dW_j``,
+``omega_j = omega (1 + s eta_j)``,
+
+with ``D >= 0`` (noise intensity), ``s >= 0`` (frequency spread) and ``-1 < a < 1``
+(asymmetry); ``a = s = D = 0`` is Eq. 24. This module validates ``(D, s, a)`` and makes the
+random draws, all from the sample's seed ``seed_k = derive_seed(seed, N_c, bc, k)`` (the seed
+of its initial phases), through numpy ``SeedSequence`` spawn keys:
+
+* ``eta_j``: ``N_c`` standard normals from ``SeedSequence(seed_k, spawn_key=(1,))``;
+* the Wiener increments: a counter-based Philox generator whose key is
+  ``SeedSequence(seed_k, spawn_key=(2,)).generate_state(2, uint64)``. Steps are grouped in
+  blocks of :data:`NOISE_BLOCK`; block ``b`` is drawn from a fresh ``Philox(key, counter=b *
+  2**128)`` (the block index sits in the counter's third word, so blocks never overlap), and
+  step ``i``'s ``N_c`` standard normals are row ``i mod NOISE_BLOCK`` of block
+  ``i // NOISE_BLOCK``. The noise of step ``i`` is thus a pure function of ``(seed, N_c, bc,
+  k, i)``: a run split at any step, resumed, or batched with other samples draws the same
+  numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from metachron.errors import ParameterError
+from metachron.types import FloatArray
+
+#: Steps per block of Wiener increments (part of the stream's definition: do not change).
+NOISE_BLOCK = 256
+
+_FREQUENCY_STREAM = 1
+_NOISE_STREAM = 2
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ParameterError(name, value, "must be a real number")
+    return float(value)
+
+
+def check_robustness(noise: float, freq_spread: float, asymmetry: float) -> None:
+    """Validate ``D``, ``s`` and ``a``; raises :class:`ParameterError` naming the range.
+
+    Parameters
+    ----------
+    noise
+        ``D``, finite and ``>= 0``.
+    freq_spread
+        ``s``, finite and ``>= 0``.
+    asymmetry
+        ``a``, with ``-1 < a < 1``.
+    """
+    d = _real("noise", noise)
+    if not (math.isfinite(d) and d >= 0.0):
+        raise ParameterError("noise", noise, "the noise intensity D must be finite and >= 0")
+    s = _real("freq_spread", freq_spread)
+    if not (math.isfinite(s) and s >= 0.0):
+        raise ParameterError("freq_spread", freq_spread,
+                             "the frequency spread s must be finite and >= 0")
+    a = _real("asymmetry", asymmetry)
+    if not -1.0 < a < 1.0:
+        raise ParameterError("asymmetry", asymmetry, "the asymmetry a must satisfy -1 < a < 1")
+
+
+def frequency_deviates(sample_seed: int, n: int) -> FloatArray:
+    """``eta_j``, ``j = 0 .. n - 1``: independent standard normals of one sample."""
+    ss = np.random.SeedSequence(int(sample_seed), spawn_key=(_FREQUENCY_STREAM,))
+    eta: FloatArray = np.random.default_rng(ss).standard_normal(n)
+    return eta
+
+
+def intrinsic_frequencies(sample_seed: int, n: int, omega: float,
+                          freq_spread: float) -> FloatArray:
+    """``omega_j = omega (1 + s eta_j)`` (exactly ``omega`` for every ``j`` when ``s = 0``)."""
+    if freq_spread == 0.0:
+        return np.full(n, float(omega))
+    return omega * (1.0 + freq_spread * frequency_deviates(sample_seed, n))
+
+
+def noise_key(sample_seed: int) -> NDArray[np.uint64]:
+    """The 128-bit Philox key of one sample's Wiener increments."""
+    ss = np.random.SeedSequence(int(sample_seed), spawn_key=(_NOISE_STREAM,))
+    return np.asarray(ss.generate_state(2, dtype=np.uint64), dtype=np.uint64)
+
+
+def _block(key: NDArray[np.uint64], block: int, n: int) -> FloatArray:
+    bitgen = np.random.Philox(key=key, counter=int(block) << 128)
+    out: FloatArray = np.random.Generator(bitgen).standard_normal((NOISE_BLOCK, n))
+    return out
+
+
+def standard_increments(keys: ArrayLike, start: int, n_steps: int, n: int) -> FloatArray:
+    """Standard normals of steps ``start .. start + n_steps - 1`` for a batch of samples.
+
+    Parameters
+    ----------
+    keys
+        Philox keys (:func:`noise_key`), shape ``(samples, 2)``.
+    start, n_steps
+        First step index (``>= 0``) and number of steps.
+    n
+        Oscillators per sample.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_steps, samples, n)``; the Wiener increment of step ``i`` is
+        ``sqrt(dt)`` times entry ``i - start``.
+    """
+    k = np.asarray(keys, dtype=np.uint64).reshape(-1, 2)
+    out = np.empty((n_steps, k.shape[0], n))
+    if n_steps <= 0:
+        return out
+    first, last = start // NOISE_BLOCK, (start + n_steps - 1) // NOISE_BLOCK
+    for b in range(first, last + 1):
+        lo = max(start, b * NOISE_BLOCK)
+        hi = min(start + n_steps, (b + 1) * NOISE_BLOCK)
+        for s in range(k.shape[0]):
+            out[lo - start:hi - start, s] = _block(k[s], b, n)[lo - b * NOISE_BLOCK:
+                                                              hi - b * NOISE_BLOCK]
+    return out
+
+
+def locking_threshold(frequencies: ArrayLike) -> FloatArray:
+    """``max_i |sum_{j <= i} (omega_j - mean omega)|`` along the last axis.
+
+    An open chain with ``Gamma(psi) = -A sin psi`` and coupling ``K = eps omega A`` has a
+    phase-locked state iff ``K`` is at least this value (Strogatz & Mirollo 1988): in a
+    locked state ``K sin psi_i = -sum_{j <= i} (omega_j - Omega)`` with ``Omega`` the mean
+    frequency.
+    """
+    w = np.asarray(frequencies, dtype=float)
+    partial = np.cumsum(w - w.mean(axis=-1, keepdims=True), axis=-1)[..., :-1]
+    threshold: FloatArray = np.max(np.abs(partial), axis=-1)
+    return threshold
+
+
+#: ``E sup_t |B(t)|`` of a standard Brownian bridge, ``sqrt(pi / 2) ln 2``: the large-``N_c``
+#: limit of ``mean locking_threshold / (omega s sqrt(N_c))``.
+BRIDGE_SUP_MEAN = math.sqrt(math.pi / 2.0) * math.log(2.0)
