@@ -73,8 +73,9 @@ def _dataset(results: dict[int, Any]) -> xr.Dataset:
         padded = np.full((res.samples.size, n_max), np.nan)
         padded[:, :n] = res.intrinsic_frequencies
         cols["freqs"].append(padded)
-    data: dict[str, tuple[Any, Any]] = {("sample" if name == "samples" else "seed" if name == "seeds" else name):
-            ("run", np.concatenate(cols[name])) for name in (*fields, "n_flagella")}
+    renamed = {"samples": "sample", "seeds": "seed"}
+    data: dict[str, tuple[Any, Any]] = {renamed.get(name, name): ("run", np.concatenate(cols[name]))
+                                        for name in (*fields, "n_flagella")}
     data["intrinsic_frequencies"] = (("run", "flagellum"), np.concatenate(cols["freqs"]))
     first = next(iter(results.values()))
     attrs = {k: v for k, v in first.params.items() if k != "n_flagella"}
