@@ -15,6 +15,11 @@ theta_j - omega t``), vectorised over a batch ``theta`` of shape ``(samples, N_c
 sample is checked every ``check_every`` steps and frozen as soon as it converges,
 ``max_j |d psi_j/dt| < tol * eps * omega``, so a sample's result does not depend on the batch
 it was run in.
+
+Extended model. ``asymmetry`` (coupling weights ``1 - a`` to ``j - 1`` and ``1 + a`` to
+``j + 1``) and ``freq_spread`` (``omega_j = omega (1 + s eta_j)``) of
+:mod:`metachron.phase.disorder` enter the same integrator; their defaults ``0`` leave Eq. 24's
+arithmetic untouched. Noisy runs are :mod:`metachron.phase.stochastic`'s.
 """
 
 from __future__ import annotations
