@@ -37,6 +37,7 @@ from metachron.phase.stochastic import (
     run_noisy_ensemble,
     start_state,
 )
+from metachron.phase.synchronization import scaling_exponent, synchronization_times
 from metachron.seeding import derive_seed, initial_phases
 from metachron.statistics import wilson_interval
 
@@ -376,3 +377,22 @@ def test_cli_refuses_bad_robustness_flags(capsys: pytest.CaptureFixture[str], tm
     assert len(err.strip().splitlines()) == 1
     assert text == ""
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ synchronization time
+def test_asymmetry_makes_chain_synchronization_linear_in_length() -> None:
+    """Hickey, Golestanian & Vilfan (2023): time to R >= 0.9 ~ N_c^2 reciprocal, ~ N_c with a."""
+    sizes = np.array([16, 32, 64])
+    mean_times = {}
+    for a in (0.0, 0.3):
+        times = []
+        for n in sizes:
+            _, t = synchronization_times(int(n), 16, PURE_SIN, seed=1, asymmetry=a)
+            assert not np.isnan(t).any()
+            times.append(t.mean())
+        mean_times[a] = np.array(times)
+    symmetric = scaling_exponent(sizes, mean_times[0.0])
+    asymmetric = scaling_exponent(sizes, mean_times[0.3])
+    assert 1.8 < symmetric < 2.8  # measured 2.33 (16 samples per size)
+    assert 0.9 < asymmetric < 1.5  # measured 1.32
+    assert np.all(mean_times[0.3] < mean_times[0.0])
