@@ -396,3 +396,26 @@ def test_asymmetry_makes_chain_synchronization_linear_in_length() -> None:
     assert 1.8 < symmetric < 2.8  # measured 2.33 (16 samples per size)
     assert 0.9 < asymmetric < 1.5  # measured 1.32
     assert np.all(mean_times[0.3] < mean_times[0.0])
+
+
+@pytest.mark.parametrize("q", [0, 1])
+def test_weak_noise_around_a_twisted_ring_state(q: int) -> None:
+    """Linear limit: <dpsi^2> = (N_c - 1)/N_c * D / (K cos psi_0), K = eps omega (alpha = 0),
+
+    so <cos psi> = cos psi_0 exp(-<dpsi^2>/2) up to O(<dpsi^2>^2) (measured offsets 3e-4 for
+    q = 0 and 6e-4 for q = 1, N_c = 10, D = 0.02).
+    """
+    n, samples, noise, k_rate = 10, 64, 0.02, EPS * OMEGA
+    model = NoisyModel(gamma=PURE_SIN, eps=EPS, omega=OMEGA, bc="periodic", noise=noise,
+                       asymmetry=0.0, detuning=np.zeros((samples, n)),
+                       keys=np.stack([noise_key(1000 + s) for s in range(samples)]), dt=0.1,
+                       burn_steps=200, total_steps=4000)
+    final = advance(model, start_state(np.tile(twisted_state(n, q), (samples, 1)), "periodic"),
+                    4000)
+    mean_cos = final.cos_sum / (4000 - 200)
+    psi0 = 2 * math.pi * q / n
+    variance = (n - 1) / n * noise / (k_rate * math.cos(psi0))
+    sem = mean_cos.std(ddof=1) / math.sqrt(samples)
+    assert sem < 2e-4
+    assert abs(mean_cos.mean() - math.cos(psi0) * math.exp(-variance / 2)) < 1.5e-3 + 4 * sem
+    assert int(final.slips.sum()) == 0  # the twisted state is kept: no slip
