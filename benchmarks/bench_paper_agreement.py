@@ -21,8 +21,9 @@ import pandas as pd
 
 from metachron.ensemble import EnsembleSpec, current_state
 from metachron.ensemble.executors import execute
-from metachron.ensemble.runner import read_sample, write_sample
-from metachron.ensemble.spec import SampleSpec, parse_bc_list, parse_int_list
+from metachron.ensemble.parsing import parse_bc_list, parse_int_list
+from metachron.ensemble.samplefile import read_sample, write_sample
+from metachron.ensemble.spec import SampleSpec
 from metachron.ensemble.summary import summary_frame, summary_row
 from metachron.errors import RunFileError
 
@@ -37,9 +38,8 @@ def run_subset(specs: list[SampleSpec], out: Path, workers: int) -> pd.DataFrame
             read_sample(s.path(out), s)
         except (RunFileError, FileNotFoundError, OSError):
             todo.append(s)
-    for task, datasets in execute([[s] for s in todo], workers=workers):
-        for s, ds in zip(task, datasets, strict=True):
-            write_sample(ds, s.path(out))
+    for s, ds in execute(todo, workers=workers):
+        write_sample(ds, s.path(out))
     rows = []
     for s in specs:
         ds = read_sample(s.path(out), s)

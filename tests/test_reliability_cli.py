@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import metachron.ensemble as ensemble_pkg
+import metachron.ensemble.run as ensemble_run
 from _synthetic_runs import make_run
 from metachron.cli.main import build_parser, main
 from metachron.config import RunSettings
@@ -53,7 +53,7 @@ NEGATIVE_OK = {
 #: ... for which zero is legitimate.
 ZERO_OK = NEGATIVE_OK | {
     ("simulate", "--eps"), ("ensemble", "--eps"),  # an uncoupled array
-    ("simulate", "--coupling-decay"),  # equal weights r^0
+    ("simulate", "--coupling-decay"), ("ensemble", "--coupling-decay"),  # equal weights r^0
     ("simulate", "--seed"), ("ensemble", "--seed"), ("phase-model", "--seed"),
     ("demo", "--seed"),
 }
@@ -310,7 +310,7 @@ def test_invalid_value(case: Case, tmp_path: Path, run_file: Path,
         raise _Accepted(ACCEPTED)
 
     if case.command == "reproduce":
-        monkeypatch.setattr(ensemble_pkg, "execute", accepted)
+        monkeypatch.setattr(ensemble_run, "execute", accepted)
     before = files_under(tmp_path)
     argv = argv_for(case, tmp_path, run_file)
     value = argv[-1].split("=", 1)[1] if argv[-1].startswith("--") else argv[1]
