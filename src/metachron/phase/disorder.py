@@ -12,14 +12,11 @@ random draws, all from the sample's seed ``seed_k = derive_seed(seed, N_c, bc, k
 of its initial phases), through numpy ``SeedSequence`` spawn keys:
 
 * ``eta_j``: ``N_c`` standard normals from ``SeedSequence(seed_k, spawn_key=(1,))``;
-* the Wiener increments: a counter-based Philox generator whose key is
-  ``SeedSequence(seed_k, spawn_key=(2,)).generate_state(2, uint64)``. Steps are grouped in
-  blocks of :data:`NOISE_BLOCK`; block ``b`` is drawn from a fresh ``Philox(key, counter=b *
-  2**128)`` (the block index sits in the counter's third word, so blocks never overlap), and
-  step ``i``'s ``N_c`` standard normals are row ``i mod NOISE_BLOCK`` of block
-  ``i // NOISE_BLOCK``. The noise of step ``i`` is thus a pure function of ``(seed, N_c, bc,
-  k, i)``: a run split at any step, resumed, or batched with other samples draws the same
-  numbers.
+* the Wiener increments: the counter-based stream of :mod:`metachron.noise` with the key
+  ``SeedSequence(seed_k, spawn_key=(2,)).generate_state(2, uint64)`` (``N_c`` standard
+  normals per step, blocks of :data:`NOISE_BLOCK` steps). The noise of step ``i`` is thus a
+  pure function of ``(seed, N_c, bc, k, i)``: a run split at any step, resumed, or batched
+  with other samples draws the same numbers.
 """
 
 from __future__ import annotations
@@ -30,10 +27,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
+from metachron.noise import NOISE_BLOCK, standard_increments, stream_key
 from metachron.types import FloatArray
 
-#: Steps per block of Wiener increments (part of the stream's definition: do not change).
-NOISE_BLOCK = 256
+__all__ = ["BRIDGE_SUP_MEAN", "NOISE_BLOCK", "check_robustness", "frequency_deviates",
+           "intrinsic_frequencies", "locking_threshold", "noise_key", "standard_increments"]
 
 _FREQUENCY_STREAM = 1
 _NOISE_STREAM = 2
@@ -85,47 +83,8 @@ def intrinsic_frequencies(sample_seed: int, n: int, omega: float,
 
 
 def noise_key(sample_seed: int) -> NDArray[np.uint64]:
-    """The 128-bit Philox key of one sample's Wiener increments."""
-    ss = np.random.SeedSequence(int(sample_seed), spawn_key=(_NOISE_STREAM,))
-    return np.asarray(ss.generate_state(2, dtype=np.uint64), dtype=np.uint64)
-
-
-def _block(key: NDArray[np.uint64], block: int, n: int) -> FloatArray:
-    bitgen = np.random.Philox(key=key, counter=int(block) << 128)
-    out: FloatArray = np.random.Generator(bitgen).standard_normal((NOISE_BLOCK, n))
-    return out
-
-
-def standard_increments(keys: ArrayLike, start: int, n_steps: int, n: int) -> FloatArray:
-    """Standard normals of steps ``start .. start + n_steps - 1`` for a batch of samples.
-
-    Parameters
-    ----------
-    keys
-        Philox keys (:func:`noise_key`), shape ``(samples, 2)``.
-    start, n_steps
-        First step index (``>= 0``) and number of steps.
-    n
-        Oscillators per sample.
-
-    Returns
-    -------
-    numpy.ndarray
-        Shape ``(n_steps, samples, n)``; the Wiener increment of step ``i`` is
-        ``sqrt(dt)`` times entry ``i - start``.
-    """
-    k = np.asarray(keys, dtype=np.uint64).reshape(-1, 2)
-    out = np.empty((n_steps, k.shape[0], n))
-    if n_steps <= 0:
-        return out
-    first, last = start // NOISE_BLOCK, (start + n_steps - 1) // NOISE_BLOCK
-    for b in range(first, last + 1):
-        lo = max(start, b * NOISE_BLOCK)
-        hi = min(start + n_steps, (b + 1) * NOISE_BLOCK)
-        for s in range(k.shape[0]):
-            out[lo - start:hi - start, s] = _block(k[s], b, n)[lo - b * NOISE_BLOCK:
-                                                              hi - b * NOISE_BLOCK]
-    return out
+    """The 128-bit Philox key of one sample's Wiener increments (:mod:`metachron.noise`)."""
+    return stream_key(sample_seed, _NOISE_STREAM)
 
 
 def locking_threshold(frequencies: ArrayLike) -> FloatArray:

@@ -1,0 +1,63 @@
+"""Counter-based Gaussian noise streams: the draws of step ``i`` depend on (key, i) only.
+
+A stream is identified by a 128-bit Philox key (made from a seed and a spawn key through numpy
+``SeedSequence``: :func:`stream_key`). Steps are grouped in blocks of :data:`NOISE_BLOCK`;
+block ``b`` is drawn from a fresh ``Philox(key, counter=b * 2**128)`` (the block index sits in
+the counter's third word, so blocks never overlap), and step ``i``'s ``n`` standard normals
+are row ``i mod NOISE_BLOCK`` of block ``i // NOISE_BLOCK``. A run split at any step,
+resumed from a checkpoint, or run beside other streams in any batch therefore draws the same
+numbers. This module is a leaf.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from metachron.types import FloatArray
+
+#: Steps per block of draws (part of the streams' definition: do not change).
+NOISE_BLOCK = 256
+
+
+def stream_key(seed: int, *spawn_key: int) -> NDArray[np.uint64]:
+    """The Philox key ``SeedSequence(seed, spawn_key=spawn_key).generate_state(2, uint64)``."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=tuple(int(k) for k in spawn_key))
+    return np.asarray(ss.generate_state(2, dtype=np.uint64), dtype=np.uint64)
+
+
+def _block(key: NDArray[np.uint64], block: int, n: int) -> FloatArray:
+    bitgen = np.random.Philox(key=key, counter=int(block) << 128)
+    out: FloatArray = np.random.Generator(bitgen).standard_normal((NOISE_BLOCK, n))
+    return out
+
+
+def standard_increments(keys: ArrayLike, start: int, n_steps: int, n: int) -> FloatArray:
+    """Standard normals of steps ``start .. start + n_steps - 1`` of several streams.
+
+    Parameters
+    ----------
+    keys
+        Philox keys (:func:`stream_key`), shape ``(streams, 2)``.
+    start, n_steps
+        First step index (``>= 0``) and number of steps.
+    n
+        Draws per stream and step.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_steps, streams, n)``.
+    """
+    k = np.asarray(keys, dtype=np.uint64).reshape(-1, 2)
+    out = np.empty((n_steps, k.shape[0], n))
+    if n_steps <= 0:
+        return out
+    first, last = start // NOISE_BLOCK, (start + n_steps - 1) // NOISE_BLOCK
+    for b in range(first, last + 1):
+        lo = max(start, b * NOISE_BLOCK)
+        hi = min(start + n_steps, (b + 1) * NOISE_BLOCK)
+        for s in range(k.shape[0]):
+            out[lo - start:hi - start, s] = _block(k[s], b, n)[lo - b * NOISE_BLOCK:
+                                                              hi - b * NOISE_BLOCK]
+    return out
