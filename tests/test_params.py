@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from metachron.coupling import adjacency
 from metachron.errors import ParameterError
 from metachron.model import ArrayModel
-from metachron.params import MAX_FLAGELLA, MAX_INTERVALS, ModelParams, max_coupling
+from metachron.params import EXTENSIONS, MAX_FLAGELLA, MAX_INTERVALS, ModelParams, max_coupling
 from metachron.schemes import get_scheme
 
 NAN, INF = float("nan"), float("inf")
@@ -157,7 +157,8 @@ def test_dict_round_trip_and_unknown_key() -> None:
     p = ModelParams(n_flagella=7, bc="open", c=1.2, eps=0.3, length=9.0, dx=0.15,
                     amplitude=1e-6, seed=11)
     d = p.to_dict()
-    assert set(d) == {f.name for f in dataclasses.fields(ModelParams)}
+    # the extensions (noise, freq_spread, asymmetry) appear only when non-zero
+    assert set(d) == {f.name for f in dataclasses.fields(ModelParams)} - set(EXTENSIONS)
     paper_fields = {"n_flagella": 7, "bc": "open", "c": 1.2, "eps": 0.3, "length": 9.0,
                     "dx": 0.15, "amplitude": 1e-6, "seed": 11}
     assert {k: d[k] for k in paper_fields} == paper_fields

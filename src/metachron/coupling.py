@@ -33,8 +33,10 @@ from __future__ import annotations
 import abc
 import dataclasses
 from functools import cached_property
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from metachron import transforms
 from metachron.types import FloatArray
@@ -282,4 +284,145 @@ def mode_basis(
         return SineBasis(n_flagella)
     if bc == "open":
         return DenseBasis(adjacency(n_flagella, bc, coupling_range, coupling_decay))
+    raise ValueError(f"unknown array boundary {bc!r}")
+
+
+# -- asymmetric (tilted) nearest-neighbour coupling -----------------------------------------
+def asymmetric_adjacency(n_flagella: int, bc: str, asymmetry: float) -> FloatArray:
+    """``A_a``: ``A[j, j + 1] += 1 + a`` and ``A[j, j - 1] += 1 - a`` (ring: indices mod
+    ``N_c``; chain: the missing neighbours omitted). ``a = 0`` is :func:`adjacency`."""
+    n = n_flagella
+    A = np.zeros((n, n))
+    idx = np.arange(n)
+    if bc == "periodic":
+        np.add.at(A, (idx, (idx + 1) % n), 1.0 + asymmetry)
+        np.add.at(A, (idx, (idx - 1) % n), 1.0 - asymmetry)
+    elif bc == "open":
+        A[idx[:-1], idx[1:]] += 1.0 + asymmetry
+        A[idx[1:], idx[:-1]] += 1.0 - asymmetry
+    else:
+        raise ValueError(f"unknown array boundary {bc!r}")
+    return A
+
+
+def asymmetric_eigenvalues(n_flagella: int, bc: str, asymmetry: float) -> NDArray[Any]:
+    """Eigenvalues ``mu_k`` of :func:`asymmetric_adjacency`, in the order of its basis's modes.
+
+    Ring (a circulant, eigenvectors ``exp(2 pi i j k / N)``): ``mu_k = 2 cos q_k + 2 i a sin
+    q_k``, ``q_k = 2 pi k / N_c`` (complex). Chain (``diag(r^j)`` times a symmetric tridiagonal
+    matrix times ``diag(r^-j)``, ``r = sqrt((1 - a)/(1 + a))``): ``mu_k = 2 sqrt(1 - a^2) cos(pi
+    k / (N_c + 1))``, ``k = 1..N_c`` (real).
+    """
+    n = n_flagella
+    if bc == "periodic":
+        if n <= 2:  # both neighbours are the same flagellum: the weights add up to 2
+            return coupling_eigenvalues(n, bc).astype(complex)
+        q = 2.0 * np.pi * np.arange(n) / n
+        ring: NDArray[Any] = 2.0 * np.cos(q) + 2j * asymmetry * np.sin(q)
+        return ring
+    chain: NDArray[Any] = (2.0 * np.sqrt(1.0 - asymmetry**2)
+                           * np.cos(np.pi * np.arange(1, n + 1) / (n + 1)))
+    return chain
+
+
+class AsymmetricChainBasis(MatrixBasis):
+    """Open chain with asymmetric coupling: the sine modes scaled by ``diag(r^j)``.
+
+    ``A_a = S T S^-1`` with ``S = diag(r^j)``, ``r = sqrt((1 - a)/(1 + a))`` and ``T`` the
+    symmetric tridiagonal matrix of off-diagonal ``sqrt(1 - a^2)``, so ``A_a`` has the real
+    eigenvectors ``V = S Q`` (``Q`` the orthonormal DST-I) and the real eigenvalues of
+    :func:`asymmetric_eigenvalues`. The basis is real but not orthonormal: ``to_modes`` is
+    ``V^-1 = Q^T S^-1`` and ``from_modes`` is ``V`` (its condition number, ``r^-(N_c - 1)``, is
+    bounded by :data:`metachron.params.MAX_CHAIN_CONDITION`).
+    """
+
+    def __init__(self, n_flagella: int, asymmetry: float) -> None:
+        self.n_flagella = n_flagella
+        self.asymmetry = float(asymmetry)
+        j = np.arange(n_flagella)
+        scale = np.sqrt((1.0 - asymmetry) / (1.0 + asymmetry)) ** j
+        q = SineBasis(n_flagella).vectors
+        self._vectors = scale[:, None] * q
+        self._inverse = q.T / scale[None, :]
+        self._eigenvalues = asymmetric_eigenvalues(n_flagella, "open", asymmetry)
+
+    @property
+    def eigenvalues(self) -> FloatArray:
+        return self._eigenvalues
+
+    @property
+    def vectors(self) -> FloatArray:
+        return self._vectors
+
+    @cached_property
+    def _dense_pair(self) -> tuple[FloatArray, FloatArray]:
+        return (np.ascontiguousarray(self._inverse), np.ascontiguousarray(self._vectors))
+
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        result: FloatArray = np.matmul(self._inverse, x)
+        return result
+
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        return self._dense_from(x)
+
+
+class AsymmetricRingBasis(ModeBasis):
+    """Periodic ring with asymmetric coupling, in the real Hartley modes.
+
+    ``A_a`` is a non-symmetric circulant: its eigenvalues ``mu_k`` are complex and its
+    eigenvectors complex exponentials. The state stays real: in the Hartley basis ``A_a``
+    couples mode ``k`` with its partner ``N_c - k`` only, acting on the pair as multiplication
+    of ``z_k = u_k + i u_{N_c - k}`` by ``mu_k`` (with ``cas(x + q) + cas(x - q) = 2 cos q
+    cas(x)`` and ``cas(x + q) - cas(x - q) = 2 sin q cas(-x)``), so any function of ``A_a``,
+    e.g. the gains ``g_k = 1/(1 - eps mu_k)``, acts as
+    ``u'_k = Re(g_k) u_k - Im(g_k) u_{partner(k)}`` on real arrays (:meth:`apply_gains`);
+    ``k = 0`` and ``k = N_c / 2`` are their own partners with real ``mu_k``.
+    """
+
+    def __init__(self, n_flagella: int, asymmetry: float) -> None:
+        self.n_flagella = n_flagella
+        self.asymmetry = float(asymmetry)
+        self._hartley = HartleyBasis(n_flagella)
+        #: The partner mode ``(N_c - k) mod N_c`` of each mode ``k``.
+        self.partner = (-np.arange(n_flagella)) % n_flagella
+
+    @property
+    def eigenvalues(self) -> NDArray[Any]:
+        return asymmetric_eigenvalues(self.n_flagella, "periodic", self.asymmetry)
+
+    def to_modes(self, x: FloatArray) -> FloatArray:
+        return self._hartley.to_modes(x)
+
+    def from_modes(self, x: FloatArray) -> FloatArray:
+        return self._hartley.from_modes(x)
+
+    def complex_gains(self, eps: float) -> NDArray[Any]:
+        """``g_k = 1/(1 - eps mu_k)`` (complex; ``g_{N - k} = conj(g_k)``)."""
+        result: NDArray[Any] = 1.0 / (1.0 - eps * self.eigenvalues)
+        return result
+
+    def gains(self, eps: float) -> FloatArray:
+        """Real parts of :meth:`complex_gains` (the symmetric part of the coupling solve)."""
+        result: FloatArray = self.complex_gains(eps).real
+        return result
+
+    def apply_gains(self, eps: float, modal: FloatArray, scale: float = 1.0) -> FloatArray:
+        """``scale (I - eps A_a)^-1`` on a modal array (axis -2 the modes), real in, real out."""
+        g = scale * self.complex_gains(eps)
+        result: FloatArray = (g.real[:, None] * modal
+                              - g.imag[:, None] * np.take(modal, self.partner, axis=-2))
+        return result
+
+    def solve(self, eps: float, rhs: FloatArray) -> FloatArray:
+        """Solve ``(I - eps A_a) y = rhs`` exactly (along axis -2)."""
+        return self.from_modes(self.apply_gains(eps, self.to_modes(rhs)))
+
+
+def asymmetric_basis(n_flagella: int, bc: str, asymmetry: float) -> ModeBasis:
+    """The real basis of the asymmetric coupling (:class:`AsymmetricRingBasis`,
+    :class:`AsymmetricChainBasis`)."""
+    if bc == "periodic":
+        return AsymmetricRingBasis(n_flagella, asymmetry)
+    if bc == "open":
+        return AsymmetricChainBasis(n_flagella, asymmetry)
     raise ValueError(f"unknown array boundary {bc!r}")

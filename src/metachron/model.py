@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from metachron.coupling import ModeBasis, mode_basis
+from metachron.coupling import AsymmetricRingBasis, ModeBasis, asymmetric_basis, mode_basis
 from metachron.explicit_term import cubic_rows
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
@@ -38,6 +38,8 @@ class ArrayModel:
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
         self.params = params
         self.grid = FlagellumGrid(params.length, params.dx)
+        if basis is None and params.asymmetry != 0.0:
+            basis = asymmetric_basis(params.n_flagella, params.bc, params.asymmetry)
         self.basis = (
             basis
             if basis is not None
@@ -72,15 +74,44 @@ class ArrayModel:
         cubic_rows(rows, 1.0 / self.grid.dx**2, out)
         return out.reshape(h.shape)
 
+    @cached_property
+    def detuned_speeds(self) -> FloatArray:
+        """``c s eta_j``: each flagellum's advection speed minus the common ``c``."""
+        p = self.params
+        result: FloatArray = p.c * p.freq_spread * p.eta
+        return result
+
+    def explicit(self, h: FloatArray) -> FloatArray:
+        """Every explicitly treated term: ``(h_xixi)^3``, plus ``-c s eta_j h_xi`` (upwind)
+        with a frequency spread ``s > 0`` (that part of the advection is not stiff)."""
+        cubic = self.nonlinear(h)
+        if self.params.freq_spread == 0.0:
+            return cubic
+        slope = np.asarray(h, dtype=float) @ self.grid.d1_upwind.T
+        result: FloatArray = cubic - self.detuned_speeds[:, None] * slope
+        return result
+
+    @property
+    def paired_gains(self) -> bool:
+        """Whether the coupling solve mixes Hartley modes pairwise (an asymmetric ring)."""
+        return isinstance(self.basis, AsymmetricRingBasis)
+
+    def apply_gains(self, modal: FloatArray, scale: float) -> FloatArray:
+        """``scale g_k x_k``: the coupling solve of modal ``x`` times ``scale``."""
+        if isinstance(self.basis, AsymmetricRingBasis):
+            return self.basis.apply_gains(self.params.eps, modal, scale)
+        result: FloatArray = scale * self.gains[:, None] * modal
+        return result
+
     def modal_nonlinear(self, u: FloatArray) -> FloatArray:
         """Mode coefficients ``P (h_xixi)^3`` of the explicit term for the modal state
-        ``u = P h``."""
+        ``u = P h`` (with the frequency disorder's advection, :meth:`explicit`)."""
         basis = self.basis
-        return basis.to_modes(self.nonlinear(basis.from_modes(u)))
+        return basis.to_modes(self.explicit(basis.from_modes(u)))
 
     def single_rhs(self, h: FloatArray) -> FloatArray:
         """``N(h) = L h + (h_xixi)^3`` of one or more flagella, without coupling."""
-        result: FloatArray = h @ self.linear.T + self.nonlinear(h)
+        result: FloatArray = h @ self.linear.T + self.explicit(h)
         return result
 
     def modal_rhs(self, u: FloatArray) -> FloatArray:

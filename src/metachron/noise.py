@@ -61,3 +61,25 @@ def standard_increments(keys: ArrayLike, start: int, n_steps: int, n: int) -> Fl
             out[lo - start:hi - start, s] = _block(k[s], b, n)[lo - b * NOISE_BLOCK:
                                                               hi - b * NOISE_BLOCK]
     return out
+
+
+class NoiseSource:
+    """Step-indexed standard normals of several streams, one block of steps cached.
+
+    ``at(i)`` is row ``i`` of :func:`standard_increments` (shape ``(streams, n)``), whatever
+    the order in which steps are asked for.
+    """
+
+    def __init__(self, keys: ArrayLike, n: int) -> None:
+        self.keys = np.asarray(keys, dtype=np.uint64).reshape(-1, 2)
+        self.n = int(n)
+        self._block_index = -1
+        self._block: FloatArray = np.empty((0, 0, 0))
+
+    def at(self, step: int) -> FloatArray:
+        """The draws of step ``step``, shape ``(streams, n)``."""
+        b = step // NOISE_BLOCK
+        if b != self._block_index:
+            self._block = standard_increments(self.keys, b * NOISE_BLOCK, NOISE_BLOCK, self.n)
+            self._block_index = b
+        return self._block[step - b * NOISE_BLOCK]

@@ -16,8 +16,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from metachron.coupling import coupling_eigenvalues
+from metachron.coupling import asymmetric_eigenvalues, coupling_eigenvalues
 from metachron.errors import ParameterError
+from metachron.phase.disorder import frequency_deviates
+from metachron.types import FloatArray
 
 ArrayBoundary = Literal["periodic", "open"]
 ARRAY_BOUNDARIES: tuple[str, ...] = ("periodic", "open")
@@ -31,6 +33,11 @@ MAX_KERNEL_SIZE = 10**7
 MAX_DENSE = 1000
 #: Largest advection speed accepted (larger ones overflow the operators; the paper: 1.5).
 MAX_SPEED = 1e3
+#: The model extensions of issue 17 (zero: the paper's model).
+EXTENSIONS = ("noise", "freq_spread", "asymmetry")
+#: Largest condition number of an asymmetric open chain's mode transform (its eigenvectors
+#: are ``diag(r^j)`` times the sine modes, ``r = sqrt((1 - a) / (1 + a))``).
+MAX_CHAIN_CONDITION = 1e8
 #: Largest flagellum length (the paper's L = 12); Eq. (4), ``A xi^3 (xi - L)^4``, grows as L^7.
 MAX_LENGTH = 1e3
 
@@ -81,6 +88,15 @@ def max_coupling(
     return 1.0 / lam if lam > 1e-12 else math.inf
 
 
+def max_asymmetric_coupling(n_flagella: int, bc: str, asymmetry: float) -> float:
+    """Largest ``eps`` for which every gain ``1/(1 - eps mu_k)`` of the asymmetric coupling
+    has a positive real part: ``1 / max_k Re(mu_k)`` (the ring's ``Re mu_k = 2 cos(2 pi k /
+    N_c)`` do not depend on ``a``; the chain's ``mu_k = 2 sqrt(1 - a^2) cos(pi k / (N_c +
+    1))`` do); at that ``eps`` ``I - eps A_a`` is singular."""
+    lam = float(np.max(asymmetric_eigenvalues(n_flagella, bc, asymmetry).real))
+    return 1.0 / lam if lam > 1e-12 else math.inf
+
+
 @dataclasses.dataclass(frozen=True)
 class ModelParams:
     """Parameters of Eq. (1) for an array of ``N_c`` flagella.
@@ -110,6 +126,16 @@ class ModelParams:
         with weights ``r^(-p)`` (``R = 1``, the default, is the paper's Eq. 1).
     coupling_decay
         Decay exponent ``p >= 0`` of the longer-range coupling.
+    noise
+        Extension (docs/guide/robustness-model.md): intensity ``D >= 0`` of additive
+        space-time white noise in Eq. 1 (``sqrt(2 D) dW`` through the coupling solve).
+    freq_spread
+        Extension: frequency disorder ``s >= 0``; flagellum ``j`` advects at
+        ``c (1 + s eta_j)``, ``eta_j`` standard normals drawn from ``seed``
+        (:func:`frequency_deviates`); every ``1 + s eta_j`` must be > 0.
+    asymmetry
+        Extension: ``-1 < a < 1``; flagellum ``j`` couples to ``j + 1`` with ``eps (1 + a)``
+        and to ``j - 1`` with ``eps (1 - a)`` (``coupling_range = 1`` only).
     """
 
     n_flagella: int = 30
@@ -122,6 +148,9 @@ class ModelParams:
     seed: int = 0
     coupling_range: int = 1
     coupling_decay: float = 1.0
+    noise: float = 0.0
+    freq_spread: float = 0.0
+    asymmetry: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -176,8 +205,16 @@ class ModelParams:
         if not 0 <= decay <= 10:
             raise ParameterError("coupling_decay", self.coupling_decay, "must be in [0, 10]")
         set_(self, "coupling_decay", decay)
+        self._check_extensions(n, rng)
         eps = _finite_number("eps", self.eps)
         eps_max = max_coupling(n, self.bc, rng, decay)
+        if self.asymmetry != 0.0:
+            eps_max = max_asymmetric_coupling(n, self.bc, self.asymmetry)
+            if not 0 <= eps < eps_max:
+                raise ParameterError(
+                    "eps", self.eps, f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A_a "
+                    f"is invertible with gains of positive real part ({self.bc} array, "
+                    f"N_c = {n}, asymmetry {self.asymmetry:g})")
         if not 0 <= eps < eps_max:
             raise ParameterError(
                 "eps",
@@ -194,6 +231,50 @@ class ModelParams:
         if not 0 <= seed < 2**63:
             raise ParameterError("seed", self.seed, "must be an integer in [0, 2**63)")
         set_(self, "seed", seed)
+        if self.freq_spread > 0:
+            lowest = float(np.min(1.0 + self.freq_spread * self.eta))
+            if lowest <= 0:
+                raise ParameterError("freq_spread", self.freq_spread, "every advection speed "
+                                     f"c (1 + s eta_j) must be > 0; min 1 + s eta_j = "
+                                     f"{lowest:.4g}")
+
+    def _check_extensions(self, n: int, coupling_range: int) -> None:
+        set_ = object.__setattr__
+        noise = _finite_number("noise", self.noise)
+        if noise < 0:
+            raise ParameterError("noise", self.noise, "the noise intensity D must be >= 0")
+        set_(self, "noise", noise)
+        spread = _finite_number("freq_spread", self.freq_spread)
+        if spread < 0:
+            raise ParameterError("freq_spread", self.freq_spread,
+                                 "the frequency spread s must be >= 0")
+        set_(self, "freq_spread", spread)
+        a = _finite_number("asymmetry", self.asymmetry)
+        if not -1 < a < 1:
+            raise ParameterError("asymmetry", self.asymmetry,
+                                 "the asymmetry a must satisfy -1 < a < 1")
+        set_(self, "asymmetry", a)
+        if a != 0 and coupling_range != 1:
+            raise ParameterError("asymmetry", a, "needs coupling_range = 1 (nearest neighbours)")
+        if a != 0 and self.bc == "open" and n > 1:
+            cond = ((1 + abs(a)) / (1 - abs(a))) ** ((n - 1) / 2)
+            if cond > MAX_CHAIN_CONDITION:
+                raise ParameterError(
+                    "asymmetry", a, f"an open chain's mode transform has condition number "
+                    f"((1+|a|)/(1-|a|))^((N_c-1)/2) = {cond:.3g} > {MAX_CHAIN_CONDITION:.0e} "
+                    f"(N_c = {n}); use a smaller |a| or N_c")
+
+    @property
+    def extended(self) -> bool:
+        """Whether any of ``noise``, ``freq_spread``, ``asymmetry`` is non-zero."""
+        return bool(self.noise or self.freq_spread or self.asymmetry)
+
+    @property
+    def eta(self) -> FloatArray:
+        """``eta_j`` of the frequency disorder (zeros when ``freq_spread = 0``)."""
+        if self.freq_spread == 0:
+            return np.zeros(self.n_flagella)
+        return frequency_deviates(self.seed, self.n_flagella)
 
     @property
     def n_intervals(self) -> int:
@@ -205,8 +286,16 @@ class ModelParams:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form, used for netCDF attributes and JSON output."""
-        return dataclasses.asdict(self)
+        """Plain-dict form, used for netCDF attributes and JSON output.
+
+        The extensions ``noise``, ``freq_spread`` and ``asymmetry`` appear only when
+        non-zero, so the paper's runs keep their files and checkpoints exactly.
+        """
+        out = dataclasses.asdict(self)
+        for name in EXTENSIONS:
+            if out[name] == 0.0:
+                del out[name]
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ModelParams:

@@ -53,6 +53,20 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="P",
         help="decay exponent p of the coupling weights r^-p for R > 1 (default 1.0)",
     )
+    add_robustness_arguments(g, None)
+
+
+def add_robustness_arguments(group: argparse._ActionsContainer, default: float | None) -> None:
+    """``--noise``, ``--freq-spread`` and ``--asymmetry`` (beyond the paper; 0 is the paper)."""
+    group.add_argument("--noise", type=float, default=default, metavar="D",
+                       help="beyond the paper: additive space-time white noise of intensity "
+                       "D >= 0 in Eq. 1 (default 0)")
+    group.add_argument("--freq-spread", type=float, default=default, metavar="S",
+                       help="beyond the paper: flagellum j advects at c (1 + s eta_j), eta_j "
+                       "standard normal from the seed; s >= 0 (default 0)")
+    group.add_argument("--asymmetry", type=float, default=default, metavar="A",
+                       help="beyond the paper: couple to j+1 with eps (1 + a), to j-1 with "
+                       "eps (1 - a); -1 < a < 1 (default 0)")
 
 
 def add_execution_arguments(group: argparse._ActionsContainer) -> None:
@@ -90,6 +104,9 @@ def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
         "seed",
         "coupling_range",
         "coupling_decay",
+        "noise",
+        "freq_spread",
+        "asymmetry",
     )
     return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
 

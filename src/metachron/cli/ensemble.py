@@ -7,7 +7,12 @@ import math
 import sys
 from pathlib import Path
 
-from metachron.cli._common import MODEL_DEFAULTS, add_execution_arguments, print_json
+from metachron.cli._common import (
+    MODEL_DEFAULTS,
+    add_execution_arguments,
+    add_robustness_arguments,
+    print_json,
+)
 from metachron.ensemble import (
     AnalysisSettings,
     EnsembleSpec,
@@ -56,6 +61,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     g.add_argument("--coupling-decay", type=float, default=d.coupling_decay, metavar="P",
                    help="decay exponent p of the coupling weights r^-p for R > 1 (default "
                    f"{d.coupling_decay})")
+    add_robustness_arguments(g, 0.0)
     r = p.add_argument_group("run")
     r.add_argument("--t-max", type=float, default=200.0,
                    help="final time of a sample that has not converged (time units; default 200)")
@@ -94,7 +100,8 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
     model = MODEL_DEFAULTS.replace(n_flagella=ns[0], bc=bcs[0], eps=args.eps, c=args.c,
                                    length=args.length, dx=args.dx, amplitude=args.amplitude,
                                    coupling_range=args.coupling_range,
-                                   coupling_decay=args.coupling_decay)
+                                   coupling_decay=args.coupling_decay, noise=args.noise,
+                                   freq_spread=args.freq_spread, asymmetry=args.asymmetry)
     analysis = AnalysisSettings(record_every=args.record_every,
                                 window_periods=args.window_periods,
                                 tol_period_fraction=args.tol_period_fraction,

@@ -81,11 +81,17 @@ class Stepper(abc.ABC):
     default_dt: ClassVar[float] = 1e-3
     #: Citation of the scheme, for the docs and provenance.
     reference: ClassVar[str] = ""
+    #: Whether the scheme takes noise (``params.noise > 0``) and an asymmetric ring's
+    #: pairwise coupling solve (:attr:`metachron.model.ArrayModel.paired_gains`).
+    stochastic: ClassVar[bool] = False
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         self.model = model
         self.dt = float(dt)
         self.check_dt(model, self.dt)
+        if not self.stochastic and (model.params.noise > 0 or model.paired_gains):
+            what = "noise (D > 0)" if model.params.noise > 0 else "asymmetry on a ring"
+            raise ParameterError("scheme", self.name, f"{what} needs scheme imex-euler or sbdf2")
         self._gains = model.gains[:, None]
         self.u: FloatArray = model.basis.to_modes(np.asarray(h0, dtype=float))
 

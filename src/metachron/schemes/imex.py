@@ -11,9 +11,12 @@ import math
 from typing import ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
-from metachron.coupling import MatrixBasis
+from metachron.coupling import AsymmetricRingBasis, MatrixBasis
+from metachron.errors import ParameterError
 from metachron.model import ArrayModel
+from metachron.noise import NoiseSource, stream_key
 from metachron.schemes import embedding
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.embedding import PhysicalSBDF2
@@ -33,6 +36,14 @@ from metachron.types import FloatArray
 #: beating (periodic N_c = 30, t = 100) up to dt = 0.024, but the amplitude is then off by
 #: 25 %; 0.01 keeps the synchronized beat (period about 1.1) resolved by > 100 steps.
 MAX_IMEX_DT = 0.01
+
+#: Spawn-key tag of the simulation's noise streams (flagellum ``j``: ``(NOISE_STREAM, j)``).
+NOISE_STREAM = 2
+
+
+def noise_keys(seed: int, n_flagella: int) -> NDArray[np.uint64]:
+    """Philox keys of the noise of flagella ``0 .. N_c - 1`` (:mod:`metachron.noise`)."""
+    return np.stack([stream_key(seed, NOISE_STREAM, j) for j in range(n_flagella)])
 
 
 class _ModalSolver:
@@ -54,12 +65,107 @@ class _ModalSolver:
         return out.reshape(r.shape)
 
 
+class _PairedModalSolver:
+    """``M^-1`` for an asymmetric ring, whose coupling solve mixes Hartley modes pairwise.
+
+    On a pair ``(u_k, u_p)``, ``p = N_c - k``, the system ``(a I - b dt G L) u = r`` is the
+    complex ``(a I - b dt g_k L) z = r_k + i r_p`` for ``z = u_k + i u_p``
+    (:class:`metachron.coupling.AsymmetricRingBasis`); it is solved by the dense complex
+    inverse, computed once, and split back into its real and imaginary parts, so the state
+    stays real. Self-partnered modes (``k = 0``, ``N_c / 2``) have real gains.
+    """
+
+    def __init__(self, model: ArrayModel, a: float, b_dt: float) -> None:
+        basis = model.basis
+        assert isinstance(basis, AsymmetricRingBasis)
+        g = basis.complex_gains(model.params.eps)
+        modes = np.arange(basis.n_flagella)
+        partner = basis.partner
+        self.own = modes[partner == modes]
+        self.first = modes[modes < partner]
+        self.second = partner[self.first]
+        eye = np.eye(model.grid.n)
+        lin = model.linear
+        self.own_inv = np.stack([np.linalg.inv(a * eye - b_dt * g[k].real * lin)
+                                 for k in self.own])
+        self.pair_inv = (np.stack([np.linalg.inv(a * eye - b_dt * g[k] * lin)
+                                   for k in self.first]) if self.first.size
+                         else np.empty((0, *eye.shape), dtype=complex))
+
+    def apply(self, r: FloatArray) -> FloatArray:
+        """``u = M^-1 r`` for real ``r`` of shape ``(..., N_c, n)``."""
+        out = np.empty_like(r)
+        out[..., self.own, :] = np.einsum("kij,...kj->...ki", self.own_inv, r[..., self.own, :])
+        z = r[..., self.first, :] + 1j * r[..., self.second, :]
+        w = np.einsum("kij,...kj->...ki", self.pair_inv, z)
+        out[..., self.first, :] = w.real
+        out[..., self.second, :] = w.imag
+        return out
+
+
+def _solver(model: ArrayModel, a: float, b_dt: float) -> _ModalSolver | _PairedModalSolver:
+    return (_PairedModalSolver(model, a, b_dt) if model.paired_gains
+            else _ModalSolver(model, a, b_dt))
+
+
 class _IMEXStepper(Stepper):
-    """Base of the IMEX schemes: linear part implicit, so only :data:`MAX_IMEX_DT` limits dt."""
+    """Base of the IMEX schemes: linear part implicit, so only :data:`MAX_IMEX_DT` limits dt.
+
+    Noise (``params.noise = D > 0``): Eq. 1 gains ``sqrt(2 D) dW(xi, t)``, space-time white
+    noise, discretised as independent increments ``sqrt(2 D dt / dx) Z`` per grid point and
+    step, applied through the same coupling solve as the explicit term. ``Z`` of step ``i``
+    and flagellum ``j`` come from the counter-based stream of :mod:`metachron.noise` keyed on
+    ``(seed, j)`` (:func:`noise_keys`) and ``i``: the step counter ``noise_step`` is part of
+    the state, so a checkpointed run resumes bit-identically.
+    """
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        super().__init__(model, dt, h0)
+        p = model.params
+        self.noise_step = 0
+        self._noise: NoiseSource | None = None
+        self._noise_cache: dict[int, FloatArray] = {}
+        #: Whether the step leaves the paper's arithmetic (noise or an asymmetric ring).
+        self._extended = p.noise > 0 or model.paired_gains
+        if p.noise > 0:
+            if self.u.ndim != 2:
+                raise ParameterError("noise", p.noise, "a noisy run takes one state of shape "
+                                     "(N_c, n), not a batch")
+            self._noise = NoiseSource(noise_keys(p.seed, p.n_flagella), model.grid.n)
+            self._noise_amplitude = math.sqrt(2.0 * p.noise * self.dt / model.grid.dx)
 
     @classmethod
     def stability_limit(cls, model: ArrayModel) -> float:
         return MAX_IMEX_DT
+
+    def _modal_noise(self, step: int) -> FloatArray | None:
+        """``P sqrt(2 D dt / dx) Z_step`` (None without noise); the last two are cached."""
+        if self._noise is None:
+            return None
+        if step not in self._noise_cache:
+            if len(self._noise_cache) >= 2:
+                del self._noise_cache[min(self._noise_cache)]
+            kick = self._noise_amplitude * self._noise.at(step)
+            self._noise_cache[step] = self.model.basis.to_modes(kick)
+        return self._noise_cache[step]
+
+    def _euler_increment(self, n_hat: FloatArray) -> FloatArray:
+        """``G (dt N + xi_n)``: the explicit part of an IMEX-Euler step (consumes ``xi_n``)."""
+        xi = self._modal_noise(self.noise_step)
+        self.noise_step += 1
+        x = self.dt * n_hat if xi is None else self.dt * n_hat + xi
+        return self.model.apply_gains(x, 1.0)
+
+    def get_state(self) -> dict[str, FloatArray]:
+        state = super().get_state()
+        if self._noise is not None:  # every state array has the state's shape (checkpoints)
+            state["noise_step"] = np.full(self.u.shape, float(self.noise_step))
+        return state
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        super().set_state(state)
+        if "noise_step" in state:
+            self.noise_step = int(np.asarray(state["noise_step"]).flat[0])
 
 
 @register("imex-euler")
@@ -70,12 +176,17 @@ class IMEXEuler(_IMEXStepper):
     default_dt: ClassVar[float] = 1e-3
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
 
+    stochastic: ClassVar[bool] = True
+
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, 1.0, self.dt)
+        self._solver = _solver(model, 1.0, self.dt)
 
     def step(self) -> None:
         n_hat = self.model.modal_nonlinear(self.u)
+        if self._extended:  # Euler-Maruyama in the explicit part
+            self.u = self._solver.apply(self.u + self._euler_increment(n_hat))
+            return
         self.u = self._solver.apply(self.u + self.dt * self._gains * n_hat)
 
 
@@ -84,13 +195,15 @@ class _TwoStep(_IMEXStepper):
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
         super().__init__(model, dt, h0)
-        self._start = _ModalSolver(model, 1.0, self.dt)
+        self._start = _solver(model, 1.0, self.dt)
         self.u_prev: FloatArray | None = None
         self.n_prev: FloatArray | None = None
 
     def step(self) -> None:
         n_hat = self.model.modal_nonlinear(self.u)
-        if self.u_prev is None or self.n_prev is None:
+        if (self.u_prev is None or self.n_prev is None) and self._extended:
+            new = self._start.apply(self.u + self._euler_increment(n_hat))
+        elif self.u_prev is None or self.n_prev is None:
             new = self._start.apply(self.u + self.dt * self._gains * n_hat)
         else:
             new = self._two_step(n_hat, self.u_prev, self.n_prev)
@@ -141,19 +254,22 @@ class SBDF2(_TwoStep):
     order: ClassVar[int] = 2
     default_dt: ClassVar[float] = 2e-3
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
+    stochastic: ClassVar[bool] = True
 
     def __init__(
         self, model: ArrayModel, dt: float, h0: FloatArray, *, embed: bool = True
     ) -> None:
         self._ring: PhysicalSBDF2 | None = None
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, SBDF2_A, SBDF2_B * self.dt)
+        self._solver = _solver(model, SBDF2_A, SBDF2_B * self.dt)
         basis = model.basis
+        # the fused kernels and the embedded ring know only the paper's terms
+        paper = not model.params.extended
         self._transform = (
             (basis.transform_code, *basis.transform_matrices)
-            if isinstance(basis, MatrixBasis) else None
+            if isinstance(basis, MatrixBasis) and paper else None
         )
-        if embed and embedding.applies(model):
+        if embed and paper and embedding.applies(model):
             self._ring = PhysicalSBDF2(model, self.dt)
 
     # -- the state: modal, or physical on the embedded path ----------------------------
@@ -214,12 +330,26 @@ class SBDF2(_TwoStep):
 
     # -- stepping --------------------------------------------------------------------------
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
+        if self._extended:
+            return self._solver.apply(self._stochastic_rhs(n_hat, u_prev, n_prev))
         shape = self.u.shape
         u, up, n, n_p = (np.ascontiguousarray(a.reshape(-1, *shape[-2:]))
                          for a in (self.u, u_prev, n_hat, n_prev))
         rhs = np.empty_like(u)
         sbdf2_rhs(u, up, n, n_p, self.model.gains, self.dt, rhs)
         return self._solver.apply(rhs.reshape(shape))
+
+    def _stochastic_rhs(self, n_hat: FloatArray, u_prev: FloatArray,
+                        n_prev: FloatArray) -> FloatArray:
+        """``4 u^n - u^{n-1} + G [2 dt (2 N^n - N^{n-1}) + 3 xi_n - xi_{n-1}]``: SBDF2 with the
+        additive-noise BDF2 increments of Buckwar & Winkler (SIAM J. Numer. Anal. 44, 779,
+        2006), strong order 1 in the noise."""
+        x = (2.0 * self.dt) * (2.0 * n_hat - n_prev)
+        xi, xi_prev = self._modal_noise(self.noise_step), self._modal_noise(self.noise_step - 1)
+        if xi is not None and xi_prev is not None:
+            x = x + 3.0 * xi - xi_prev
+        self.noise_step += 1
+        return 4.0 * self.u - u_prev + self.model.apply_gains(x, 1.0)
 
     def step(self) -> None:
         if (ring := self._started_ring()) is not None:
@@ -250,6 +380,7 @@ class SBDF2(_TwoStep):
             return
         assert self.u_prev is not None
         assert self.n_prev is not None
+        assert isinstance(self._solver, _ModalSolver)
         shape = self._u.shape
         u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
         u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))
