@@ -179,6 +179,9 @@ class SimulationResult:
         }
         if self.theta0 is not None:
             data["theta0"] = ("flagellum", self.theta0, {"long_name": "initial phase, Eq. (4)"})
+        if self.params.freq_spread > 0:
+            data["eta"] = ("flagellum", self.params.eta,
+                           {"long_name": "frequency disorder eta_j: speed c (1 + s eta_j)"})
         return xr.Dataset(data, coords=coords, attrs=self.attrs())
 
 
