@@ -1,0 +1,256 @@
+"""Measurements of issue 17 (noise, frequency disorder, asymmetry); writes docs/robustness.md.
+
+Run from the repository root (about 10 minutes on one core)::
+
+    PYTHONPATH=src python benchmarks/robustness.py            # all sections
+    PYTHONPATH=src python benchmarks/robustness.py --quick    # fewer samples (a smoke run)
+
+Sections: the phase diffusion coefficient D_theta of an isolated flagellum against the noise
+intensity D (simulation of Eq. 1); the phase model of a ring of 30 under noise; the locking
+threshold of disordered open chains (phase model, Strogatz & Mirollo); the direction share and
+the synchronization time under asymmetric coupling (phase model). Figures go to
+docs/figures/robustness_*.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures"
+
+
+def upward_crossings(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Linearly interpolated times at which ``x`` crosses 0 upwards."""
+    i = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    return t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+
+
+def phase_diffusion(noise: float, seed: int, t_burn: float, t_run: float,
+                    dt: float = 2e-3) -> tuple[float, float]:
+    """``(D_theta, Omega)`` of one isolated flagellum (N_c = 1, open) from the jitter of the
+    upward zero crossings of ``h(L/2, t)``: ``var(Omega (t_{m+k} - t_m - k T)) = 2 D_theta k T``,
+    fitted over lags ``k = 1 .. 10``."""
+    from metachron.params import ModelParams
+    from metachron.simulate import simulate
+
+    params = ModelParams(n_flagella=1, bc="open", noise=noise, seed=seed, amplitude=1e-5)
+    res = simulate(params, t_burn + t_run, dt=dt, record_every=5 * dt)
+    keep = res.times >= t_burn
+    mid = res.h.shape[-1] // 2
+    tc = upward_crossings(res.times[keep], res.h[keep, 0, mid])
+    period = float(np.mean(np.diff(tc)))
+    omega = 2 * math.pi / period
+    lags = np.arange(1, 11)
+    var = np.array([np.var(omega * (tc[k:] - tc[:-k] - k * period)) for k in lags])
+    slope = float(np.polyfit(lags * period, var, 1)[0])
+    return slope / 2.0, omega
+
+
+def section_phase_diffusion(quick: bool) -> list[str]:
+    """D_theta of an isolated flagellum against D (simulation)."""
+    import matplotlib.pyplot as plt
+
+    noises = [1e-5, 1e-4, 1e-3] if not quick else [1e-4]
+    seeds = [0, 1, 2] if not quick else [0]
+    t_run = 400.0 if not quick else 120.0
+    rows = []
+    for d in noises:
+        vals = [phase_diffusion(d, s, 40.0, t_run) for s in seeds]
+        dth = np.array([v[0] for v in vals])
+        err = float(dth.std(ddof=1) / math.sqrt(dth.size)) if dth.size > 1 else math.nan
+        rows.append((d, float(dth.mean()), err, float(np.mean([v[1] for v in vals]))))
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    x = np.array([r[0] for r in rows])
+    y = np.array([r[1] for r in rows])
+    ax.errorbar(x, y, yerr=[r[2] for r in rows], fmt="o")
+    ax.plot(x, x * (y[-1] / x[-1]), "k--", lw=0.8, label="proportional to D")
+    ax.set(xscale="log", yscale="log", xlabel="noise intensity D",
+           ylabel=r"phase diffusion $D_\theta$", title="isolated flagellum")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(FIGURES / "robustness_phase_diffusion.png", dpi=120)
+    plt.close(fig)
+    lines = ["## Phase diffusion of an isolated flagellum", "",
+             "Eq. 1 with `noise = D` for one flagellum (`N_c = 1`, open, seed 0..2, "
+             "amplitude 1e-5, SBDF2, dt = 2e-3); after a burn-in of 40 time units, over "
+             f"{t_run:g} more, the upward zero crossings ``t_m`` of ``h(L/2, t)`` give the "
+             "phase ``theta(t_m) = 2 pi m``, and ``var(Omega (t_{m+k} - t_m - k T)) = "
+             "2 D_theta k T`` fitted over lags k = 1..10 gives ``D_theta`` (mean and standard "
+             "error over the seeds).", "",
+             "| D | D_theta | standard error | D_theta / D | Omega |", "|---|---|---|---|---|"]
+    lines += [f"| {d:g} | {m:.3g} | {e:.2g} | {m / d:.3g} | {w:.4f} |" for d, m, e, w in rows]
+    lines += ["", "![D_theta against D](figures/robustness_phase_diffusion.png)", ""]
+    return lines
+
+
+def section_noisy_ring(quick: bool) -> list[str]:
+    """Phase model of a ring of 30 under noise: time averages against D."""
+    import matplotlib.pyplot as plt
+
+    from metachron.phase.coupling_function import CouplingFunction
+    from metachron.phase.stochastic import run_noisy_ensemble
+
+    gamma = CouplingFunction.sinusoidal(1.0, -0.3 * math.pi)
+    noises = [0.0025, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16] if not quick else [0.01, 0.08]
+    samples, t_max = (32, 1500.0) if not quick else (4, 200.0)
+    rows = []
+    for d in noises:
+        res = run_noisy_ensemble(30, samples, gamma, seed=0, noise=d, t_max=t_max)
+        twisted = float(np.mean(res.winding != 0))
+        rows.append((d, float(np.mean(res.mean_cos_psi)), float(np.mean(res.order_parameter)),
+                     float(np.mean(res.phase_slips)), float(np.mean(res.locked)), twisted))
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    x = [r[0] for r in rows]
+    ax.plot(x, [r[1] for r in rows], "o-", label="mean cos psi")
+    ax.plot(x, [r[4] for r in rows], "s-", label="locked share")
+    ax.plot(x, [r[5] for r in rows], "^-", label="final |n| > 0 share")
+    ax.set(xscale="log", xlabel="noise intensity D", title="phase model, ring of 30")
+    ax2 = ax.twinx()
+    ax2.plot(x, [r[3] for r in rows], "k:", label="slips per link per time")
+    ax2.set_ylabel("phase slips per link per unit time")
+    ax.legend(fontsize=7, loc="center left")
+    fig.tight_layout()
+    fig.savefig(FIGURES / "robustness_noisy_ring.png", dpi=120)
+    plt.close(fig)
+    lines = ["## Noise: the phase model of a ring of 30", "",
+             f"`run_noisy_ensemble(30, {samples}, Gamma = -sin(psi - 0.3 pi), eps = 0.4, "
+             f"omega = 1.1, t_max = {t_max:g})`, averages after t_max / 4 "
+             "(docs/guide/phase-model.md, \"Observables\"); `locked`: no slip in the last "
+             "quarter of the window; the last column is the share of samples whose final "
+             "winding number is non-zero.", "",
+             "| D | mean cos psi | order parameter | slips / link / time | locked | final n != 0 |",
+             "|---|---|---|---|---|---|"]
+    lines += [f"| {d:g} | {c:.4f} | {r:.4f} | {p:.3g} | {lk:.2f} | {tw:.2f} |"
+              for d, c, r, p, lk, tw in rows]
+    lines += ["", "![noisy ring](figures/robustness_noisy_ring.png)", ""]
+    return lines
+
+
+def section_disorder(quick: bool) -> list[str]:
+    """Locking threshold of disordered open chains (phase model, exact criterion)."""
+    from metachron.phase.disorder import (
+        BRIDGE_SUP_MEAN,
+        intrinsic_frequencies,
+        locking_threshold,
+    )
+    from metachron.seeding import derive_seed
+
+    sizes = [10, 20, 40, 80, 160] if not quick else [10, 40]
+    n_real = 2000 if not quick else 200
+    omega, spread = 1.1, 0.05
+    lines = ["## Frequency disorder: locking threshold of open chains", "",
+             "Phase model with Gamma = -A sin psi: an open chain locks iff K = eps omega A >= "
+             "max_i |sum_{j<=i} (omega_j - mean omega)| (Strogatz & Mirollo 1988; checked "
+             "sample by sample by tests/test_phase_robust.py). The locking threshold in eps for "
+             f"A = 1 is that maximum over omega; {n_real} realisations per size (s = {spread}, "
+             "omega = 1.1).", "",
+             "| N_c | mean eps threshold | per omega s sqrt(N_c) | limit |", "|---|---|---|---|"]
+    for n in sizes:
+        w = np.stack([intrinsic_frequencies(derive_seed(3, n, "open", k), n, omega, spread)
+                      for k in range(n_real)])
+        th = locking_threshold(w)
+        lines.append(f"| {n} | {float(np.mean(th)) / omega:.4f} | "
+                     f"{float(np.mean(th)) / (omega * spread * math.sqrt(n)):.4f} | "
+                     f"{BRIDGE_SUP_MEAN:.4f} |")
+    lines += ["", "The simulation's threshold (20 realisations per point) is not measured here "
+              "(see \"Not measured\").", ""]
+    return lines
+
+
+def section_asymmetry(quick: bool) -> list[str]:
+    """Direction share and synchronization time under asymmetric coupling (phase model)."""
+    import matplotlib.pyplot as plt
+
+    from metachron.phase.coupling_function import CouplingFunction
+    from metachron.phase.phase_model import run_phase_model_ensemble
+    from metachron.phase.synchronization import scaling_exponent, synchronization_times
+    from metachron.statistics import wilson_interval
+
+    paper = CouplingFunction.sinusoidal(1.0, -0.3 * math.pi)
+    values = [-0.3, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.3] if not quick else [-0.2, 0.2]
+    samples = 200 if not quick else 20
+    shares = []
+    for a in values:
+        ds = run_phase_model_ensemble(12, samples, paper, seed=7, asymmetry=a, t_max=5000.0)
+        q = ds["winding"].values
+        pos, tot = int(np.sum(q > 0)), int(np.sum(q != 0))
+        shares.append((a, pos, tot, *wilson_interval(pos, tot)))
+    sine = CouplingFunction.sinusoidal(1.0, 0.0)
+    sizes = np.array([16, 32, 64, 128] if not quick else [16, 32])
+    sync = {}
+    for a in (0.0, 0.3):
+        sync[a] = np.array([np.mean(synchronization_times(int(n), 16, sine, seed=1,
+                                                          asymmetry=a)[1]) for n in sizes])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.2))
+    ax1.errorbar([s[0] for s in shares], [s[1] / s[2] for s in shares],
+                 yerr=[[s[1] / s[2] - s[3] for s in shares], [s[4] - s[1] / s[2] for s in shares]],
+                 fmt="o")
+    ax1.axhline(0.5, color="k", lw=0.5)
+    ax1.set(xlabel="asymmetry a", ylabel="share of n > 0 among n != 0", title="ring of 12")
+    for a, t in sync.items():
+        ax2.loglog(sizes, t, "o-", label=f"a = {a}")
+    ax2.set(xlabel="N_c", ylabel="time to R >= 0.9", title="open chain, Gamma = -sin psi")
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(FIGURES / "robustness_asymmetry.png", dpi=120)
+    plt.close(fig)
+    lines = ["## Asymmetric coupling", "",
+             f"Direction share: rings of 12, paper's Gamma, {samples} samples (seed 7), the share "
+             "of n > 0 among the metachronal final states (n != 0), with 95 % Wilson bounds.", "",
+             "| a | n > 0 | n != 0 | share | 95 % interval |", "|---|---|---|---|---|"]
+    lines += [f"| {a:g} | {p} | {t} | {p / t:.3f} | [{lo:.3f}, {hi:.3f}] |"
+              for a, p, t, lo, hi in shares]
+    lines += ["", "Synchronization time (Hickey, Golestanian & Vilfan 2023): open chains, Gamma = "
+              "-sin psi, mean over 16 samples of the first time the Kuramoto order parameter "
+              "reaches 0.9.", "", "| N_c | " + " | ".join(f"a = {a}" for a in sync) + " |",
+              "|---|" + "---|" * len(sync)]
+    for i, n in enumerate(sizes):
+        lines.append(f"| {n} | " + " | ".join(f"{sync[a][i]:.1f}" for a in sync) + " |")
+    lines.append("| exponent | " + " | ".join(f"{scaling_exponent(sizes, sync[a]):.2f}"
+                                             for a in sync) + " |")
+    lines += ["", "![asymmetry](figures/robustness_asymmetry.png)", ""]
+    return lines
+
+
+SECTIONS = {"phase_diffusion": section_phase_diffusion, "noisy_ring": section_noisy_ring,
+            "disorder": section_disorder, "asymmetry": section_asymmetry}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="fewer samples (smoke run)")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "robustness.md")
+    args = parser.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    lines = ["# Robustness: noise, frequency disorder and asymmetric coupling", "",
+             "Generated by `PYTHONPATH=src python benchmarks/robustness.py` (issue 17, sec. 5); "
+             "the models are defined in docs/guide/robustness-model.md (simulation) and "
+             "docs/guide/phase-model.md (phase model).", ""]
+    timings = []
+    for name, section in SECTIONS.items():
+        t0 = time.time()
+        lines += section(args.quick)
+        timings.append(f"{name} {time.time() - t0:.0f} s")
+        print(timings[-1], flush=True)
+    lines += ["## Not measured", "",
+              "- The simulation's share of time in a twisted state and slip rate against D for a "
+              "ring of 30, the noise at which metachronal order is lost in the simulation, the "
+              "simulation's locking threshold of disordered chains (20 realisations per point) "
+              "and its direction share under asymmetry: each needs long ensembles of Eq. 1 that "
+              "did not fit in the time of this change.", "",
+              f"Run time of this page's sections: {', '.join(timings)}.", ""]
+    args.out.write_text("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
