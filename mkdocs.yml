@@ -75,6 +75,7 @@ nav:
       - Ensembles: guide/ensembles.md
       - Phase reduction: guide/phase-reduction.md
       - Phase-model tools: guide/phase-model.md
+      - Noise, disorder and asymmetry: guide/robustness-model.md
       - Lattices and 2D carpets: guide/carpets.md
       - Reproducing the figures: guide/figures.md
       - Command line: guide/cli.md
@@ -82,6 +83,7 @@ nav:
       - Reproduction report: reproduction/report.md
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
+      - "Robustness: noise, disorder, asymmetry": robustness.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - API reference:

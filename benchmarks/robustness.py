@@ -128,6 +128,11 @@ def section_noisy_ring(quick: bool) -> list[str]:
              "|---|---|---|---|---|---|"]
     lines += [f"| {d:g} | {c:.4f} | {r:.4f} | {p:.3g} | {lk:.2f} | {tw:.2f} |"
               for d, c, r, p, lk, tw in rows]
+    lost = [r[0] for r in rows if r[4] < 0.5]
+    kept = [r[0] for r in rows if r[4] >= 0.5 and (not lost or r[0] < lost[0])]
+    if lost and kept:
+        lines += ["", f"Metachronal order (locked states, no slips) is lost between D = "
+                  f"{max(kept):g} (locked share >= 1/2) and D = {lost[0]:g} (< 1/2)."]
     lines += ["", "![noisy ring](figures/robustness_noisy_ring.png)", ""]
     return lines
 
