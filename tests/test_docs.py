@@ -103,10 +103,7 @@ LATEX_LABELS = ("multi-flagella", "single-flagella-main", "steady-state-main", "
                 "collective-frequency", "phase-velocity", "sync-flagella", "p-tau")
 #: Files of concurrent branches (issue 14, other helpers) still to be converted; drop each
 #: entry when its branch lands.
-NOT_YET_CONVERTED = {
-    "src/metachron/cli/phase_model.py",
-    "src/metachron/cli/phase_reduce.py", "src/metachron/cli/stability.py",
-}
+NOT_YET_CONVERTED: set[str] = set()
 
 
 def _shipped_text_files() -> list[Path]:

@@ -11,12 +11,12 @@ time averages ``mean_cos_psi`` and ``order_parameter`` after ``--burn-in`` and t
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from metachron.cli._common import print_json
 from metachron.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -103,8 +103,8 @@ def run_stochastic(args: argparse.Namespace, gamma: Any,
     if args.json:
         head = {k: params[k] for k in ("noise", "freq_spread", "asymmetry", "t_max",
                                        "burn_in", "dt", "scheme")}
-        print(json.dumps({"bc": args.bc, "samples": args.samples, "seed": args.seed, **head,
-                          "results": summary}))
+        print_json({"bc": args.bc, "samples": args.samples, "seed": args.seed, **head,
+                    "results": summary})
     else:
         for entry in summary:
             print({k: v for k, v in entry.items() if k != "samples"})
