@@ -23,7 +23,8 @@ from metachron.simulate import simulate
 
 #: A valid non-default value of every shared model field (a ring of 10 allows R <= 5).
 NON_DEFAULT: dict[str, Any] = {"c": 1.2, "eps": 0.3, "length": 9.0, "dx": 0.1,
-                               "amplitude": 1e-6, "coupling_range": 3, "coupling_decay": 2.0}
+                               "amplitude": 1e-6, "coupling_range": 3, "coupling_decay": 2.0,
+                               "noise": 1e-4, "freq_spread": 0.05, "asymmetry": 0.2}
 
 
 def test_shared_fields_are_every_model_field_but_the_per_sample_ones() -> None:
