@@ -18,7 +18,7 @@ import numpy as np
 
 from metachron.coupling import asymmetric_eigenvalues, coupling_eigenvalues
 from metachron.errors import ParameterError
-from metachron.phase.disorder import frequency_deviates
+from metachron.seeding import frequency_deviates
 from metachron.types import FloatArray
 
 ArrayBoundary = Literal["periodic", "open"]
@@ -132,7 +132,7 @@ class ModelParams:
     freq_spread
         Extension: frequency disorder ``s >= 0``; flagellum ``j`` advects at
         ``c (1 + s eta_j)``, ``eta_j`` standard normals drawn from ``seed``
-        (:func:`frequency_deviates`); every ``1 + s eta_j`` must be > 0.
+        (:func:`metachron.seeding.frequency_deviates`); every ``1 + s eta_j`` must be > 0.
     asymmetry
         Extension: ``-1 < a < 1``; flagellum ``j`` couples to ``j + 1`` with ``eps (1 + a)``
         and to ``j - 1`` with ``eps (1 - a)`` (``coupling_range = 1`` only).

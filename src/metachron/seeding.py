@@ -44,3 +44,11 @@ def initial_phases(seed: int, n: int) -> NDArray[np.float64]:
     """Initial phases ``theta_j^0``, independent and uniform on ``[0, 2 pi)`` (Eq. 4)."""
     phases: NDArray[np.float64] = rng_from_seed(seed).uniform(0.0, 2.0 * np.pi, size=n)
     return phases
+
+
+def frequency_deviates(seed: int, n: int) -> NDArray[np.float64]:
+    """``eta_j``, ``j = 0 .. n - 1``: the standard normals of the frequency disorder
+    (``SeedSequence(seed, spawn_key=(1,))``, a stream of its own beside the initial phases)."""
+    ss = np.random.SeedSequence(int(seed), spawn_key=(1,))
+    eta: NDArray[np.float64] = np.random.default_rng(ss).standard_normal(n)
+    return eta

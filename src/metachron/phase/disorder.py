@@ -1,6 +1,6 @@
 """Noise, frequency disorder and asymmetric coupling of the phase model: parameters and draws.
 
-The extended phase model (docs/guide/phase-model.md, "Noise, disorder and asymmetry") is
+The extended phase model (docs/guide/phase-model.md, "Noise, frequency disorder and asymmetry") is
 
 ``d theta_j = [omega_j + eps omega ((1 - a) Gamma(theta_j - theta_{j-1})
 + (1 + a) Gamma(theta_j - theta_{j+1}))] dt + sqrt(2 D) dW_j``,
@@ -11,7 +11,8 @@ with ``D >= 0`` (noise intensity), ``s >= 0`` (frequency spread) and ``-1 < a < 
 random draws, all from the sample's seed ``seed_k = derive_seed(seed, N_c, bc, k)`` (the seed
 of its initial phases), through numpy ``SeedSequence`` spawn keys:
 
-* ``eta_j``: ``N_c`` standard normals from ``SeedSequence(seed_k, spawn_key=(1,))``;
+* ``eta_j``: ``N_c`` standard normals from ``SeedSequence(seed_k, spawn_key=(1,))``
+  (:func:`metachron.seeding.frequency_deviates`);
 * the Wiener increments: the counter-based stream of :mod:`metachron.noise` with the key
   ``SeedSequence(seed_k, spawn_key=(2,)).generate_state(2, uint64)`` (``N_c`` standard
   normals per step, blocks of :data:`NOISE_BLOCK` steps). The noise of step ``i`` is thus a
@@ -28,12 +29,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
 from metachron.noise import NOISE_BLOCK, standard_increments, stream_key
+from metachron.seeding import frequency_deviates
 from metachron.types import FloatArray
 
 __all__ = ["BRIDGE_SUP_MEAN", "NOISE_BLOCK", "check_robustness", "frequency_deviates",
            "intrinsic_frequencies", "locking_threshold", "noise_key", "standard_increments"]
 
-_FREQUENCY_STREAM = 1
 _NOISE_STREAM = 2
 
 
@@ -65,13 +66,6 @@ def check_robustness(noise: float, freq_spread: float, asymmetry: float) -> None
     a = _real("asymmetry", asymmetry)
     if not -1.0 < a < 1.0:
         raise ParameterError("asymmetry", asymmetry, "the asymmetry a must satisfy -1 < a < 1")
-
-
-def frequency_deviates(sample_seed: int, n: int) -> FloatArray:
-    """``eta_j``, ``j = 0 .. n - 1``: independent standard normals of one sample."""
-    ss = np.random.SeedSequence(int(sample_seed), spawn_key=(_FREQUENCY_STREAM,))
-    eta: FloatArray = np.random.default_rng(ss).standard_normal(n)
-    return eta
 
 
 def intrinsic_frequencies(sample_seed: int, n: int, omega: float,
