@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Numbers one section hands to a later one (D_theta / D, the phase model's loss of order).
+RESULTS: dict[str, object] = {}
 FIGURES = ROOT / "docs" / "figures"
 
 
@@ -65,6 +67,7 @@ def section_phase_diffusion(quick: bool) -> list[str]:
         dth = np.array([v[0] for v in vals])
         err = float(dth.std(ddof=1) / math.sqrt(dth.size)) if dth.size > 1 else math.nan
         rows.append((d, float(dth.mean()), err, float(np.mean([v[1] for v in vals]))))
+    RESULTS["dtheta_over_d"] = float(np.mean([r[1] / r[0] for r in rows]))
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
     x = np.array([r[0] for r in rows])
     y = np.array([r[1] for r in rows])
@@ -86,6 +89,50 @@ def section_phase_diffusion(quick: bool) -> list[str]:
              "| D | D_theta | standard error | D_theta / D | Omega |", "|---|---|---|---|---|"]
     lines += [f"| {d:g} | {m:.3g} | {e:.2g} | {m / d:.3g} | {w:.4f} |" for d, m, e, w in rows]
     lines += ["", "![D_theta against D](figures/robustness_phase_diffusion.png)", ""]
+    return lines
+
+
+def section_simulated_ring(quick: bool) -> list[str]:
+    """Eq. 1 for a ring of 30 under noise: final winding numbers and delay spread."""
+    import tempfile
+
+    from metachron.ensemble import AnalysisSettings, EnsembleSpec, run_ensemble
+    from metachron.params import ModelParams
+
+    noises = [0.0, 1e-3, 1e-2, 1e-1] if not quick else [1e-2]
+    samples, t_max = (8, 200.0) if not quick else (1, 20.0)
+    rows = []
+    for d in noises:
+        spec = EnsembleSpec(n_flagella=(30,), bcs=("periodic",), samples=samples,
+                            master_seed=0, model=ModelParams(noise=d), t_max=t_max,
+                            scheme="sbdf2", dt=4e-3,
+                            analysis=AnalysisSettings(stop_on_convergence=d == 0.0))
+        with tempfile.TemporaryDirectory() as tmp:
+            summary = run_ensemble(spec, Path(tmp) / "ens", workers=1, progress=False).summary
+        n = summary["winding_number"].to_numpy()
+        states = summary["state"].value_counts().to_dict()
+        rows.append((d, float(np.mean(n != 0)), float(np.mean(np.abs(n))),
+                     float(np.nanmean(summary["tau_std"].to_numpy())),
+                     ", ".join(f"{k} {v}" for k, v in sorted(states.items()))))
+    lines = ["## Noise: the simulation of a ring of 30", "",
+             f"`EnsembleSpec(n_flagella=(30,), samples={samples}, model=ModelParams(noise=D), "
+             f"t_max={t_max:g}, scheme='sbdf2', dt=4e-3)` (paper's parameters otherwise; the "
+             "noiseless ensemble stops at convergence, the noisy ones run to t_max). Columns: "
+             "share of samples whose final winding number n (from the delays tau_j of the "
+             "last analysis window) is non-zero, mean |n|, mean spread of tau_j over the "
+             "array (`tau_std`), and the online analysis's state counts (its convergence "
+             "test asks the delays to stay in a band, which noise breaks: read the states "
+             "of noisy runs with that in mind).", "",
+             "| D | n != 0 | mean abs n | mean tau_std | states |", "|---|---|---|---|---|"]
+    lines += [f"| {d:g} | {nz:.2f} | {an:.2f} | {ts:.3g} | {st} |" for d, nz, an, ts, st in rows]
+    ratio, loss = RESULTS.get("dtheta_over_d"), RESULTS.get("phase_model_loss")
+    if isinstance(ratio, float) and isinstance(loss, tuple):
+        lines += ["", f"With the measured phase diffusion D_theta = {ratio:.2f} D of an isolated "
+                  f"flagellum, the phase model's loss of order between a phase noise of "
+                  f"{loss[0]:g} and {loss[1]:g} corresponds to D between {loss[0] / ratio:.2g} "
+                  f"and {loss[1] / ratio:.2g} in Eq. 1 (the phase model's eps and omega are "
+                  "the paper's; its Gamma is the paper's sinusoid, not the reduced one)."]
+    lines.append("")
     return lines
 
 
@@ -131,6 +178,7 @@ def section_noisy_ring(quick: bool) -> list[str]:
     lost = [r[0] for r in rows if r[4] < 0.5]
     kept = [r[0] for r in rows if r[4] >= 0.5 and (not lost or r[0] < lost[0])]
     if lost and kept:
+        RESULTS["phase_model_loss"] = (max(kept), lost[0])
         lines += ["", f"Metachronal order (locked states, no slips) is lost between D = "
                   f"{max(kept):g} (locked share >= 1/2) and D = {lost[0]:g} (< 1/2)."]
     lines += ["", "![noisy ring](figures/robustness_noisy_ring.png)", ""]
@@ -224,6 +272,7 @@ def section_asymmetry(quick: bool) -> list[str]:
 
 
 SECTIONS = {"phase_diffusion": section_phase_diffusion, "noisy_ring": section_noisy_ring,
+            "simulated_ring": section_simulated_ring,
             "disorder": section_disorder, "asymmetry": section_asymmetry}
 
 
@@ -248,11 +297,11 @@ def main() -> None:
         timings.append(f"{name} {time.time() - t0:.0f} s")
         print(timings[-1], flush=True)
     lines += ["## Not measured", "",
-              "- The simulation's share of time in a twisted state and slip rate against D for a "
-              "ring of 30, the noise at which metachronal order is lost in the simulation, the "
-              "simulation's locking threshold of disordered chains (20 realisations per point) "
-              "and its direction share under asymmetry: each needs long ensembles of Eq. 1 that "
-              "did not fit in the time of this change.", "",
+              "- In the simulation: the share of time in a twisted state and the slip rate "
+              "against D (they need the noisy-run observables of issue 17, sec. 4, not built "
+              "yet), the locking threshold of disordered chains (20 realisations per point) and "
+              "the direction share and synchronization time under asymmetry: each needs long "
+              "ensembles of Eq. 1 that did not fit in the time of this change.", "",
               f"Run time of this page's sections: {', '.join(timings)}.", ""]
     args.out.write_text("\n".join(lines))
 
