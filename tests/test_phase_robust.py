@@ -49,7 +49,8 @@ GENERAL = CouplingFunction((0.3, -0.5, 0.12), (0.0, -0.7, 0.2))
 
 # ------------------------------------------------------------------ parameters
 @pytest.mark.parametrize(("noise", "spread", "asym", "name"), [
-    (-1e-3, 0.0, 0.0, "noise"), (math.inf, 0.0, 0.0, "noise"), (0.0, -0.1, 0.0, "freq_spread"),
+    (-1e-3, 0.0, 0.0, "noise"), (math.inf, 0.0, 0.0, "noise"), (1e4, 0.0, 0.0, "noise"),
+    (0.0, -0.1, 0.0, "freq_spread"), (0.0, 1.0, 0.0, "freq_spread"),
     (0.0, math.nan, 0.0, "freq_spread"), (0.0, 0.0, 1.0, "asymmetry"),
     (0.0, 0.0, -1.0, "asymmetry"), (0.0, 0.0, math.nan, "asymmetry"),
 ])
@@ -360,8 +361,9 @@ def test_cli_noisy_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> N
 
 
 @pytest.mark.parametrize(("flags", "message"), [
-    (["--noise", "-0.5"], "--noise = -0.5 is not allowed: must be a finite number D >= 0"),
-    (["--freq-spread", "-1"], "--freq-spread = -1.0 is not allowed: must be a finite number"),
+    (["--noise", "-0.5"], "--noise = -0.5 is not allowed: must be a number D in [0, 1000]"),
+    (["--freq-spread", "-1"], "--freq-spread = -1.0 is not allowed: must be a number s with"),
+    (["--freq-spread", "1"], "--freq-spread = 1.0 is not allowed: must be a number s with"),
     (["--asymmetry", "1"], "--asymmetry = 1.0 is not allowed: must satisfy -1 < a < 1"),
     (["--asymmetry", "-1.5"], "--asymmetry = -1.5 is not allowed: must satisfy -1 < a < 1"),
     (["--noise", "0.1", "--burn-in", "100"], "--burn-in = 100.0 is not allowed: must satisfy"),

@@ -23,7 +23,9 @@ from test_checkpoint import Interrupt
 
 # ------------------------------------------------------------------ parameters
 @pytest.mark.parametrize(("fields", "message"), [
-    ({"noise": -0.1}, "noise = -0.1 is not allowed: the noise intensity D must be >= 0"),
+    ({"noise": -0.1}, "noise = -0.1 is not allowed: the noise intensity D must be in [0, 1000]"),
+    ({"noise": 1e308}, "noise = 1e+308 is not allowed: the noise intensity D must be in [0,"),
+    ({"freq_spread": 1.0}, "freq_spread = 1.0 is not allowed: the frequency spread s must"),
     ({"noise": math.nan}, "noise = nan is not allowed: must be finite"),
     ({"freq_spread": -1.0}, "freq_spread = -1.0 is not allowed: the frequency spread s"),
     ({"asymmetry": 1.0}, "asymmetry = 1.0 is not allowed: the asymmetry a must satisfy -1 < a"),
@@ -32,8 +34,8 @@ from test_checkpoint import Interrupt
      "asymmetry = 0.2 is not allowed: needs coupling_range = 1"),
     ({"asymmetry": 0.9, "bc": "open", "n_flagella": 30},
      "asymmetry = 0.9 is not allowed: an open chain's mode transform has condition number"),
-    ({"freq_spread": 50.0, "n_flagella": 30},
-     "freq_spread = 50.0 is not allowed: every advection speed c (1 + s eta_j) must be > 0"),
+    ({"freq_spread": 0.9, "n_flagella": 30},
+     "freq_spread = 0.9 is not allowed: every advection speed c (1 + s eta_j) must be > 0"),
     ({"asymmetry": 0.6, "bc": "open", "n_flagella": 10, "eps": 0.66},
      "eps = 0.66 is not allowed: must satisfy 0 <= eps < 0.65"),
 ])

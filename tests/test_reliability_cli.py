@@ -56,6 +56,9 @@ ZERO_OK = NEGATIVE_OK | {
     ("simulate", "--coupling-decay"), ("ensemble", "--coupling-decay"),  # equal weights r^0
     ("simulate", "--seed"), ("ensemble", "--seed"), ("phase-model", "--seed"),
     ("demo", "--seed"),
+    # the extensions of issue 17: zero is the paper's model
+    *((cmd, flag) for cmd in ("simulate", "ensemble", "phase-model")
+      for flag in ("--noise", "--freq-spread", "--asymmetry")),
 }
 #: ... for which a huge value (1e308, 10^30) is harmless (and therefore accepted).
 HUGE_OK = {
@@ -327,7 +330,7 @@ def test_invalid_value(case: Case, tmp_path: Path, run_file: Path,
 # -- config keys -------------------------------------------------------------------------
 
 TOML_VALUES = ('"abc"', '""', "nan", "inf", "-inf", "-1", "0", "1e308", "[]", "{}", "true")
-CONFIG_ZERO_OK = {"eps", "seed", "coupling_decay"}
+CONFIG_ZERO_OK = {"eps", "seed", "coupling_decay", "noise", "freq_spread", "asymmetry"}
 CONFIG_BASE = {"model": {"n_flagella": "2", "bc": '"open"'}, "run": {"t_end": "0.4"}}
 CONFIG_CASES = [(table, f.name, v) for table, cls in (("model", ModelParams),
                                                        ("run", RunSettings))

@@ -16,6 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.types import FloatArray
 
+#: Largest noise intensity ``D`` accepted, in Eq. 1 and in the phase model (a typo guard).
+MAX_NOISE = 1e3
 #: Steps per block of draws (part of the streams' definition: do not change).
 NOISE_BLOCK = 256
 

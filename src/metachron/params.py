@@ -18,6 +18,7 @@ import numpy as np
 
 from metachron.coupling import asymmetric_eigenvalues, coupling_eigenvalues
 from metachron.errors import ParameterError
+from metachron.noise import MAX_NOISE
 from metachron.seeding import frequency_deviates
 from metachron.types import FloatArray
 
@@ -241,13 +242,14 @@ class ModelParams:
     def _check_extensions(self, n: int, coupling_range: int) -> None:
         set_ = object.__setattr__
         noise = _finite_number("noise", self.noise)
-        if noise < 0:
-            raise ParameterError("noise", self.noise, "the noise intensity D must be >= 0")
+        if not 0 <= noise <= MAX_NOISE:
+            raise ParameterError("noise", self.noise,
+                                 f"the noise intensity D must be in [0, {MAX_NOISE:g}]")
         set_(self, "noise", noise)
         spread = _finite_number("freq_spread", self.freq_spread)
-        if spread < 0:
+        if not 0 <= spread < 1:
             raise ParameterError("freq_spread", self.freq_spread,
-                                 "the frequency spread s must be >= 0")
+                                 "the frequency spread s must satisfy 0 <= s < 1")
         set_(self, "freq_spread", spread)
         a = _finite_number("asymmetry", self.asymmetry)
         if not -1 < a < 1:

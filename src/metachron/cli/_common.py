@@ -89,10 +89,10 @@ def add_robustness_arguments(group: argparse._ActionsContainer, default: float |
     """``--noise``, ``--freq-spread`` and ``--asymmetry`` (beyond the paper; 0 is the paper)."""
     group.add_argument("--noise", type=float, default=default, metavar="D",
                        help="beyond the paper: additive space-time white noise of intensity "
-                       "D >= 0 in Eq. 1 (default 0)")
+                       "0 <= D <= 1000 in Eq. 1 (default 0)")
     group.add_argument("--freq-spread", type=float, default=default, metavar="S",
                        help="beyond the paper: flagellum j advects at c (1 + s eta_j), eta_j "
-                       "standard normal from the seed; s >= 0 (default 0)")
+                       "standard normal from the seed; 0 <= s < 1 (default 0)")
     group.add_argument("--asymmetry", type=float, default=default, metavar="A",
                        help="beyond the paper: couple to j+1 with eps (1 + a), to j-1 with "
                        "eps (1 - a); -1 < a < 1 (default 0)")

@@ -26,9 +26,9 @@ if TYPE_CHECKING:
 def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     """Register ``--noise``, ``--freq-spread``, ``--asymmetry`` and ``--burn-in``."""
     p.add_argument("--noise", type=float, default=0.0, metavar="D",
-                   help="phase noise intensity D >= 0: + sqrt(2 D) dW_j (default 0)")
+                   help="phase noise intensity 0 <= D <= 1000: + sqrt(2 D) dW_j (default 0)")
     p.add_argument("--freq-spread", type=float, default=0.0, metavar="S",
-                   help="frequency spread s >= 0: omega_j = omega (1 + s eta_j) (default 0)")
+                   help="frequency spread 0 <= s < 1: omega_j = omega (1 + s eta_j) (default 0)")
     p.add_argument("--asymmetry", type=float, default=0.0, metavar="A",
                    help="coupling asymmetry -1 < a < 1: eps (1 -+ a) to j -+ 1 (default 0)")
     p.add_argument("--burn-in", type=float, default=None, metavar="T",
@@ -42,10 +42,13 @@ def is_stochastic(args: argparse.Namespace) -> bool:
 
 def check_robustness_options(args: argparse.Namespace) -> None:
     """Validate the four options; one-line :class:`ParameterError` naming the range."""
-    if not (math.isfinite(args.noise) and args.noise >= 0.0):
-        raise ParameterError("--noise", args.noise, "must be a finite number D >= 0")
-    if not (math.isfinite(args.freq_spread) and args.freq_spread >= 0.0):
-        raise ParameterError("--freq-spread", args.freq_spread, "must be a finite number s >= 0")
+    from metachron.noise import MAX_NOISE
+
+    if not (math.isfinite(args.noise) and 0.0 <= args.noise <= MAX_NOISE):
+        raise ParameterError("--noise", args.noise, f"must be a number D in [0, {MAX_NOISE:g}]")
+    if not (math.isfinite(args.freq_spread) and 0.0 <= args.freq_spread < 1.0):
+        raise ParameterError("--freq-spread", args.freq_spread,
+                             "must be a number s with 0 <= s < 1")
     if not -1.0 < args.asymmetry < 1.0:
         raise ParameterError("--asymmetry", args.asymmetry, "must satisfy -1 < a < 1")
     if args.burn_in is not None:

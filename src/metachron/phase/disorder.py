@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
-from metachron.noise import NOISE_BLOCK, standard_increments, stream_key
+from metachron.noise import MAX_NOISE, NOISE_BLOCK, standard_increments, stream_key
 from metachron.seeding import frequency_deviates
 from metachron.types import FloatArray
 
@@ -50,19 +50,20 @@ def check_robustness(noise: float, freq_spread: float, asymmetry: float) -> None
     Parameters
     ----------
     noise
-        ``D``, finite and ``>= 0``.
+        ``D``, ``0 <= D <=`` :data:`MAX_NOISE`.
     freq_spread
-        ``s``, finite and ``>= 0``.
+        ``s``, ``0 <= s < 1``.
     asymmetry
         ``a``, with ``-1 < a < 1``.
     """
     d = _real("noise", noise)
-    if not (math.isfinite(d) and d >= 0.0):
-        raise ParameterError("noise", noise, "the noise intensity D must be finite and >= 0")
+    if not (math.isfinite(d) and 0.0 <= d <= MAX_NOISE):
+        raise ParameterError("noise", noise,
+                             f"the noise intensity D must be in [0, {MAX_NOISE:g}]")
     s = _real("freq_spread", freq_spread)
-    if not (math.isfinite(s) and s >= 0.0):
+    if not (math.isfinite(s) and 0.0 <= s < 1.0):
         raise ParameterError("freq_spread", freq_spread,
-                             "the frequency spread s must be finite and >= 0")
+                             "the frequency spread s must satisfy 0 <= s < 1")
     a = _real("asymmetry", asymmetry)
     if not -1.0 < a < 1.0:
         raise ParameterError("asymmetry", asymmetry, "the asymmetry a must satisfy -1 < a < 1")
