@@ -6,7 +6,8 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
 * coordinates ``time`` (uniform, the recording interval apart), ``flagellum`` (``1..N_c``),
   ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored);
 * variable ``theta0`` (flagellum): the initial phases of Eq. (4), when known;
-* attributes: ``format``, ``format_version``, ``metachron_version``, every
+* attributes: ``format``, ``format_version``, ``metachron_version``, ``git_commit`` (of a
+  source checkout; empty for an installed package), every
   :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``, ``record_every``,
   ``t_end``, ``steps``, ``initial_condition``, ``stop_reason`` (no wall-clock value: the same
   command writes the same file).

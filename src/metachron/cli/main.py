@@ -31,7 +31,9 @@ COMMANDS: tuple[str, ...] = (
     "phase_model",
     "phase_reduce",
     "ensemble",
+    "sweep",
     "reproduce",
+    "twisted",
 )
 
 
