@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from metachron import __version__
 from metachron.finite.bloch import BlochSpectrum
 from metachron.finite.twisted import TwistedState
+from metachron.provenance import provenance as metachron_provenance
 
 FORMAT_VERSION = 1
 
@@ -19,7 +19,7 @@ FORMAT_VERSION = 1
 def provenance(command: str) -> dict[str, Any]:
     """Attributes naming the program, its version, the command and the time."""
     return {
-        "metachron_version": __version__, "format_version": FORMAT_VERSION,
+        **metachron_provenance(), "format_version": FORMAT_VERSION,
         "command": command, "python": platform.python_version(),
         "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "reference": "Wakahara & Uchida, Eq. 1 (twisted states at finite coupling); "

@@ -34,7 +34,6 @@ import scipy.integrate
 import xarray as xr
 from numpy.typing import NDArray
 
-from metachron import __version__
 from metachron.errors import NotConvergedError, ParameterError
 from metachron.model import ArrayModel
 from metachron.observers import Observer, RunContext
@@ -274,7 +273,9 @@ class PhaseReduction:
             "normalization_deviation",
         ):
             attrs[key] = float(scalars[key])
-        attrs["metachron_version"] = __version__
+        from metachron.provenance import provenance
+
+        attrs.update(provenance())  # metachron_version, git_commit
         attrs["name"] = "Gamma (numerical phase reduction)"
         attrs["reference"] = "Wakahara & Uchida, Sec. IV A, Appendix A; Eq. 24"
         ds.attrs.update(attrs)
