@@ -157,7 +157,8 @@ def test_dict_round_trip_and_unknown_key() -> None:
     p = ModelParams(n_flagella=7, bc="open", c=1.2, eps=0.3, length=9.0, dx=0.15,
                     amplitude=1e-6, seed=11)
     d = p.to_dict()
-    assert set(d) == {f.name for f in dataclasses.fields(ModelParams)}
+    # a chain's dict is the 1D one (checkpoint headers and run files as before the lattices)
+    assert set(d) == {f.name for f in dataclasses.fields(ModelParams)} - {"lattice", "shape"}
     paper_fields = {"n_flagella": 7, "bc": "open", "c": 1.2, "eps": 0.3, "length": 9.0,
                     "dx": 0.15, "amplitude": 1e-6, "seed": 11}
     assert {k: d[k] for k in paper_fields} == paper_fields

@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from metachron.coupling import ModeBasis, mode_basis
+from metachron.coupling import ModeBasis
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
 from metachron.seeding import initial_phases
@@ -30,20 +30,16 @@ class ArrayModel:
     params
         Model parameters (validated on construction of :class:`ModelParams`).
     basis
-        Eigenbasis of the coupling matrix; by default the one for ``params`` (Hartley modes
-        for a ring, sine modes for a nearest-neighbour chain, dense otherwise).
+        Eigenbasis of the coupling matrix; by default the lattice's
+        (:attr:`metachron.params.ModelParams.geometry`): Hartley modes for a ring, sine modes
+        for a nearest-neighbour chain, dense otherwise (:func:`metachron.coupling.mode_basis`),
+        and a carpet's :class:`~metachron.lattice.LatticeBasis`.
     """
 
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
         self.params = params
         self.grid = FlagellumGrid(params.length, params.dx)
-        self.basis = (
-            basis
-            if basis is not None
-            else mode_basis(
-                params.n_flagella, params.bc, params.coupling_range, params.coupling_decay
-            )
-        )
+        self.basis = basis if basis is not None else params.geometry.basis
         if self.basis.n_flagella != params.n_flagella:
             raise ValueError("basis size does not match n_flagella")
 

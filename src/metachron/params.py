@@ -12,12 +12,14 @@ import dataclasses
 import math
 import numbers
 from collections.abc import Mapping
+from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
 
 from metachron.coupling import coupling_eigenvalues
 from metachron.errors import ParameterError
+from metachron.lattice import Lattice, parse_shape
 
 ArrayBoundary = Literal["periodic", "open"]
 ARRAY_BOUNDARIES: tuple[str, ...] = ("periodic", "open")
@@ -110,6 +112,14 @@ class ModelParams:
         with weights ``r^(-p)`` (``R = 1``, the default, is the paper's Eq. 1).
     coupling_decay
         Decay exponent ``p >= 0`` of the longer-range coupling.
+    lattice
+        Geometry of the array (:class:`metachron.lattice.Lattice`): ``"chain"`` (the default,
+        the paper's 1D array of ``n_flagella`` with boundary ``bc``), ``"square"`` or ``"hex"``
+        (a 2D carpet; then ``shape`` is required, ``n_flagella`` must equal ``rows * cols`` and
+        ``bc`` is one boundary for both axes or one per axis, rows first, e.g.
+        ``"periodic,open"``). :meth:`carpet` builds a carpet's parameters.
+    shape
+        ``(rows, cols)`` of a carpet (or ``"ROWSxCOLS"``); ``None`` for a chain.
     """
 
     n_flagella: int = 30
@@ -122,6 +132,8 @@ class ModelParams:
     seed: int = 0
     coupling_range: int = 1
     coupling_decay: float = 1.0
+    lattice: str = "chain"
+    shape: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -129,7 +141,13 @@ class ModelParams:
         if not 1 <= n <= MAX_FLAGELLA:
             raise ParameterError("n_flagella", self.n_flagella, f"must be in [1, {MAX_FLAGELLA}]")
         set_(self, "n_flagella", n)
-        if self.bc not in ARRAY_BOUNDARIES:
+        carpet = self.lattice != "chain"
+        if not carpet and self.shape is not None:  # a chain's shape is (1, N_c), if given
+            shape = parse_shape(self.shape) if isinstance(self.shape, str) else self.shape
+            if tuple(shape) != (1, n):
+                raise ParameterError("shape", self.shape, f"a chain of N_c = {n} is 1x{n}")
+            set_(self, "shape", None)
+        if not carpet and self.bc not in ARRAY_BOUNDARIES:
             raise ParameterError("bc", self.bc, f"must be one of {', '.join(ARRAY_BOUNDARIES)}")
         c = _finite_number("c", self.c)
         if not 0 < c <= MAX_SPEED:
@@ -159,6 +177,22 @@ class ModelParams:
             raise ParameterError(
                 "dx", dx, f"L/dx = {n_int} intervals; must be in [8, {MAX_INTERVALS}]"
             )
+        if carpet:
+            self._check_carpet()
+        else:
+            self._check_chain_coupling(n)
+        amp = _finite_number("amplitude", self.amplitude)
+        if not 0 < amp <= 1e3:
+            raise ParameterError("amplitude", self.amplitude, "must be in (0, 1e3]")
+        set_(self, "amplitude", amp)
+        seed = _integer("seed", self.seed)
+        if not 0 <= seed < 2**63:
+            raise ParameterError("seed", self.seed, "must be an integer in [0, 2**63)")
+        set_(self, "seed", seed)
+
+    def _check_chain_coupling(self, n: int) -> None:
+        """Validate the coupling of the 1D array (range, decay, ``eps`` below its limit)."""
+        set_ = object.__setattr__
         rng = _integer("coupling_range", self.coupling_range)
         if not 1 <= rng <= max(1, n // 2):
             raise ParameterError(
@@ -186,14 +220,45 @@ class ModelParams:
                 f"({self.bc} array, N_c = {n}, coupling range {rng})",
             )
         set_(self, "eps", eps)
-        amp = _finite_number("amplitude", self.amplitude)
-        if not 0 < amp <= 1e3:
-            raise ParameterError("amplitude", self.amplitude, "must be in (0, 1e3]")
-        set_(self, "amplitude", amp)
-        seed = _integer("seed", self.seed)
-        if not 0 <= seed < 2**63:
-            raise ParameterError("seed", self.seed, "must be an integer in [0, 2**63)")
-        set_(self, "seed", seed)
+
+    def _check_carpet(self) -> None:
+        """Validate a carpet's fields through its :class:`~metachron.lattice.Lattice`."""
+        set_ = object.__setattr__
+        shape = parse_shape(self.shape) if isinstance(self.shape, str) else self.shape
+        if shape is None:
+            raise ParameterError("shape", None, f"is required for lattice {self.lattice!r} "
+                                 "(ROWSxCOLS)")
+        lat = Lattice(self.lattice, shape, self.bc,
+                      _integer("coupling_range", self.coupling_range),
+                      _finite_number("coupling_decay", self.coupling_decay))
+        if lat.n_sites != self.n_flagella:
+            raise ParameterError(
+                "n_flagella", self.n_flagella, f"must equal rows * cols = {lat.n_sites} for "
+                f"shape {lat.rows}x{lat.cols} (ModelParams.carpet sets it)"
+            )
+        bc = lat.bc[0] if lat.bc[0] == lat.bc[1] else ",".join(lat.bc)
+        for name, value in (("shape", lat.shape), ("bc", bc),
+                            ("coupling_range", lat.coupling_range),
+                            ("coupling_decay", lat.coupling_decay)):
+            set_(self, name, value)
+        set_(self, "eps", lat.check_eps(_finite_number("eps", self.eps)))
+        self.__dict__["geometry"] = lat  # the cached property's value (its basis is reused)
+
+    @cached_property
+    def geometry(self) -> Lattice:
+        """The array's :class:`~metachron.lattice.Lattice` (``Lattice.from_1d`` for a chain,
+        whose basis is :func:`metachron.coupling.mode_basis`)."""
+        return Lattice.from_1d(self.n_flagella, self.bc, self.coupling_range,
+                               self.coupling_decay)
+
+    @classmethod
+    def carpet(cls, lattice: str, shape: tuple[int, int] | str, bc: str = "periodic",
+               **fields: Any) -> ModelParams:
+        """Parameters of a ``square`` or ``hex`` carpet of ``shape`` (``n_flagella`` set to
+        ``rows * cols``); other fields as keywords."""
+        rows, cols = parse_shape(shape) if isinstance(shape, str) else shape
+        return cls(n_flagella=rows * cols, bc=bc, lattice=lattice,  # type: ignore[arg-type]
+                   shape=(rows, cols), **fields)
 
     @property
     def n_intervals(self) -> int:
@@ -205,8 +270,17 @@ class ModelParams:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form, used for netCDF attributes and JSON output."""
-        return dataclasses.asdict(self)
+        """Plain-dict form, used for netCDF attributes and JSON output.
+
+        A chain's dict has no ``lattice`` and ``shape`` (it is the 1D form, as before the
+        lattices); a carpet's ``shape`` is ``"ROWSxCOLS"``.
+        """
+        out = dataclasses.asdict(self)
+        if self.shape is None:
+            del out["lattice"], out["shape"]
+        else:
+            out["shape"] = f"{self.shape[0]}x{self.shape[1]}"
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ModelParams:

@@ -33,8 +33,10 @@ from metachron.simulate import total_steps
 SAMPLES_DIRNAME = "samples"
 #: Largest number of samples per (N_c, bc) accepted (a guard against typos).
 MAX_SAMPLES = 1_000_000
-#: Model fields that vary per sample: its identity ``(N_c, bc)`` and its derived seed.
-PER_SAMPLE_FIELDS: tuple[str, ...] = ("n_flagella", "bc", "seed")
+#: Model fields that vary per sample: its identity ``(N_c, bc)`` and its derived seed, and the
+#: geometry fields ``lattice`` and ``shape`` (an ensemble's samples are chains; carpets are not
+#: yet sampled by ensembles).
+PER_SAMPLE_FIELDS: tuple[str, ...] = ("n_flagella", "bc", "seed", "lattice", "shape")
 #: Model fields shared by all samples: every :class:`ModelParams` field but the per-sample ones
 #: (derived from the dataclass, so that a new model field reaches every sample and the hash).
 SHARED_MODEL_FIELDS: tuple[str, ...] = tuple(
