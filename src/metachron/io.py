@@ -4,10 +4,12 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
 
 * variable ``h`` (float64), dimensions ``(time, flagellum, xi)``: the transverse displacement;
 * coordinates ``time`` (uniform, the recording interval apart), ``flagellum`` (``1..N_c``),
-  ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored);
+  ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored),
+  ``row`` and ``col`` (flagellum): each flagellum's lattice site, 0-based;
 * variable ``theta0`` (flagellum): the initial phases of Eq. (4), when known;
 * attributes: ``format``, ``format_version``, ``metachron_version``, every
-  :class:`~metachron.params.ModelParams` field, ``scheme``, ``dt``, ``record_every``,
+  :class:`~metachron.params.ModelParams` field, the lattice's ``lattice``, ``shape``,
+  ``bc_rows``, ``bc_cols`` (:mod:`metachron.runfile`), ``scheme``, ``dt``, ``record_every``,
   ``t_end``, ``steps``, ``initial_condition``, ``stop_reason`` (no wall-clock value: the same
   command writes the same file).
 

@@ -429,6 +429,17 @@ class Lattice:
                    int(attrs.get("coupling_range", 1)), float(attrs.get("coupling_decay", 1.0)))
 
 
+def run_lattice(attrs: Mapping[str, Any]) -> Lattice:
+    """The lattice of a run file from its attributes: :meth:`Lattice.from_attrs`, or for a
+    file written before the lattices (no ``lattice`` attribute) the 1D array of its
+    ``n_flagella`` and ``bc``."""
+    if "lattice" in attrs:
+        return Lattice.from_attrs(attrs)
+    return Lattice.from_1d(int(attrs["n_flagella"]), str(attrs["bc"]),
+                           int(attrs.get("coupling_range", 1)),
+                           float(attrs.get("coupling_decay", 1.0)))
+
+
 def _hartley_axis(x: FloatArray, axis: int) -> FloatArray:
     """Orthonormal discrete Hartley transform (self-inverse) along ``axis``."""
     f = scipy.fft.fft(x, axis=axis, norm="ortho")

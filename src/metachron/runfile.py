@@ -2,8 +2,12 @@
 
 A run file holds the recorded waveforms ``h_j(xi, t)`` of one simulation of Eq. (1): the
 variable ``h`` with dims ``(time, flagellum, xi)``, coordinates ``time`` (uniform, increasing;
-spacing = record interval), ``flagellum`` (``1..N_c``) and ``xi`` (``i dx``, ``i = 1..n``; the
-hinged end ``xi = 0`` where ``h = 0`` is not stored), and the model parameters as attributes.
+spacing = record interval), ``flagellum`` (``1..N_c``, the lattice's flat site index plus one)
+and ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0`` where ``h = 0`` is not stored),
+and the model parameters as attributes. Since the lattices (:mod:`metachron.lattice`) a file
+also holds the coordinates ``row(flagellum)`` and ``col(flagellum)`` (0-based, row-major) and
+the attributes of :data:`LATTICE_ATTRS`; a file without them is a 1D array (files written
+before them still load).
 
 A leaf module (numpy and xarray only): :mod:`metachron.io` validates with it on reading and
 writing, and the observables on analysis.
@@ -12,6 +16,7 @@ writing, and the observables on analysis.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -35,6 +40,13 @@ REQUIRED_ATTRS: tuple[str, ...] = (
     "dx",
     "record_every",
 )
+#: Array boundaries per axis, and lattice kinds (as :mod:`metachron.lattice`, which this leaf
+#: module does not import).
+BOUNDARIES: tuple[str, ...] = ("periodic", "open")
+LATTICE_KINDS: tuple[str, ...] = ("chain", "square", "hex")
+#: Attributes of the geometry (:meth:`metachron.lattice.Lattice.to_attrs`), written since the
+#: lattices; a file without ``lattice`` is a 1D array.
+LATTICE_ATTRS: tuple[str, ...] = ("lattice", "shape", "bc_rows", "bc_cols")
 #: Fewest recorded frames a run file holds (the analysis asks for three beat periods more).
 MIN_FRAMES = 1
 
@@ -58,12 +70,42 @@ def _check_attrs(ds: xr.Dataset) -> None:
         raise RunFileError(
             f"not a run file: format = {ds.attrs['format']!r}, expected {RUN_FORMAT!r}"
         )
-    if ds.attrs["bc"] not in ("periodic", "open"):
+    carpet = ds.attrs.get("lattice", "chain") != "chain"  # a carpet's bc may be per axis
+    if ds.attrs["bc"] not in BOUNDARIES and not (
+        carpet and ds.attrs["bc"] in ("periodic,open", "open,periodic")
+    ):
         raise RunFileError(f"attribute 'bc' = {ds.attrs['bc']!r} is not 'periodic' or 'open'")
     for name in ("n_flagella", "c", "eps", "length", "dx", "record_every"):
         _number_attr(ds, name)
     if _number_attr(ds, "dx") <= 0 or _number_attr(ds, "record_every") <= 0:
         raise RunFileError("attributes 'dx' and 'record_every' must be positive")
+
+
+def _check_lattice(ds: xr.Dataset) -> None:
+    """The optional lattice attributes and ``row``/``col`` coordinates (format docstring)."""
+    attrs = ds.attrs
+    if "lattice" not in attrs:  # written before the lattices: the 1D array
+        return
+    missing = [k for k in LATTICE_ATTRS if k not in attrs]
+    if missing:
+        raise RunFileError(f"lattice run file lacks the attribute(s) {', '.join(missing)}")
+    if attrs["lattice"] not in LATTICE_KINDS:
+        raise RunFileError(f"attribute 'lattice' = {attrs['lattice']!r} is not one of "
+                           f"{', '.join(LATTICE_KINDS)}")
+    for key in ("bc_rows", "bc_cols"):
+        if attrs[key] not in BOUNDARIES:
+            raise RunFileError(f"attribute {key!r} = {attrs[key]!r} is not 'periodic' or 'open'")
+    match = re.fullmatch(r"(\d+)x(\d+)", str(attrs["shape"]))
+    n_flagella = round(_number_attr(ds, "n_flagella"))
+    if match is None or int(match[1]) * int(match[2]) != n_flagella:
+        raise RunFileError(f"attribute 'shape' = {attrs['shape']!r} is not ROWSxCOLS with "
+                           f"ROWS * COLS = n_flagella = {n_flagella}")
+    cols = int(match[2])
+    for name, expected in zip(("row", "col"), np.divmod(np.arange(n_flagella), cols),
+                              strict=True):
+        if name in ds.coords and not np.array_equal(ds[name].values, expected):
+            raise RunFileError(f"coordinate {name!r} is not the row-major site's {name} "
+                               f"for shape {attrs['shape']}")
 
 
 def _check_h(ds: xr.Dataset) -> None:
@@ -125,5 +167,6 @@ def validate_run_dataset(ds: xr.Dataset) -> None:
         raise RunFileError(f"not a run file: got {type(ds).__name__}, expected an xarray Dataset")
     _check_attrs(ds)
     _check_h(ds)
+    _check_lattice(ds)
     _check_coords(ds)
 

@@ -157,6 +157,7 @@ class SimulationResult:
             "format_version": RUN_FORMAT_VERSION,
             "metachron_version": __version__,
             **self.params.to_dict(),
+            **self.params.geometry.to_attrs(),
             "scheme": self.scheme,
             "dt": self.dt,
             "record_every": self.record_every,
@@ -169,9 +170,12 @@ class SimulationResult:
     def to_dataset(self) -> xr.Dataset:
         """The run as an :class:`xarray.Dataset` in the run-file format (:mod:`metachron.io`)."""
         n_flag = self.params.n_flagella
+        row, col = self.params.geometry.row_col(np.arange(n_flag))
         coords = {
             "time": ("time", self.times, {"long_name": "time t"}),
             "flagellum": ("flagellum", np.arange(1, n_flag + 1), {"long_name": "index j"}),
+            "row": ("flagellum", row, {"long_name": "lattice row (0-based)"}),
+            "col": ("flagellum", col, {"long_name": "lattice column (0-based)"}),
             "xi": ("xi", self.xi, {"long_name": "arclength xi"}),
         }
         data: dict[str, Any] = {
