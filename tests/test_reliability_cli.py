@@ -82,6 +82,8 @@ STRINGS = {
     ("ensemble", "--n-flagella"): ("", "abc", "nan", "1e308", "-1", "0", "1", "4,4", "1.5",
                                    "4,,6", "1" + "0" * 30),
     ("ensemble", "--bc"): ("", "bogus", "periodic,periodic", "periodic;open"),
+    ("simulate", "--bc"): ("", "bogus", "periodic,open", "periodic;open"),  # a chain: one
+    ("simulate", "--shape"): ("", "0x4", "4x", "abc", "4x4"),  # without --lattice square|hex
     ("ensemble", "--scheduler"): ("bogus", "tcp://127.0.0.1:1"),
     ("reproduce", "--scheduler"): ("bogus",),
 }

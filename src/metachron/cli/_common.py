@@ -8,6 +8,8 @@ import math
 import sys
 from typing import Any
 
+from metachron.errors import ParameterError
+from metachron.lattice import KINDS, parse_shape
 from metachron.params import ModelParams
 
 MODEL_DEFAULTS = ModelParams()
@@ -24,7 +26,19 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"number of flagella N_c >= 1 (default {d.n_flagella})",
     )
     g.add_argument(
-        "--bc", choices=("periodic", "open"), help=f"array boundary along nu (default {d.bc})"
+        "--bc",
+        metavar="BC",
+        help=f"array boundary: periodic or open (default {d.bc}); on a carpet one for both "
+        "axes or one per axis, rows first (periodic,open)",
+    )
+    g.add_argument(
+        "--lattice",
+        choices=KINDS,
+        help="geometry: chain (default, the 1D array of --n-flagella), or a carpet: square "
+        "or hex (with --shape)",
+    )
+    g.add_argument(
+        "--shape", metavar="ROWSxCOLS", help="a carpet's rows and columns, e.g. 16x16"
     )
     g.add_argument("--eps", type=float, help=f"coupling strength eps (default {d.eps})")
     g.add_argument("--c", type=float, help=f"advection speed c (default {d.c})")
@@ -90,8 +104,24 @@ def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
         "seed",
         "coupling_range",
         "coupling_decay",
+        "lattice",
+        "shape",
     )
     return {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+
+
+def complete_geometry(fields: dict[str, Any]) -> dict[str, Any]:
+    """Model fields with a carpet's ``n_flagella`` set from its ``shape`` (when not given),
+    and the 1D defaults refused for a carpet (one line each)."""
+    kind = fields.get("lattice", "chain")
+    if kind == "chain" and "shape" in fields:
+        raise ParameterError("--shape", fields["shape"], "needs --lattice square or hex")
+    if kind != "chain":
+        if "shape" not in fields:
+            raise ParameterError("--shape", None, f"is required with --lattice {kind}")
+        rows, cols = parse_shape(fields["shape"])
+        fields = {"n_flagella": rows * cols, **fields}
+    return fields
 
 
 def print_json(obj: Any) -> None:

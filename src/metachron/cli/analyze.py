@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
+
+import xarray as xr
 
 from metachron.cli._common import print_json
+from metachron.errors import ParameterError
 from metachron.io import check_writable, read_run, write_dataset
+from metachron.lattice import run_lattice
 from metachron.observables import Analysis, analyze
+from metachron.observables.carpet_run import PHASE_DEFINITION, analyze_carpet_run
 from metachron.observables.states import TOL_PERIOD_FRACTION, TOL_PHASE, WINDOW_PERIODS
 from metachron.runfile import validate_run_dataset
 
@@ -20,7 +26,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         description="Measure omega (Fourier transform of the run's last quarter), the delays "
         "tau_j(t) of Eq. (5), their steady mean tau_s, the convergence time and the state "
         "(in-phase, metachronal with winding number n and Eq. (7)'s 2 pi n/(omega N_c), "
-        "chevron, unsynchronized).",
+        "chevron, unsynchronized). On a carpet (square or hex lattice): omega, the delays per "
+        "lattice direction (tau_s_row, tau_s_col, tau_s_diag), the state (in-phase, "
+        "plane-wave, defects, unsynchronized), the wave vector [m, n] and the phase "
+        "singularities, from the phase of each flagellum's free end.",
     )
     p.add_argument("run", type=Path, metavar="RUN.nc", help="run file written by 'simulate'")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -84,12 +93,47 @@ def summary(result: Analysis) -> str:
     return "\n".join(lines)
 
 
+def carpet_report(ds: xr.Dataset, args: argparse.Namespace) -> dict[str, Any]:
+    """The JSON object of ``analyze`` on a carpet (:mod:`metachron.observables.carpet_run`)."""
+    result, lattice = analyze_carpet_run(ds, window=args.window, tol=args.tol,
+                                         tol_phase=args.tol_phase, omega=args.omega)
+    return {**result.to_dict(), "lattice": lattice.kind, "shape": list(lattice.shape),
+            "bc": list(lattice.bc), "n_flagella": lattice.n_sites,
+            "phase_definition": PHASE_DEFINITION}
+
+
+def carpet_summary(report: dict[str, Any]) -> str:
+    """A readable multi-line summary of :func:`carpet_report`."""
+    rows, cols = report["shape"]
+    lines = [f"carpet           {report['lattice']} {rows}x{cols} {','.join(report['bc'])}",
+             f"omega            {report['omega']:.6g}",
+             f"state            {report['state']}",
+             *(f"{key:<17}{report[key]:.6g}" for key in report if key.startswith("tau_s_")),
+             f"wave vector      {report['wave_vector']}",
+             f"defects          {report['n_defects']}"]
+    if report["converged"]:
+        lines.append(f"converged        yes, from t = {report['t_converged']:.4g}")
+    else:
+        lines.append("converged        NO")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse one run file; print JSON or a summary; optionally write the delays."""
     if args.delays_out is not None:
         check_writable(args.delays_out)
     ds = read_run(args.run)
     validate_run_dataset(ds)
+    if run_lattice(ds.attrs).kind != "chain":
+        if args.delays_out is not None:
+            raise ParameterError("--delays-out", str(args.delays_out),
+                                 "only for a 1D run (a carpet's delays are per direction)")
+        report = carpet_report(ds, args)
+        if args.json:
+            print_json(report)
+        else:
+            print(carpet_summary(report))
+        return 0
     result = analyze(
         ds, window=args.window, tol=args.tol, tol_phase=args.tol_phase, omega=args.omega
     )

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from metachron.errors import ParameterError
 from metachron.io import atomic_path, check_writable, read_run
+from metachron.lattice import run_lattice
 from metachron.observables import analyze
 from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
@@ -22,7 +23,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help="draw a snapshot of the waveforms and/or the kymograph of tau_j(t)",
         description="Snapshot: every waveform h_j(xi) at the frame nearest T, drawn at "
         "nu = j d + h_j (Figs. 2a,b, 4a). Kymograph: tau_j(t) of Eq. (5), time horizontal, "
-        "pair j vertical (Figs. 2c,d, 4b). Both options: two panels.",
+        "pair j vertical (Figs. 2c,d, 4b). Both options: two panels. On a carpet (square or "
+        "hex): the phase field at the frame nearest T (default the last), one cell per "
+        "flagellum coloured by the phase of its free end, defects marked.",
     )
     p.add_argument("run", type=Path, metavar="RUN.nc", help="run file written by 'simulate'")
     p.add_argument(
@@ -56,10 +59,22 @@ def run(args: argparse.Namespace) -> int:
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)
-    delays = analyze(ds).delays if args.kymograph else None
-    from metachron.plotting.array import array_figure
+    lattice = run_lattice(ds.attrs)
+    if lattice.kind != "chain":
+        if args.kymograph:
+            raise ParameterError("--kymograph", True, "only for a 1D run; a carpet draws its "
+                                 "phase snapshot (--snapshot T)")
+        from metachron.observables.carpet_run import carpet_phase_field
+        from metachron.plotting.carpet import phase_field_figure
 
-    fig = array_figure(ds, snapshot=args.snapshot, delays=delays, spacing=args.spacing)
+        time, theta = carpet_phase_field(ds, args.snapshot)
+        fig = phase_field_figure(theta, lattice)
+        fig.axes[0].set_title(f"{fig.axes[0].get_title()}, t = {time:.4g}")
+    else:
+        delays = analyze(ds).delays if args.kymograph else None
+        from metachron.plotting.array import array_figure
+
+        fig = array_figure(ds, snapshot=args.snapshot, delays=delays, spacing=args.spacing)
     with atomic_path(args.output) as tmp:
         fig.savefig(tmp, format=suffix[1:], dpi=150)
     return 0

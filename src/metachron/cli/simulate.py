@@ -6,7 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from metachron.cli._common import add_model_arguments, model_overrides, print_json
+from metachron.cli._common import (
+    add_model_arguments,
+    complete_geometry,
+    model_overrides,
+    print_json,
+)
 from metachron.config import RunSettings, load_config
 from metachron.errors import MetachronError
 from metachron.io import check_writable, checkpoint_path_for, read_run, write_run
@@ -86,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     for key in ("t_end", "dt", "scheme", "record_every", "checkpoint_every"):
         if getattr(args, key) is not None:
             run_fields[key] = getattr(args, key)
-    params = ModelParams.from_dict(model_fields)
+    params = ModelParams.from_dict(complete_geometry(model_fields))
     settings = RunSettings(**run_fields)
     if args.resume and settings.checkpoint_every is None:
         raise MetachronError("--resume needs --checkpoint-every (the checkpoint interval)")
@@ -127,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         )
     else:
         print(
-            f"wrote {args.out}: N_c = {params.n_flagella} ({params.bc}), "
+            f"wrote {args.out}: N_c = {params.n_flagella} ({params.geometry.describe()}), "
             f"t = 0..{result.steps * result.dt:g}, "
             f"{result.steps} steps of {result.scheme} dt = {result.dt:g}, "
             f"{result.diagnostics['wall_seconds']:.1f} s",

@@ -116,7 +116,7 @@ def _json_number(value: Any) -> Any:
     return value
 
 
-def _omega_of_tail(ds: xr.Dataset, record_interval: float, tail_fraction: float) -> float:
+def omega_of_tail(ds: xr.Dataset, record_interval: float, tail_fraction: float) -> float:
     """``omega`` of the last ``tail_fraction`` of the run, widened to >= 3 periods."""
     h = ds["h"].values
     n_time = h.shape[0]
@@ -184,7 +184,7 @@ def analyze(
     time = np.asarray(ds["time"].values, dtype=float)
     record_interval = float(np.mean(np.diff(time)))
     if omega is None:
-        omega = _omega_of_tail(ds, record_interval, tail_fraction)
+        omega = omega_of_tail(ds, record_interval, tail_fraction)
     elif not 0 < omega < math.pi / record_interval:
         raise ParameterError(
             "omega", omega, f"in (0, {math.pi / record_interval:.6g}) (below the Nyquist limit)"
