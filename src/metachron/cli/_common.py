@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
 import sys
+from pathlib import Path
 from typing import Any
 
 from metachron.errors import ParameterError
@@ -13,6 +16,32 @@ from metachron.lattice import KINDS, parse_shape
 from metachron.params import ModelParams
 
 MODEL_DEFAULTS = ModelParams()
+
+
+def output_file(text: str) -> Path:
+    """``type=`` of an option naming an output *file*: ``DIR/`` is refused, not written as a
+    file named ``DIR`` (``pathlib`` drops the trailing separator)."""
+    if text.endswith(("/", os.sep)) or (os.altsep and text.endswith(os.altsep)):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} names a folder; give a file name, e.g. {text.rstrip('/' + os.sep)}/run.nc"
+        )
+    return Path(text)
+
+
+#: A Dask scheduler address: ``[PROTOCOL://]HOST:PORT`` (tcp, tls, ucx, ws, wss) or ``inproc://...``.
+SCHEDULER_ADDRESS = re.compile(
+    r"^((tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):\d{1,5}/?$|^inproc://\S+$"
+)
+
+
+def scheduler_address(text: str) -> str:
+    """``type=`` of ``--scheduler``: refuse what cannot be an address before Dask tries it (a
+    malformed one made ``distributed`` time out for 20 s and print a traceback)."""
+    if not SCHEDULER_ADDRESS.match(text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a Dask scheduler address; expected tcp://HOST:PORT"
+        )
+    return text
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +52,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "--n-flagella",
         type=int,
         metavar="N",
-        help=f"number of flagella N_c >= 1 (default {d.n_flagella})",
+        help=f"number of flagella N_c >= 1 (default {d.n_flagella}; analyze needs N_c >= 2)",
     )
     g.add_argument(
         "--bc",
@@ -80,6 +109,7 @@ def add_execution_arguments(group: argparse._ActionsContainer) -> None:
     group.add_argument(
         "--scheduler",
         metavar="ADDRESS",
+        type=scheduler_address,
         default=None,
         help="run the samples on the Dask distributed scheduler at ADDRESS (tcp://HOST:PORT)",
     )
@@ -124,8 +154,17 @@ def complete_geometry(fields: dict[str, Any]) -> dict[str, Any]:
     return fields
 
 
-def print_json(obj: Any) -> None:
-    """Print one JSON object on stdout (NaN and infinity written as null)."""
+#: Version of the ``--json`` output of every command (docs/guide/cli.md); a key that changes
+#: meaning or goes away raises it.
+JSON_FORMAT_VERSION = 1
+
+
+def print_json(obj: dict[str, Any]) -> None:
+    """Print a command's ``--json`` object on stdout, the same way for every command.
+
+    Indented by two spaces, keys sorted, NaN and infinity written as null, and a
+    ``format_version`` key (:data:`JSON_FORMAT_VERSION`) added.
+    """
 
     def clean(x: Any) -> Any:
         if isinstance(x, float) and not math.isfinite(x):
@@ -136,5 +175,6 @@ def print_json(obj: Any) -> None:
             return [clean(v) for v in x]
         return x
 
-    json.dump(clean(obj), sys.stdout, indent=2, sort_keys=True)
+    json.dump(clean({**obj, "format_version": JSON_FORMAT_VERSION}), sys.stdout, indent=2,
+              sort_keys=True)
     sys.stdout.write("\n")

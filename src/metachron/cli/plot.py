@@ -6,21 +6,24 @@ import argparse
 import math
 from pathlib import Path
 
+from metachron.cli._common import output_file
 from metachron.errors import ParameterError
-from metachron.io import atomic_path, check_writable, read_run
+from metachron.io import atomic_path, check_distinct, check_writable, read_run
 from metachron.lattice import run_lattice
-from metachron.observables import analyze
 from metachron.plotting import DEFAULT_SPACING
 from metachron.runfile import validate_run_dataset
 
 FORMATS = (".png", ".pdf")
+
+#: One-line summary in ``metachron --help``.
+HELP = "draw a snapshot of the waveforms and/or the kymograph of tau_j(t)"
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``plot``."""
     p = subparsers.add_parser(
         "plot",
-        help="draw a snapshot of the waveforms and/or the kymograph of tau_j(t)",
+        help=HELP,
         description="Snapshot: every waveform h_j(xi) at the frame nearest T, drawn at "
         "nu = j d + h_j (Figs. 2a,b, 4a). Kymograph: tau_j(t) of Eq. (5), time horizontal, "
         "pair j vertical (Figs. 2c,d, 4b). Both options: two panels. On a carpet (square or "
@@ -40,7 +43,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         help=f"display spacing d between flagella along nu (default {DEFAULT_SPACING})",
     )
     p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="FILE", help="FILE.png or FILE.pdf"
+        "-o", "--output", type=output_file, required=True, metavar="FILE",
+        help="FILE.png or FILE.pdf"
     )
     p.set_defaults(func=run)
 
@@ -56,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--snapshot", args.snapshot, "a finite time (nearest frame drawn)")
     if not 0 < args.spacing <= 1e6:
         raise ParameterError("--spacing", args.spacing, "positive, at most 1e6")
+    check_distinct("--output", args.output, args.run)
     check_writable(args.output)
     ds = read_run(args.run)
     validate_run_dataset(ds)
@@ -71,9 +76,10 @@ def run(args: argparse.Namespace) -> int:
         fig = phase_field_figure(theta, lattice)
         fig.axes[0].set_title(f"{fig.axes[0].get_title()}, t = {time:.4g}")
     else:
-        delays = analyze(ds).delays if args.kymograph else None
+        from metachron.observables import analyze
         from metachron.plotting.array import array_figure
 
+        delays = analyze(ds).delays if args.kymograph else None
         fig = array_figure(ds, snapshot=args.snapshot, delays=delays, spacing=args.spacing)
     with atomic_path(args.output) as tmp:
         fig.savefig(tmp, format=suffix[1:], dpi=150)
