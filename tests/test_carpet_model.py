@@ -65,7 +65,10 @@ def test_carpet_phases_are_drawn_for_the_flat_site_index() -> None:
     np.testing.assert_allclose(run.h[0], h0, rtol=0, atol=1e-14 * np.abs(h0).max())
 
 
-@pytest.mark.parametrize(("kind", "shape", "z"), [("square", (3, 4), 4), ("hex", (3, 4), 6)])
+@pytest.mark.parametrize(("kind", "shape", "z"), [
+    ("square", (3, 4), 4), ("hex", (3, 4), 6),
+    ("square", (8, 8), 4),  # 64 sites: the physical torus path (schemes/torus.py)
+])
 def test_in_phase_carpet_beats_at_the_rescaled_isolated_frequency(
     kind: str, shape: tuple[int, int], z: int
 ) -> None:

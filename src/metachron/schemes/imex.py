@@ -14,7 +14,7 @@ import numpy as np
 
 from metachron.coupling import MatrixBasis
 from metachron.model import ArrayModel
-from metachron.schemes import embedding
+from metachron.schemes import embedding, torus
 from metachron.schemes.base import Stepper, register
 from metachron.schemes.embedding import PhysicalSBDF2
 from metachron.schemes.kernels import (
@@ -26,6 +26,7 @@ from metachron.schemes.kernels import (
     sbdf2_advance,
     sbdf2_rhs,
 )
+from metachron.schemes.torus import PhysicalTorusSBDF2
 from metachron.types import FloatArray
 
 #: Largest dt accepted by the IMEX schemes on any grid. The implicit part is unconditionally
@@ -128,14 +129,16 @@ class SBDF2(_TwoStep):
     FFT-friendly length with a low-rank correction for the links in which it differs from the
     array (:class:`metachron.schemes.embedding.PhysicalSBDF2`): linear in ``N_c`` where the
     array's own mode transform is not. The state is then the physical ``h, h_prev,
-    cubic_prev`` (also in checkpoints); :attr:`u` is derived from it.
+    cubic_prev`` (also in checkpoints); :attr:`u` is derived from it. A large periodic carpet
+    (:func:`metachron.schemes.torus.applies`) steps in physical space the same way, with the
+    torus's 2D Hartley solve (:class:`metachron.schemes.torus.PhysicalTorusSBDF2`).
 
     Parameters
     ----------
     model, dt, h0
         As for :class:`~metachron.schemes.base.Stepper`.
     embed
-        Allow the ring-embedded physical path (``False`` keeps every step in the mode basis).
+        Allow the physical paths (``False`` keeps every step in the mode basis).
     """
 
     order: ClassVar[int] = 2
@@ -155,6 +158,8 @@ class SBDF2(_TwoStep):
         )
         if embed and embedding.applies(model):
             self._ring = PhysicalSBDF2(model, self.dt)
+        elif embed and torus.applies(model):  # a periodic carpet: its 2D Hartley solve
+            self._ring = PhysicalTorusSBDF2(model, self.dt)
 
     # -- the state: modal, or physical on the embedded path ----------------------------
     def _started_ring(self) -> PhysicalSBDF2 | None:

@@ -267,6 +267,27 @@ def embedded_solve(
     hartley_last(y, x)
 
 
+@numba.njit(inline="always")
+def cubic_and_history_row(ht: FloatArray, hpt: FloatArray, i: int, inv_dx2: float,
+                          cubic: FloatArray, g: FloatArray) -> None:
+    """Row ``xi_i`` of a flagella-last state ``ht`` (``(n, N)``): the explicit term
+    ``cubic = (h_xixi)^3`` and the BDF2 history ``g = 4 h - h_prev``; ``hpt`` (``h_prev``)
+    then takes ``h``'s row (the physical paths' shared first stage of a step)."""
+    n, N = ht.shape
+    if i == 0:
+        for j in range(N):
+            cubic[j] = curvature_cubed_at_hinge(ht[0, j], ht[1, j], inv_dx2)
+    elif i == n - 1:
+        for j in range(N):
+            cubic[j] = 0.0
+    else:
+        for j in range(N):
+            cubic[j] = curvature_cubed(ht[i - 1, j], ht[i, j], ht[i + 1, j], inv_dx2)
+    for j in range(N):
+        g[j] = bdf2_history(ht[i, j], hpt[i, j])
+        hpt[i, j] = ht[i, j]
+
+
 @numba.njit(cache=True, nogil=True)
 def sbdf2_physical_advance(
     h: FloatArray,
@@ -304,19 +325,7 @@ def sbdf2_physical_advance(
         cpt = c_prev[s].T.copy()
         for _ in range(n_steps):
             for i in range(n):
-                if i == 0:
-                    for j in range(N):
-                        cubic[j] = curvature_cubed_at_hinge(ht[0, j], ht[1, j], inv_dx2)
-                elif i == n - 1:
-                    for j in range(N):
-                        cubic[j] = 0.0
-                else:
-                    for j in range(N):
-                        cubic[j] = curvature_cubed(ht[i - 1, j], ht[i, j], ht[i + 1, j],
-                                                   inv_dx2)
-                for j in range(N):
-                    g[j] = bdf2_history(ht[i, j], hpt[i, j])
-                    hpt[i, j] = ht[i, j]
+                cubic_and_history_row(ht, hpt, i, inv_dx2, cubic, g)
                 wrap_first = g[N - 1] if periodic else 0.0
                 wrap_last = g[0] if periodic else 0.0
                 x[i, 0] = g[0] - eps * (g[1] + wrap_first) + two_dt * ab2_extrapolation(

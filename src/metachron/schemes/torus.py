@@ -1,0 +1,172 @@
+"""Periodic carpets stepped in physical space: SBDF2 with the torus's 2D Hartley solve.
+
+On a periodic square or hexagonal lattice (a torus) the coupling ``A`` is diagonal in the 2D
+Hartley modes of :class:`metachron.lattice.LatticeBasis` (eigenvalues ``lambda_k``), so the
+implicit SBDF2 system of every step,
+
+    [3 (I - eps A) - 2 dt L] h^{n+1} = (I - eps A)(4 h^n - h^{n-1}) + 2 dt (2 N^n - N^{n-1}),
+
+is, mode by mode, the pentadiagonal ``[3 (1 - eps lambda_k) - 2 dt L]`` of one flagellum: the
+1D ring's physical path (:class:`metachron.schemes.embedding.PhysicalSBDF2`) with the ring's
+Hartley FFT replaced by the torus's 2D one (one ``rfft2`` per grid point ``xi_i``; the ring
+never needs a correction). The state is held flagella-last, ``(n, rows * cols)``, so that the
+stencils, the neighbour sums of ``A`` and the substitutions all run along contiguous sites.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from metachron.coupling import ModeBasis
+from metachron.lattice import LatticeBasis
+from metachron.model import ArrayModel
+from metachron.schemes.embedding import STATE_KEYS, PhysicalSBDF2
+from metachron.schemes.kernels import (
+    SBDF2_A,
+    SBDF2_B,
+    ab2_extrapolation,
+    banded_lu,
+    cubic_and_history_row,
+    interleave_bands,
+    solve_modes,
+)
+from metachron.types import FloatArray, IntArray
+
+#: Smallest carpet stepped in physical space (the ring's :data:`~metachron.schemes.embedding.
+#: MIN_RING`); smaller ones keep the modal path.
+MIN_SITES = 64
+
+
+def applies(model: ArrayModel) -> bool:
+    """Whether SBDF2 on ``model`` runs as :class:`PhysicalTorusSBDF2`: a carpet with every
+    axis periodic and coupled (its basis the 2D Hartley transform) and at least
+    :data:`MIN_SITES` flagella. Depends only on the parameters."""
+    basis: ModeBasis = model.basis
+    return (isinstance(basis, LatticeBasis) and basis.transforms == ("hartley2",)
+            and min(basis.lattice.shape) > 1 and basis.n_flagella >= MIN_SITES)
+
+
+@numba.njit(cache=True, nogil=True)
+def hartley2_last(x: FloatArray, out: FloatArray, rows: int, cols: int) -> None:
+    """The orthonormal 2D Hartley transform of every row ``x[i]`` read as a ``rows x cols``
+    grid (``x, out``: ``(n, rows * cols)``, row-major sites), from one ``rfft2`` per row:
+    ``H = Re F - Im F``, with ``F[k1, k2] = conj(F[-k1, -k2])`` above ``cols / 2``."""
+    n = x.shape[0]
+    spectrum = np.fft.rfft2(x.reshape(n, rows, cols))
+    half = spectrum.shape[2]
+    scale = 1.0 / math.sqrt(rows * cols)
+    for i in range(n):
+        for k1 in range(rows):
+            base = k1 * cols
+            for k2 in range(half):
+                f = spectrum[i, k1, k2]
+                out[i, base + k2] = (f.real - f.imag) * scale
+            mirror = (rows - k1) % rows
+            for k2 in range(half, cols):
+                f = spectrum[i, mirror, cols - k2]
+                out[i, base + k2] = (f.real + f.imag) * scale
+
+
+@numba.njit(inline="always")
+def add_shifted(acc: FloatArray, g: FloatArray, w: float, dr: int, dc: int, rows: int,
+                cols: int) -> None:
+    """``acc[(r, c)] += w g[(r + dr, c + dc)]`` on the torus (row-major sites): per row two
+    contiguous runs, so that the loops vectorise."""
+    shift = dc % cols
+    for r in range(rows):
+        dst = r * cols
+        src = ((r + dr) % rows) * cols
+        for c in range(cols - shift):
+            acc[dst + c] += w * g[src + c + shift]
+        for c in range(cols - shift, cols):
+            acc[dst + c] += w * g[src + c + shift - cols]
+
+
+@numba.njit(cache=True, nogil=True)
+def sbdf2_torus_steps(
+    ht: FloatArray,
+    hpt: FloatArray,
+    cpt: FloatArray,
+    eps: float,
+    weights: FloatArray,
+    displacements: IntArray,
+    rows: int,
+    cols: int,
+    bands_t: FloatArray,
+    dt: float,
+    inv_dx2: float,
+    n_steps: int,
+) -> None:
+    """Advance SBDF2 on a torus by ``n_steps`` steps in physical space, in place.
+
+    ``ht, hpt`` and the previous cubic term ``cpt``: flagella-last, ``(n, N_c)``.
+    ``displacements`` (``(D, 2)``, ``(dr, dc)``) and ``weights`` are the kernel's half-set of
+    displacements, so ``(A g)_(r, c) = sum_d w_d (g_(r + dr, c + dc) + g_(r - dr, c - dc))``
+    (wrapped); ``bands_t``: the factors of ``3 (1 - eps lambda_k) - 2 dt L`` per 2D Hartley
+    mode (:func:`~metachron.schemes.kernels.interleave_bands`).
+    """
+    n, N = ht.shape
+    x = np.empty((n, N))
+    work = np.empty((n, N))
+    y = np.empty((n, N))
+    cubic = np.empty(N)
+    g = np.empty(N)
+    coupled = np.empty(N)
+    two_dt = SBDF2_B * dt
+    for _ in range(n_steps):
+        for i in range(n):
+            cubic_and_history_row(ht, hpt, i, inv_dx2, cubic, g)
+            coupled[:] = 0.0
+            for d in range(weights.shape[0]):
+                dr, dc = displacements[d, 0], displacements[d, 1]
+                add_shifted(coupled, g, weights[d], dr, dc, rows, cols)
+                add_shifted(coupled, g, weights[d], -dr, -dc, rows, cols)
+            for j in range(N):
+                x[i, j] = g[j] - eps * coupled[j] + two_dt * ab2_extrapolation(
+                    cubic[j], cpt[i, j])
+                cpt[i, j] = cubic[j]
+        hartley2_last(x, work, rows, cols)
+        solve_modes(bands_t, work, y)
+        hartley2_last(y, ht, rows, cols)
+
+
+class PhysicalTorusSBDF2(PhysicalSBDF2):
+    """SBDF2 in physical space on a periodic carpet (module docstring); the state keys,
+    checkpoints and hand-over from the modal start-up step are :class:`PhysicalSBDF2`'s."""
+
+    def __init__(self, model: ArrayModel, dt: float) -> None:
+        basis = model.basis
+        assert isinstance(basis, LatticeBasis)
+        lattice = basis.lattice
+        params = model.params
+        self.eps = float(params.eps)
+        self.dt = float(dt)
+        self.inv_dx2 = 1.0 / model.grid.dx**2
+        self.shape: tuple[int, ...] = ()
+        self._arrays: dict[str, FloatArray] = {}
+        self.rows, self.cols = lattice.shape
+        terms = lattice.couplings
+        self.weights = np.array([t.weight for t in terms])
+        self.displacements = np.array([t.displacement for t in terms],
+                                      dtype=np.int64).reshape(-1, 2)
+        factors = 1.0 - self.eps * basis.eigenvalues
+        unique, index = np.unique(np.round(factors, 14), return_inverse=True)
+        eye = np.eye(model.grid.n)
+        bands = np.stack([banded_lu(SBDF2_A * f * eye - SBDF2_B * self.dt * model.linear)
+                          for f in unique])
+        self.bands_t = interleave_bands(np.ascontiguousarray(bands[index]))
+
+    def advance(self, n_steps: int) -> None:
+        """Advance the state by ``n_steps`` SBDF2 steps (each batch member held flagella-last
+        while it steps; the transposes are exact)."""
+        a = self._arrays
+        for s in range(a["h"].shape[0]):
+            ht, hpt, cpt = (np.ascontiguousarray(a[key][s].T) for key in STATE_KEYS)
+            sbdf2_torus_steps(ht, hpt, cpt, self.eps, self.weights, self.displacements,
+                              self.rows, self.cols, self.bands_t, self.dt, self.inv_dx2,
+                              n_steps)
+            for key, value in zip(STATE_KEYS, (ht, hpt, cpt), strict=True):
+                a[key][s] = value.T

@@ -1,0 +1,62 @@
+"""Periodic carpets stepped in physical space (schemes/torus.py) against the modal path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from metachron.model import ArrayModel
+from metachron.params import ModelParams
+from metachron.schemes import get_scheme
+from metachron.schemes.torus import PhysicalTorusSBDF2, applies
+from metachron.seeding import initial_phases
+
+
+def stepper(params: ModelParams, *, embed: bool = True):  # type: ignore[no-untyped-def]
+    model = ArrayModel(params)
+    h0 = model.initial_condition(initial_phases(params.seed, params.n_flagella))
+    return get_scheme("sbdf2")(model, 2e-3, h0, embed=embed)
+
+
+def test_which_carpets_step_in_physical_space() -> None:
+    def uses(**kw: object) -> bool:
+        return applies(ArrayModel(ModelParams.carpet(**kw)))  # type: ignore[arg-type]
+    assert uses(lattice="square", shape=(8, 8), eps=0.2)
+    assert uses(lattice="hex", shape=(8, 8), eps=0.1)
+    assert not uses(lattice="square", shape=(7, 9), eps=0.2)  # 63 < 64 sites: modal
+    assert not uses(lattice="square", shape=(8, 8), bc="periodic,open", eps=0.2)
+    assert not uses(lattice="square", shape=(1, 100), eps=0.2)  # one row: the 1D array
+    assert not applies(ArrayModel(ModelParams(n_flagella=100)))  # the ring has its own
+
+
+@pytest.mark.parametrize(("kind", "shape", "eps", "coupling_range"), [
+    ("square", (8, 12), 0.2, 1), ("hex", (9, 8), 0.12, 1), ("square", (8, 10), 0.05, 3),
+])
+def test_physical_torus_path_equals_the_modal_path(kind: str, shape: tuple[int, int],
+                                                   eps: float, coupling_range: int) -> None:
+    """Into saturated beating (max|h| ~ 4 at t = 4): the same scheme, the solve done by 2D
+    Hartley FFTs in physical space instead of in the modes; agreement to 1e-10 relative
+    (measured 1.4e-11 square, 2.3e-11 hex)."""
+    params = ModelParams.carpet(kind, shape, eps=eps, amplitude=1e-5,
+                                coupling_range=coupling_range)
+    fast, modal = stepper(params), stepper(params, embed=False)
+    assert isinstance(fast._ring, PhysicalTorusSBDF2)
+    assert modal._ring is None
+    fast.advance(2000)
+    modal.advance(2000)
+    scale = np.abs(modal.h).max()
+    assert scale > 1.0
+    np.testing.assert_allclose(fast.h, modal.h, rtol=0, atol=1e-10 * scale)
+
+
+def test_physical_torus_path_resumes_bit_identically() -> None:
+    params = ModelParams.carpet("square", (8, 8), eps=0.2, amplitude=1e-5)
+    whole, first = stepper(params), stepper(params)
+    whole.advance(300)
+    first.advance(120)
+    state = first.get_state()
+    assert set(state) == {"h", "h_prev", "cubic_prev"}
+    second = stepper(params)
+    second.set_state(state)
+    second.advance(180)
+    np.testing.assert_array_equal(second.h, whole.h)
