@@ -31,6 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "phase_model",
     "phase_reduce",
     "ensemble",
+    "sweep",
     "reproduce",
 )
 
