@@ -71,18 +71,26 @@ def hartley2_last(x: FloatArray, out: FloatArray, rows: int, cols: int) -> None:
 
 
 @numba.njit(inline="always")
-def add_shifted(acc: FloatArray, g: FloatArray, w: float, dr: int, dc: int, rows: int,
-                cols: int) -> None:
-    """``acc[(r, c)] += w g[(r + dr, c + dc)]`` on the torus (row-major sites): per row two
-    contiguous runs, so that the loops vectorise."""
+def add_neighbour_pair(acc: FloatArray, g: FloatArray, w: float, dr: int, dc: int, rows: int,
+                       cols: int) -> None:
+    """``acc[(r, c)] += w (g[(r + dr, c + dc)] + g[(r - dr, c - dc)])`` on the torus
+    (row-major sites), in column runs over which neither neighbour wraps, so that the loops
+    vectorise."""
     shift = dc % cols
+    first, second = min(shift, cols - shift), max(shift, cols - shift)
     for r in range(rows):
         dst = r * cols
-        src = ((r + dr) % rows) * cols
-        for c in range(cols - shift):
-            acc[dst + c] += w * g[src + c + shift]
-        for c in range(cols - shift, cols):
-            acc[dst + c] += w * g[src + c + shift - cols]
+        up = ((r + dr) % rows) * cols + shift
+        down = ((r - dr) % rows) * cols - shift
+        for part in range(3):
+            lo = 0 if part == 0 else (first if part == 1 else second)
+            hi = first if part == 0 else (second if part == 1 else cols)
+            if lo >= hi:
+                continue
+            sp = up - cols if lo >= cols - shift else up  # c + shift wraps past the row end
+            sm = down + cols if lo < shift else down  # c - shift wraps below 0
+            for c in range(lo, hi):
+                acc[dst + c] += w * (g[sp + c] + g[sm + c])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -122,8 +130,7 @@ def sbdf2_torus_steps(
             coupled[:] = 0.0
             for d in range(weights.shape[0]):
                 dr, dc = displacements[d, 0], displacements[d, 1]
-                add_shifted(coupled, g, weights[d], dr, dc, rows, cols)
-                add_shifted(coupled, g, weights[d], -dr, -dc, rows, cols)
+                add_neighbour_pair(coupled, g, weights[d], dr, dc, rows, cols)
             for j in range(N):
                 x[i, j] = g[j] - eps * coupled[j] + two_dt * ab2_extrapolation(
                     cubic[j], cpt[i, j])
