@@ -76,3 +76,17 @@ def test_row_coordinate_that_is_not_row_major_is_refused() -> None:
     ds = ds.assign_coords(row=("flagellum", ds["row"].values[::-1]))
     with pytest.raises(RunFileError, match="coordinate 'row' is not the row-major"):
         validate_run_dataset(ds)
+
+
+def test_a_carpet_run_resumes_from_its_checkpoint_bit_identically(tmp_path: Path) -> None:
+    """The physical torus path's state goes through the checkpoint (the header holds the
+    carpet's parameters): stopped at t = 0.5 and resumed to t = 1, the frames equal those of an
+    uninterrupted run bit for bit."""
+    p = ModelParams.carpet("square", (8, 8), eps=0.2, seed=1)
+    whole = simulate(p, 1.0, record_every=0.1)
+    ckpt = tmp_path / "carpet.checkpoint.npz"
+    simulate(p, 0.5, record_every=0.1, checkpoint=ckpt, checkpoint_every=0.5)
+    resumed = simulate(p, 1.0, record_every=0.1, checkpoint=ckpt, checkpoint_every=0.5,
+                       resume=True)
+    assert resumed.diagnostics["resumed_from_step"] == 250
+    np.testing.assert_array_equal(resumed.h, whole.h)
