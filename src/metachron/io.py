@@ -7,7 +7,8 @@ Run-file format (``format = "metachron-run"``, ``format_version = 1``), netCDF t
   ``xi`` (``i dx``, ``i = 1..n``; the hinged end ``xi = 0``, where ``h = 0``, is not stored),
   ``row`` and ``col`` (flagellum): each flagellum's lattice site, 0-based;
 * variable ``theta0`` (flagellum): the initial phases of Eq. (4), when known;
-* attributes: ``format``, ``format_version``, ``metachron_version``, every
+* attributes: ``format``, ``format_version``, ``metachron_version``, ``git_commit`` (the
+  checkout's commit, empty outside one: :mod:`metachron.provenance`), every
   :class:`~metachron.params.ModelParams` field, the lattice's ``lattice``, ``shape``,
   ``bc_rows``, ``bc_cols`` (:mod:`metachron.runfile`), ``scheme``, ``dt``, ``record_every``,
   ``t_end``, ``steps``, ``initial_condition``, ``stop_reason`` (no wall-clock value: the same
