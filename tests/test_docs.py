@@ -49,7 +49,12 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     )
     log = proc.stdout + proc.stderr
     assert proc.returncode == 0, log
-    assert "WARNING" not in log, log
+    # mkdocs' own warnings ("WARNING -  ..."); the notebook kernel's note that it talks to
+    # mkdocs-jupyter over local TCP ("[IPKernelApp] WARNING | Kernel is running over TCP") is
+    # about the kernel's transport, not the docs, and appears or not with the environment
+    warnings = [line for line in log.splitlines()
+                if "WARNING" in line and "Kernel is running over TCP" not in line]
+    assert warnings == [], log
     site = tmp_path / "site"
     cli_page = (site / "guide" / "cli" / "index.html").read_text()
     # the CLI page is generated from the parser: every command's help must be in it

@@ -227,7 +227,8 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
     submitted: list[int] = []
 
     class DeadPool:
-        def __init__(self, max_workers: int, mp_context: object) -> None:
+        def __init__(self, max_workers: int, mp_context: object, initializer: object,
+                     initargs: object) -> None:
             pass
 
         def __enter__(self) -> DeadPool:
@@ -236,7 +237,8 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
         def __exit__(self, *exc: object) -> None:
             pass
 
-        def submit(self, fn: object, spec: SampleSpec) -> cf.Future[object]:
+        def submit(self, fn: object, spec: SampleSpec,
+                   checkpoint: Path | None = None) -> cf.Future[object]:
             submitted.append(spec.sample)
             fut: cf.Future[object] = cf.Future()
             fut.set_exception(BrokenProcessPool("a worker died"))
@@ -250,3 +252,175 @@ def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
     for _, dataset in results:
         assert dataset.attrs["status"] == "failed"
         assert dataset.attrs["error"].startswith("worker failure: BrokenProcessPool")
+
+
+def _wait_for_samples(proc: subprocess.Popen[bytes], samples: Path, count: int) -> None:
+    deadline = time.monotonic() + 240
+    while not samples.exists() or len(list(samples.glob("*.nc"))) < count:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "no sample finished"
+        time.sleep(0.005)
+
+
+def _alive(pids: list[int]) -> list[int]:
+    psutil = pytest.importorskip("psutil")
+    alive = []
+    for pid in pids:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                alive.append(pid)
+    return alive
+
+
+@pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
+                                                      (signal.SIGINT, 130, "interrupted")])
+def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: int, code: int, word: str
+) -> None:
+    # the signal goes to the main process only (kill -TERM PID; a batch system's SIGTERM),
+    # not to its process group: the workers must be stopped by the parent
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "ens"
+    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    workers: list[int] = []
+    try:
+        _wait_for_samples(proc, out / "samples", 1)
+        workers = [p.pid for p in psutil.Process(proc.pid).children(recursive=True)]
+        assert workers, "no worker processes"
+        os.kill(proc.pid, signum)
+        _, stderr = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10  # the kernel reaps them at once; allow a slow machine
+        while _alive(workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(workers) == [], "worker processes outlived the ensemble"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        for pid in _alive(workers):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+    lines = stderr.decode().strip().splitlines()
+    assert proc.returncode == code, stderr.decode()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"metachron ensemble: {word}"), lines
+    spec = read_manifest(out)
+    by_name = {s.path(out).name: s for s in spec.sample_specs()}
+    finished = sorted((out / "samples").glob("*.nc"))
+    assert 1 <= len(finished) < N_SAMPLES
+    for path in finished:  # every finished sample is whole and kept
+        assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
+    assert not (out / "summary.csv").exists()
+    # the samples in progress, and those finished in a worker whose file the parent had not
+    # written yet (their checkpoint is at the last step: a rerun only writes them)
+    partial = sorted((out / "partial").glob("*.checkpoint.npz"))
+    assert 1 <= len(partial) <= N_SAMPLES - len(finished), partial
+    assert max(read_checkpoint(path)[0]["step"] for path in partial) > 0
+    capsys.readouterr()
+    assert main([*ENS_ARGS, "--workers", "1", "--json", "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["skipped"], report["computed"]) == (len(finished), N_SAMPLES - len(finished))
+    assert report["failed"] == 0
+    assert not (out / "partial").exists()  # resumed, written, removed
+
+
+def _sample_in_worker(spec: SampleSpec, path: Path, stop: object) -> None:
+    from metachron.ensemble.sample import SampleInterrupted, compute_sample, set_stop_event
+
+    set_stop_event(stop)  # as the local pool's initializer does
+    try:
+        compute_sample(spec, path)
+    except SampleInterrupted:
+        sys.exit(3)
+
+
+def test_sample_stopped_in_a_worker_resumes_bit_identical(tmp_path: Path) -> None:
+    import multiprocessing
+
+    from metachron.ensemble.sample import CHECKPOINT_ANALYSES, compute_sample
+
+    spec = EnsembleSpec(n_flagella=(6,), samples=1, master_seed=5, t_max=120.0,
+                        analysis=AnalysisSettings(stop_on_convergence=False)).sample_specs()[0]
+    periodic = round(spec.analysis.analysis_every * CHECKPOINT_ANALYSES / spec.dt)  # 5000
+    path = tmp_path / "partial" / "s.checkpoint.npz"
+    ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    proc = ctx.Process(target=_sample_in_worker, args=(spec, path, stop))
+    proc.start()
+    try:
+        deadline = time.monotonic() + 120
+        while not path.exists():  # the first periodic checkpoint, at t = 20
+            assert proc.is_alive(), "the sample ended before its first checkpoint"
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        time.sleep(0.2)  # part-way between two periodic checkpoints
+        assert proc.is_alive(), "the sample ended before the stop"
+        stop.set()  # what the parent does on Ctrl-C or SIGTERM
+        proc.join(60)
+    finally:
+        if proc.is_alive():
+            proc.kill()
+    assert proc.exitcode == 3  # it checkpointed, then raised SampleInterrupted
+    step = read_checkpoint(path)[0]["step"]
+    total = round(spec.t_max / spec.dt)
+    assert periodic < step < total, step  # the work since the periodic checkpoint is kept
+    assert step % round(spec.analysis.record_every / spec.dt) == 0
+    resumed = compute_sample(spec, path)
+    whole = compute_sample(spec)
+    assert resumed.attrs["status"] == whole.attrs["status"] == "done"
+    assert resumed.attrs["steps"] == total
+    for name in whole.variables:
+        assert resumed[name].values.tobytes() == whole[name].values.tobytes(), name
+    skip = {"wall_seconds", "checksum"}
+    assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
+        k: v for k, v in whole.attrs.items() if k not in skip}
+
+
+def test_ctrl_c_to_the_process_group_while_workers_start_prints_one_line(tmp_path: Path) -> None:
+    # a terminal's Ctrl-C reaches every process of the group: workers that are still importing
+    # (or idle) printed KeyboardInterrupt tracebacks; they start with SIGINT blocked now
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "ens"
+    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers) < 2:  # both workers spawned: they are importing metachron
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no workers started"
+            workers = [p.pid for p in psutil.Process(proc.pid).children()
+                       if "--multiprocessing-fork" in " ".join(p.cmdline())]
+            time.sleep(0.002)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+        deadline = time.monotonic() + 10
+        while _alive(workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _alive(workers) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    lines = stderr.decode().strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("metachron ensemble: interrupted; "), lines
+
+
+def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: Path) -> None:
+    # a worker that finished a sample whose file the parent had not written yet leaves the
+    # checkpoint of its end (here: of its convergence); the rerun must give the same sample
+    from metachron.ensemble.sample import compute_sample
+
+    spec = EnsembleSpec(n_flagella=(6,), samples=1, master_seed=7, t_max=60.0).sample_specs()[0]
+    path = tmp_path / "s.checkpoint.npz"
+    first = compute_sample(spec, path)
+    assert first.attrs["stop_reason"] == "converged"
+    assert first.attrs["steps"] < round(spec.t_max / spec.dt)
+    assert read_checkpoint(path)[0]["step"] == first.attrs["steps"]
+    again = compute_sample(spec, path)
+    whole = compute_sample(spec)
+    for other in (first, again):
+        for name in whole.variables:
+            assert other[name].values.tobytes() == whole[name].values.tobytes(), name
+        skip = {"wall_seconds", "checksum"}
+        assert {k: v for k, v in other.attrs.items() if k not in skip} == {
+            k: v for k, v in whole.attrs.items() if k not in skip}

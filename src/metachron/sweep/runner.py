@@ -28,6 +28,7 @@ from pathlib import Path
 import pandas as pd
 import xarray as xr
 
+from metachron.config import MAX_RUNS_UNCONFIRMED
 from metachron.ensemble import (
     MANIFEST_NAME,
     EnsembleSpec,
@@ -48,7 +49,6 @@ from metachron.sweep.dataset import (
     write_sweep_summary,
 )
 from metachron.sweep.spec import (
-    MAX_RUNS_UNCONFIRMED,
     SweepPoint,
     SweepSpec,
     prepare_sweep_directory,
