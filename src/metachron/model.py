@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from metachron.coupling import AsymmetricRingBasis, ModeBasis, asymmetric_basis, mode_basis
+from metachron.coupling import AsymmetricRingBasis, ModeBasis, asymmetric_basis
 from metachron.explicit_term import cubic_rows
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
@@ -31,8 +31,10 @@ class ArrayModel:
     params
         Model parameters (validated on construction of :class:`ModelParams`).
     basis
-        Eigenbasis of the coupling matrix; by default the one for ``params`` (Hartley modes
-        for a ring, sine modes for a nearest-neighbour chain, dense otherwise).
+        Eigenbasis of the coupling matrix; by default the lattice's
+        (:attr:`metachron.params.ModelParams.geometry`): Hartley modes for a ring, sine modes
+        for a nearest-neighbour chain, dense otherwise (:func:`metachron.coupling.mode_basis`),
+        and a carpet's :class:`~metachron.lattice.LatticeBasis`.
     """
 
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
@@ -40,13 +42,7 @@ class ArrayModel:
         self.grid = FlagellumGrid(params.length, params.dx)
         if basis is None and params.asymmetry != 0.0:
             basis = asymmetric_basis(params.n_flagella, params.bc, params.asymmetry)
-        self.basis = (
-            basis
-            if basis is not None
-            else mode_basis(
-                params.n_flagella, params.bc, params.coupling_range, params.coupling_decay
-            )
-        )
+        self.basis = basis if basis is not None else params.geometry.basis
         if self.basis.n_flagella != params.n_flagella:
             raise ValueError("basis size does not match n_flagella")
 
