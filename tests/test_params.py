@@ -209,3 +209,12 @@ def test_any_accepted_params_run_a_few_sbdf2_steps(params: ModelParams) -> None:
     stepper.advance(20)
     assert stepper.is_finite()
     assert np.isfinite(stepper.h).all()
+
+
+@pytest.mark.parametrize(("name", "value"), [("noise", 0.1), ("freq_spread", 0.1),
+                                             ("asymmetry", 0.2)])
+def test_carpets_refuse_the_one_dimensional_extensions(name: str, value: float) -> None:
+    with pytest.raises(ParameterError, match=f"^{name} = ") as info:
+        ModelParams.carpet("square", (4, 4), eps=0.1, **{name: value})
+    assert "\n" not in str(info.value)
+    assert ModelParams.carpet("square", (4, 4), eps=0.1, **{name: 0.0}).n_flagella == 16
