@@ -45,3 +45,13 @@ def test_run_file_records_version_and_commit() -> None:
     assert attrs["metachron_version"] == __version__
     assert attrs["git_commit"] == git_commit()
     assert provenance() == {"metachron_version": __version__, "git_commit": git_commit()}
+
+
+def test_ensemble_samples_and_reduction_files_carry_the_commit() -> None:
+    from metachron.ensemble import EnsembleSpec, compute_sample
+    from metachron.ensemble.samplefile import identity_attrs
+
+    spec = EnsembleSpec(n_flagella=(4,), samples=1, master_seed=1, t_max=2.0).sample_specs()[0]
+    ds = compute_sample(spec)
+    assert ds.attrs["git_commit"] == git_commit()
+    assert "git_commit" not in identity_attrs(spec)  # another commit's samples still resume

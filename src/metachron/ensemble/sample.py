@@ -40,6 +40,7 @@ from metachron.ensemble.samplefile import (
 from metachron.ensemble.spec import SampleSpec
 from metachron.errors import MetachronError, RunFileError
 from metachron.observers import Observer, RunContext
+from metachron.provenance import git_commit
 from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
 
@@ -283,6 +284,8 @@ def simulate_sample(
             "steps": int(result.steps),
             "stop_reason": str(result.diagnostics.get("stop_reason") or "t_max"),
             "wall_seconds": wall,
+            # provenance, not identity: a sample written by another commit still resumes
+            "git_commit": git_commit(),
         },
     )
     ds["tau"].encoding = {"zlib": True, "complevel": 4}
