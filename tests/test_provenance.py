@@ -47,7 +47,7 @@ def test_run_file_records_version_and_commit() -> None:
     assert provenance() == {"metachron_version": __version__, "git_commit": git_commit()}
 
 
-def test_ensemble_samples_and_reduction_files_carry_the_commit() -> None:
+def test_ensemble_samples_carry_the_commit() -> None:
     from metachron.ensemble import EnsembleSpec, compute_sample
     from metachron.ensemble.samplefile import identity_attrs
 
