@@ -148,14 +148,17 @@ class ChevronOrbit:
 
 
 def orbit_delays(flow: FlowMap, frames: FloatArray, period: float) -> FloatArray:
-    """Period-averaged delays ``tau_j`` (Eq. 5) of the recorded orbit ``frames``
-    (``steps + 1`` states over one period), from two periods of the same orbit."""
+    """Delays ``tau_j`` (Eq. 5) of the recorded orbit ``frames`` (``steps + 1`` states over
+    one period), averaged over exactly one period (the orbit repeated three times so that
+    every frame of the middle period has its whole window)."""
     from metachron.observables.delays import time_delays
 
-    two = np.concatenate([frames[:-1], frames[:-1], frames[:1]])
+    m = frames.shape[0] - 1
+    three = np.concatenate([frames[:-1]] * 3 + [frames[:1]])
     weights = flow.model.grid.quadrature_weights()
-    _, tau = time_delays(two, weights, period / flow.steps, period, flow.params.bc)
-    result: FloatArray = np.mean(np.asarray(tau, dtype=float), axis=0)
+    index, tau = time_delays(three, weights, period / m, period, flow.params.bc)
+    middle = (index >= m) & (index < 2 * m)
+    result: FloatArray = np.mean(np.asarray(tau, dtype=float)[middle], axis=0)
     return result
 
 

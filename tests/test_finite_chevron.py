@@ -1,0 +1,107 @@
+"""Chevrons of open chains as periodic orbits (metachron.finite.chevron)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from metachron.errors import ParameterError
+from metachron.finite.chevron import (
+    ChevronOrbit,
+    FlowMap,
+    dense_monodromy,
+    floquet_multipliers,
+    interface_guess,
+    shoot,
+    simulated_start,
+)
+from metachron.params import ModelParams
+from metachron.types import FloatArray
+
+PARAMS = ModelParams(n_flagella=6, bc="open", dx=0.3, seed=1)
+
+
+@pytest.fixture(scope="module")
+def start() -> tuple[FloatArray, float]:
+    return simulated_start(PARAMS, t_end=40.0)
+
+
+@pytest.fixture(scope="module")
+def flow() -> FlowMap:
+    return FlowMap(PARAMS, steps=200)
+
+
+@pytest.fixture(scope="module")
+def orbit(flow: FlowMap, start: tuple[FloatArray, float]) -> ChevronOrbit:
+    return shoot(flow, *start, tol=1e-10)
+
+
+def test_newton_converges_quadratically(orbit: ChevronOrbit) -> None:
+    """Residuals 3.0e-3, 8.7e-6, 4.6e-11: each at most 3 x the square of the one before."""
+    r = np.asarray(orbit.residuals)
+    assert r[0] > 1e-3  # the simulated start is not yet on the orbit
+    assert r[-1] < 1e-10
+    assert len(r) <= 4
+    for before, after in zip(r[:-1], r[1:], strict=False):
+        assert after < 3.0 * before**2
+
+
+def test_the_orbit_is_a_symmetric_chevron(orbit: ChevronOrbit) -> None:
+    """N_c = 6: the interface is the central pair (tau_3 = 0) and the delays are antisymmetric
+    about it to 3 % (Eq. 5 compares unequal waveforms near the ends, so the delay of a pair and
+    of its mirror image differ slightly: 0.02254 against 0.02315 at the ends)."""
+    assert orbit.state == "chevron"
+    assert orbit.chevron_index == 4
+    assert abs(orbit.tau[2]) < 1e-6
+    np.testing.assert_allclose(orbit.tau, -orbit.tau[::-1], atol=3e-2 * abs(orbit.tau).max())
+    assert abs(orbit.omega - 3.94532) < 1e-4
+
+
+def test_trivial_multiplier_is_one_to_the_schemes_order(
+    flow: FlowMap, orbit: ChevronOrbit, start: tuple[FloatArray, float]
+) -> None:
+    """The largest multiplier is the time shift's 1, off by O(dt^2) for sbdf2: 1.1e-4 at 200
+    steps per period, 2.7e-5 at 400 (a factor 4.0)."""
+    mu = floquet_multipliers(flow, orbit, 4)
+    err_200 = abs(mu[0] - 1.0)
+    assert err_200 < 2e-4
+    assert abs(mu[0].imag) < 1e-12
+    fine = FlowMap(PARAMS, steps=400)
+    mu_fine = floquet_multipliers(fine, shoot(fine, *start), 4)
+    ratio = err_200 / abs(mu_fine[0] - 1.0)
+    assert 3.5 < ratio < 4.5
+    assert np.all(np.abs(mu[1:]) < 0.9)  # the chevron is stable
+
+
+def test_arnoldi_equals_the_dense_monodromy(flow: FlowMap, orbit: ChevronOrbit) -> None:
+    """Brute force: all 240 columns of the monodromy; its 7 largest eigenvalues equal the
+    Arnoldi multipliers to the forward difference's accuracy (1e-5): 1 and three complex
+    pairs (the 8th is half of the next pair)."""
+    mono = dense_monodromy(flow, orbit)
+    full = np.linalg.eigvals(mono)
+    full = full[np.argsort(-np.abs(full))][:7]
+    arnoldi = floquet_multipliers(flow, orbit, 8)[:7]
+    for mu in arnoldi:
+        assert np.min(np.abs(full - mu)) < 1e-5
+    np.testing.assert_allclose(np.abs(arnoldi), np.abs(full), atol=1e-5)
+
+
+def test_interface_guess_keeps_the_interface(flow: FlowMap, orbit: ChevronOrbit) -> None:
+    """A guess re-timed to the interface the orbit already has converges back to the orbit:
+    the same omega up to the discrete map's dependence on the section point (O(dt^2), here
+    1.0e-6, like the trivial multiplier's offset from 1)."""
+    h, period = interface_guess(flow, orbit, 4, relax_periods=1.0)
+    again = shoot(flow, h, period)
+    assert again.chevron_index == 4
+    assert abs(again.omega - orbit.omega) < 1e-5
+
+
+def test_bad_input_is_refused(flow: FlowMap, orbit: ChevronOrbit) -> None:
+    with pytest.raises(ParameterError, match="steps"):
+        FlowMap(PARAMS, steps=4)
+    with pytest.raises(ParameterError, match="h0"):
+        shoot(flow, np.zeros((3, 3)), 1.0)
+    with pytest.raises(ParameterError, match="period0"):
+        shoot(flow, orbit.h0, -1.0)
+    with pytest.raises(ParameterError, match="index"):
+        interface_guess(flow, orbit, 6)
