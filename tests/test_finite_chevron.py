@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -42,7 +44,7 @@ def test_newton_converges_quadratically(orbit: ChevronOrbit) -> None:
     assert r[0] > 1e-3  # the simulated start is not yet on the orbit
     assert r[-1] < 1e-10
     assert len(r) <= 4
-    for before, after in zip(r[:-1], r[1:], strict=False):
+    for before, after in itertools.pairwise(r):
         assert after < 3.0 * before**2
 
 
