@@ -107,3 +107,39 @@ def test_bad_input_is_refused(flow: FlowMap, orbit: ChevronOrbit) -> None:
         shoot(flow, orbit.h0, -1.0)
     with pytest.raises(ParameterError, match="index"):
         interface_guess(flow, orbit, 6)
+
+
+def test_cli_chevron_json(capsys: pytest.CaptureFixture[str]) -> None:
+    """``metachron chevron``: the same orbit as the Python API at the same settings (the
+    simulated start differs in length, the orbit does not beyond O(dt^2))."""
+    import json
+
+    from metachron.cli.main import main
+
+    rc = main(["chevron", "--n-flagella", "6", "--dx", "0.3", "--seed", "1", "--t-start", "40",
+               "--steps", "200", "--multipliers", "5", "--interface", "3", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["state"] == "chevron"
+    assert out["chevron_index"] == 4
+    assert abs(out["omega"] - 3.94532) < 1e-4
+    assert out["residual"] < 1e-9
+    assert out["stable"] is True
+    assert 0.88 < out["leading_multiplier_abs"] < 0.90
+    assert [r["target"] for r in out["interfaces"]] == [3]
+    assert out["interfaces"][0]["chevron_index"] == 4
+
+
+@pytest.mark.parametrize(("option", "value"), [("--n-flagella", "2"), ("--interface", "6"),
+                                               ("--steps", "8"), ("--t-start", "-1"),
+                                               ("--multipliers", "0"), ("--eps", "0.7")])
+def test_cli_chevron_refuses_bad_input(option: str, value: str,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from metachron.cli.main import main
+
+    args = {"--n-flagella": "6", "--dx": "0.3", option: value}
+    rc = main(["chevron", *[x for kv in args.items() for x in kv]])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1
+    assert option.lstrip("-").split("-")[0] in err[0]

@@ -34,6 +34,7 @@ COMMANDS: tuple[str, ...] = (
     "sweep",
     "reproduce",
     "twisted",
+    "chevron",
 )
 
 

@@ -358,3 +358,51 @@ def interface_guess(flow: FlowMap, orbit: ChevronOrbit, index: int,
     stepper = get_scheme(flow.scheme)(flow.model, orbit.period / flow.steps, h)
     stepper.advance(steps)
     return stepper.h, orbit.period
+
+
+def leading_nontrivial(multipliers: np.ndarray) -> complex:
+    """The multiplier of largest modulus once the trivial one (the one nearest ``1``) is left
+    out; the orbit is stable if its modulus is below ``1``."""
+    mu = np.asarray(multipliers)
+    rest = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+    return complex(rest[int(np.argmax(np.abs(rest)))])
+
+
+@dataclasses.dataclass(frozen=True)
+class InterfaceResult:
+    """One chevron found from a guess with the interface at pair ``target``.
+
+    Attributes
+    ----------
+    target
+        The guess's interface (1-based first pair of the second domain).
+    orbit
+        The converged orbit (its own ``chevron_index`` may differ from ``target``).
+    multipliers
+        Leading Floquet multipliers, largest modulus first.
+    leading
+        :func:`leading_nontrivial` of ``multipliers``.
+    """
+
+    target: int
+    orbit: ChevronOrbit
+    multipliers: np.ndarray
+    leading: complex
+
+    @property
+    def stable(self) -> bool:
+        """Every non-trivial multiplier inside the unit circle (and the orbit converged)."""
+        return abs(self.leading) < 1.0
+
+
+def scan_interfaces(flow: FlowMap, orbit: ChevronOrbit, targets: list[int], count: int = 8,
+                    relax_periods: float = 3.0, tol: float = 1e-9) -> list[InterfaceResult]:
+    """For every interface in ``targets``: a guess from ``orbit`` (:func:`interface_guess`),
+    Newton-Krylov shooting, and the ``count`` leading multipliers."""
+    results = []
+    for target in targets:
+        h, period = interface_guess(flow, orbit, target, relax_periods)
+        found = shoot(flow, h, period, tol=tol)
+        mu = floquet_multipliers(flow, found, count)
+        results.append(InterfaceResult(target, found, mu, leading_nontrivial(mu)))
+    return results
