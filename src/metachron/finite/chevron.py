@@ -178,6 +178,7 @@ def shoot(
     max_newton: int = 12,
     gmres_restart: int = 60,
     gmres_maxiter: int = 6,
+    mirror: bool = False,
 ) -> ChevronOrbit:
     """Newton-Krylov shooting for a periodic orbit near ``(h0, period0)`` (module docstring).
 
@@ -194,6 +195,10 @@ def shoot(
     gmres_restart, gmres_maxiter
         GMRES restart length and most restart cycles per Newton step; its relative tolerance
         is ``min(1e-2, closure)`` (inexact Newton, forcing term of the quadratic regime).
+    mirror
+        Stay in the mirror-symmetric subspace ``h_j = h_{N_c + 1 - j}`` (which Eq. 1 on an
+        open chain leaves invariant): the guess and every Newton iterate are symmetrised. This
+        finds the chevron with its interface at the centre even where it is unstable.
 
     Returns
     -------
@@ -211,6 +216,8 @@ def shoot(
         raise ParameterError("period0", period0, "a finite period > 0")
     start_evals, start = flow.evaluations, _time.perf_counter()
     h = np.array(h0, dtype=float)
+    if mirror:
+        h = 0.5 * (h + h[::-1])
     period = float(period0)
     residuals: list[float] = []
     iterations: list[int] = []
@@ -246,6 +253,8 @@ def shoot(
                             callback=callback, callback_type="pr_norm")
         iterations.append(count[0])
         h = h + step[:size].reshape(shape)
+        if mirror:
+            h = 0.5 * (h + h[::-1])
         period = period + float(step[size])
     frames = flow(h, period, record=True)
     tau = orbit_delays(flow, frames, period)
