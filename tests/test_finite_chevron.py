@@ -143,3 +143,14 @@ def test_cli_chevron_refuses_bad_input(option: str, value: str,
     assert rc == 2
     assert len(err) == 1
     assert option.lstrip("-").split("-")[0] in err[0]
+
+
+def test_mirror_shooting_stays_symmetric(flow: FlowMap, orbit: ChevronOrbit,
+                                         start: tuple[FloatArray, float]) -> None:
+    """The N_c = 6 chevron is mirror-symmetric: Newton in the symmetric subspace finds it
+    (same omega to the section's O(dt^2) effect), and its state is exactly symmetric."""
+    sym = shoot(flow, *start, mirror=True)
+    assert np.array_equal(sym.h0, sym.h0[::-1])
+    assert sym.residual < 1e-9
+    assert abs(sym.omega - orbit.omega) < 1e-5
+    assert sym.chevron_index == 4
