@@ -91,6 +91,7 @@ nav:
       - Theory against simulation: theory.md
       - Theory report (generated tables): theory_report.md
       - Exact twisted states at finite coupling: finite-coupling.md
+      - Chevrons of open chains as periodic orbits: chevrons.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - Notebooks:

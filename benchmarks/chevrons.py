@@ -29,6 +29,7 @@ from metachron.finite.chevron import (
     FlowMap,
     floquet_multipliers,
     interface_guess,
+    interface_position,
     leading_nontrivial,
     shoot,
     simulated_start,
@@ -185,7 +186,8 @@ def render(docs: Path) -> None:
         L.append(f"### dx = {d['dx']:g} (seed {d['seed']})\n")
         L.append(
             f"- **The simulated chevron** is an orbit with omega = {s['omega']:.6f}, interface "
-            f"at pair {s['chevron_index']} ({s['interface']} pairs from the end), tau_s = "
+            f"at pair {s['chevron_index']} ({interface_position(s['tau']):.2f} pairs from the "
+            f"nearer end, where tau_j changes sign), tau_s = "
             f"{s['tau_s']:+.4f}, closure {s['residuals'][-1]:.1e} after "
             f"{len(s['residuals']) - 1} Newton steps ({s['seconds']:.0f} s with the "
             f"multipliers). Its leading non-trivial multiplier has modulus "
@@ -205,7 +207,8 @@ def render(docs: Path) -> None:
         L.append(
             f"- **The central chevron** exists: Newton in the mirror-symmetric subspace "
             f"(`h_j = h_(N_c + 1 - j)`) converges to a {c['state']} with its interface at pair "
-            f"{c['chevron_index']} ({c['interface']} pairs from the end), omega = "
+            f"{c['chevron_index']} ({interface_position(c['tau']):.2f} pairs from the end), "
+            f"omega = "
             f"{c['omega']:.6f}, closure {c['residuals'][-1]:.1e}. Its leading multiplier in the "
             f"full space has modulus **{c['leading_abs']:.4f}** (argument "
             f"{c['leading_arg']:+.3f}): {kind}.")

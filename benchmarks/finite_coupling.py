@@ -420,7 +420,7 @@ def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) 
     out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
                "computed as orbits (see the last section for what a simulation shows).")
     out.append("- Chevrons of open chains (Newton-Krylov shooting) and the Fig. 5b question "
-               "are not addressed.")
+               "are on their own page, [chevrons](chevrons.md) (benchmarks/chevrons.py).")
     return out
 
 

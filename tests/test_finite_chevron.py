@@ -154,3 +154,16 @@ def test_mirror_shooting_stays_symmetric(flow: FlowMap, orbit: ChevronOrbit,
     assert sym.residual < 1e-9
     assert abs(sym.omega - orbit.omega) < 1e-5
     assert sym.chevron_index == 4
+
+
+def test_interface_position_is_mirror_invariant(orbit: ChevronOrbit) -> None:
+    """tau = (+2, +1, -1, -2, -3): the sign change sits at pair 2.5 from the left end, 2.5 from
+    the right of the mirror image (-tau reversed: +3, +2, +1, -1, -2 gives 3.5 from the left,
+    so 2.5 from the nearer end)."""
+    import dataclasses
+
+    left = dataclasses.replace(orbit, tau=np.array([2.0, 1.0, -1.0, -2.0, -3.0]))
+    right = dataclasses.replace(orbit, tau=-left.tau[::-1])
+    assert left.interface == pytest.approx(2.5)
+    assert right.interface == pytest.approx(2.5)
+    assert abs(orbit.interface - 3.0) < 1e-6  # the N_c = 6 chevron: tau_3 = 0

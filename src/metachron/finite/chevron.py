@@ -138,13 +138,23 @@ class ChevronOrbit:
         return self.residuals[-1]
 
     @property
-    def interface(self) -> int | None:
-        """Pairs from the nearer end to the interface, ``min(i - 1, N_c - i)`` for
-        ``chevron_index = i`` (so that a chain and its mirror image agree)."""
-        if self.chevron_index is None:
-            return None
-        n_pairs = int(self.tau.size)
-        return min(self.chevron_index - 1, n_pairs + 1 - self.chevron_index)
+    def interface(self) -> float | None:
+        """:func:`interface_position` of :attr:`tau` (``None`` if not a chevron)."""
+        return None if self.chevron_index is None else interface_position(self.tau)
+
+
+def interface_position(tau: FloatArray) -> float | None:
+    """Position of the first sign change of the delays ``tau_j`` in pairs from the nearer end
+    (linear interpolation between the two pairs around it; a pair with ``tau = 0`` at the
+    centre of a 30-chain gives 15), so that a chain and its mirror image agree; ``None`` if
+    the delays keep one sign."""
+    tau = np.asarray(tau, dtype=float)
+    flips = np.flatnonzero(np.diff(np.sign(tau)) != 0)
+    if flips.size == 0:
+        return None
+    j = int(flips[0])
+    x = j + 1 + float(tau[j] / (tau[j] - tau[j + 1]))
+    return min(x, tau.size + 1 - x)
 
 
 def orbit_delays(flow: FlowMap, frames: FloatArray, period: float) -> FloatArray:
