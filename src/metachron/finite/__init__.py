@@ -5,5 +5,7 @@ Twisted states of a ring as periodic orbits by harmonic balance in time
 :mod:`metachron.finite.harmonic`), their Floquet-Bloch stability by Hill's method
 (:mod:`metachron.finite.bloch`, checked in the simulator by :mod:`metachron.finite.validation`)
 and their continuation in ``eps``
-(:mod:`metachron.finite.continuation`). Import the sub-modules directly.
+(:mod:`metachron.finite.continuation`); chevrons of open chains as periodic orbits of the
+whole chain by Newton-Krylov shooting, with their Floquet multipliers by Arnoldi
+(:mod:`metachron.finite.chevron`). Import the sub-modules directly.
 """

@@ -113,8 +113,8 @@ class ChevronOrbit:
     tau
         Period-averaged delays ``tau_j`` of Eq. (5), one per pair.
     chevron_index
-        First pair (1-based) of the second domain (:func:`metachron.observables.states.
-        classify_state`), ``None`` if the orbit is not a chevron.
+        First pair (1-based) of the second domain
+        (:func:`~metachron.observables.states.classify_state`), ``None`` if not a chevron.
     state
         The state's class (``"chevron"``, ``"metachronal"``, ...).
     evaluations, seconds
