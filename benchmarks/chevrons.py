@@ -5,6 +5,7 @@ Usage::
     python benchmarks/chevrons.py orbits docs/ [N_C,DX,SEED ...]  # the orbits (minutes each)
     python benchmarks/chevrons.py sensitivity docs/ DIR   # table from the ensembles in DIR
     python benchmarks/chevrons.py central docs/ DIR       # rerun the central samples longer
+    python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
     python benchmarks/chevrons.py render docs/            # rewrite the page from the data
 
 ``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
@@ -100,6 +101,23 @@ def compute_orbit(n_c: int, dx: float, seed: int) -> dict[str, Any]:
 
 def _orbit_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
     return docs / "finite_data" / f"chevron_orbit_{n_c}_{dx:g}_{seed}.json"
+
+
+def split_spectrum(docs: Path, n_c: int, dx: float, seed: int) -> None:
+    """The central chevron again, with its multipliers in the mirror-symmetric and the
+    antisymmetric subspace separately (which one holds the unstable multiplier)."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    h, period = simulated_start(params, t_end=100.0)
+    flow = FlowMap(params, steps=STEPS)
+    orbit = shoot(flow, h, period)
+    g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
+    central = shoot(flow, g, orbit.period, max_newton=20, mirror=True)
+    out = {"omega": central.omega, "residual": central.residual}
+    for name, parity in (("symmetric", 1), ("antisymmetric", -1)):
+        mu = floquet_multipliers(flow, central, 4, parity=parity)
+        out[name] = [[float(m.real), float(m.imag)] for m in mu]
+    path = docs / "finite_data" / f"chevron_split_{n_c}_{dx:g}_{seed}.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
 
 
 def orbits(docs: Path, specs: tuple[tuple[int, float, int], ...] = ORBITS) -> None:
@@ -343,6 +361,8 @@ if __name__ == "__main__":
         orbits(target, chosen or ORBITS)
     elif mode == "sensitivity":
         sensitivity(target, Path(sys.argv[3]))
+    elif mode == "split":
+        split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "central":
         central_samples(target, Path(sys.argv[3]))
     render(target)

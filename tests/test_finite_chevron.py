@@ -167,3 +167,19 @@ def test_interface_position_is_mirror_invariant(orbit: ChevronOrbit) -> None:
     assert left.interface == pytest.approx(2.5)
     assert right.interface == pytest.approx(2.5)
     assert abs(orbit.interface - 3.0) < 1e-6  # the N_c = 6 chevron: tau_3 = 0
+
+
+def test_parity_split_spectrum_is_the_whole_spectrum(flow: FlowMap,
+                                                     start: tuple[FloatArray, float]) -> None:
+    """On the mirror-symmetric N_c = 6 chevron the monodromy commutes with the mirror: the
+    leading multipliers of the symmetric and antisymmetric subspaces together are the leading
+    multipliers of the whole space (to 1e-5), and the trivial 1 is symmetric."""
+    sym = shoot(flow, *start, mirror=True)
+    full = floquet_multipliers(flow, sym, 7)
+    even = floquet_multipliers(flow, sym, 4, parity=1)
+    odd = floquet_multipliers(flow, sym, 4, parity=-1)
+    union = np.concatenate([even, odd])
+    for mu in full[:5]:
+        assert np.min(np.abs(union - mu)) < 1e-5
+    assert abs(even[0] - 1.0) < 2e-4
+    assert np.min(np.abs(odd - 1.0)) > 0.05

@@ -275,10 +275,15 @@ def shoot(
 
 
 def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
-                        ncv: int | None = None) -> np.ndarray:
+                        ncv: int | None = None, parity: int = 0) -> np.ndarray:
     """The ``count`` Floquet multipliers of largest modulus, by Arnoldi (ARPACK ``eigs``)
     on forward-difference products with the monodromy ``d_h Phi(h0, T)``; sorted by modulus,
-    largest first (complex array). One of them is the trivial multiplier ``1``."""
+    largest first (complex array). One of them is the trivial multiplier ``1``.
+
+    ``parity = +1`` or ``-1`` restricts the perturbations to the mirror-symmetric
+    (``v_j = v_(N_c + 1 - j)``) or antisymmetric subspace; on a mirror-symmetric orbit the
+    monodromy commutes with the mirror, so the spectrum is the union of the two (the trivial
+    multiplier is in the symmetric part)."""
     from scipy.sparse.linalg import LinearOperator, eigs
 
     shape = flow.shape
@@ -287,8 +292,15 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
         raise ParameterError("count", count, f"1 <= count <= {size - 2}")
     base = flow(orbit.h0, orbit.period)
 
+    if parity not in (-1, 0, 1):
+        raise ParameterError("parity", parity, "-1, 0 or +1")
+
+    def project(v: FloatArray) -> FloatArray:
+        return v if parity == 0 else 0.5 * (v + parity * v[::-1])
+
     def matvec(v: FloatArray) -> FloatArray:
-        return flow.jvp(orbit.h0, orbit.period, base, np.real(v).reshape(shape)).ravel()
+        w = project(np.real(v).reshape(shape))
+        return project(flow.jvp(orbit.h0, orbit.period, base, w)).ravel()
 
     op = LinearOperator((size, size), matvec=matvec, dtype=float)
     ncv = ncv if ncv is not None else min(size - 1, max(2 * count + 1, 20))
