@@ -251,8 +251,8 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
             "to mirror image, with its interface about 8 pairs from an end; the mirror-"
             "symmetric chevron, whose tau_s = 0 would make the central peak of Fig. 5b, "
             "exists as a periodic orbit but is a saddle with one real unstable multiplier, "
-            "so random starts leave it (its unstable direction breaks the mirror symmetry "
-            "and the interface slides to one side; the eigenvector itself was not computed). "
+            "so random starts leave it, and the interface slides to one side (see the "
+            "unstable direction above, where computed). "
             "The two side peaks of the ensembles (|tau_s| = 0.0234 at dx = 0.15) are the two "
             "mirror images of the stable orbit. In the table below, "
             f"{n_central} of {n_samples} samples over all variants end with |tau_s| < 0.01 "
@@ -321,6 +321,20 @@ def render(docs: Path) -> None:
             f"{c['omega']:.6f}, closure {c['residuals'][-1]:.1e}. Its leading multiplier in the "
             f"full space has modulus **{c['leading_abs']:.4f}** (argument "
             f"{c['leading_arg']:+.3f}): {kind}.")
+        split_path = docs / "finite_data" / (
+            f"chevron_split_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
+        if split_path.exists():
+            sp = json.loads(split_path.read_text())
+            mods = {k: [abs(complex(*m)) for m in sp[k]] for k in ("symmetric", "antisymmetric")}
+            where = max(mods, key=lambda k: max(mods[k]))
+            L.append(
+                "- **Its unstable direction:** Arnoldi restricted to mirror-symmetric "
+                "perturbations gives the moduli " + ", ".join(f"{m:.4f}" for m in mods[
+                    "symmetric"]) + "; restricted to antisymmetric ones "
+                + ", ".join(f"{m:.4f}" for m in mods["antisymmetric"])
+                + f". The unstable multiplier is **{where}**"
+                + (": it breaks the mirror symmetry, i.e. it moves the interface toward one "
+                   "end." if where == "antisymmetric" else "."))
         L.append("")
         L.append("Delays of the two orbits (pair 1 to 29):\n")
         L.append("| orbit | tau_j |")
