@@ -89,8 +89,11 @@ def compute_orbit(n_c: int, dx: float, seed: int) -> dict[str, Any]:
         t0 = time.perf_counter()
         g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
         found = shoot(flow, g, orbit.period, max_newton=20)
+        mu = floquet_multipliers(flow, found, 8)
         guesses[str(target)] = {"chevron_index": found.chevron_index,
-                                "omega": found.omega, "residual": found.residual}
+                                "omega": found.omega, "residual": found.residual,
+                                "tau": found.tau.tolist(),
+                                "leading_abs": abs(leading_nontrivial(mu))}
     out["plain_newton_from_guesses"] = guesses
     t0 = time.perf_counter()
     g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
@@ -192,7 +195,7 @@ def central_samples(docs: Path, root: Path, t_end: float = 150.0) -> None:
                     f"(table above): it had been caught on the saddle, since the orbit's "
                     "e-folding time (about 11) is close to the convergence window (10 periods, "
                     "about 12). Rerun without the stop to t = "
-                    f"{t_end:g} (`{cmd}`), it ends as a {a['state']} with its interface at pair "
+                    f"{t_end:g} (`{cmd.replace(str(root), 'DIR')}`), it ends as a {a['state']} with its interface at pair "
                     f"{a['chevron_index']}, tau_s = {a['tau_s']:+.4f}, omega = "
                     f"{a['omega']:.5f}. A convergence criterion that stops runs while they are "
                     "still near the central orbit can therefore produce a central peak; "
@@ -226,7 +229,8 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
     n_central = sum(int(r["central"]) for r in done)
     n_samples = sum(int(r["samples"]) for r in done)
     central_rows = [f"{r['central']} at {r['variant']}" for r in done if int(r["central"])]
-    out = ["## Why the interface sits about 8 pairs from an end, and never at the centre", ""]
+    out = ["## Why the interface of a 30-chain sits about 8 pairs from an end, never at the "
+           "centre", ""]
     for d in data:
         s, c = d["simulated"], d["central"]
         growth = np.log(c["leading_abs"]) * c["omega"] / (2 * np.pi)
@@ -261,6 +265,34 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
             "dt.", ""]
     if late is not None:
         out += [late, ""]
+    for d in data:
+        if d["n_flagella"] == 30:
+            continue
+        c = d["central"]
+        others = [(k, v) for k, v in d["plain_newton_from_guesses"].items()
+                  if v["chevron_index"] != c["chevron_index"]]
+        text = (f"At N_c = {d['n_flagella']} (dx = {d['dx']:g}) the central chevron is "
+                f"{'stable' if c['leading_abs'] < 1 else 'unstable'} (|mu| = "
+                f"{c['leading_abs']:.4f}), and the simulated start (seed {d['seed']}) "
+                f"reaches the chevron at pair {d['simulated']['chevron_index']}.")
+        for k, v in others:
+            pos = interface_position(v["tau"]) if "tau" in v else None
+            stab = (f", {'stable' if v['leading_abs'] < 1 else 'unstable'} (|mu| = "
+                    f"{v['leading_abs']:.4f})" if "leading_abs" in v else "")
+            text += (f" From a guess at pair {k}, Newton finds another chevron, interface at "
+                     f"pair {v['chevron_index']}"
+                     + (f" ({pos:.2f} pairs from the end)" if pos is not None else "")
+                     + f", omega {v['omega']:.5f}{stab}.")
+        known = [v for _, v in others if "leading_abs" in v]
+        if any(v["leading_abs"] < 1 for v in known):
+            text += " So a longer chain has more than one stable interface position,"
+        elif known:
+            text += " The central position is then the only stable one found,"
+        else:
+            text += " (The other orbit's stability was not computed.) This is"
+        text += (" consistent with the committed N_c = 50 ensemble (median chevron index 26 "
+                 "and 24 % of samples with |tau_s| < 0.005, docs/reproduction/report.md).")
+        out += [text, ""]
     return out
 
 
@@ -289,10 +321,10 @@ def render(docs: Path) -> None:
          "at 400 (a factor 4.0, the scheme's order); the 7 leading Arnoldi multipliers "
          "equal the eigenvalues of the whole 240 x 240 monodromy, built column by column, "
          "to 1e-5.", "",
-         "## The chevrons of N_c = 30", ""]
+         "## The chevron orbits", ""]
     for d in data:
         s, c = d["simulated"], d["central"]
-        L.append(f"### dx = {d['dx']:g} (seed {d['seed']})\n")
+        L.append(f"### N_c = {d['n_flagella']}, dx = {d['dx']:g} (seed {d['seed']})\n")
         L.append(
             f"- **The simulated chevron** is an orbit with omega = {s['omega']:.6f}, interface "
             f"at pair {s['chevron_index']} ({interface_position(s['tau']):.2f} pairs from the "
@@ -308,10 +340,10 @@ def render(docs: Path) -> None:
             "- **Guesses at other positions** (each flagellum of the orbit re-timed so that the "
             "delays change sign at the chosen pair; plain Newton, no relaxation): from "
             + ", ".join(f"pair {k} Newton converged to the orbit with its interface at pair "
-                        f"{v['chevron_index']} (omega {v['omega']:.6f})" for k, v in g.items())
-            + ". Relaxing such a guess by the flow moves its interface back to about 8 pairs "
-            "from the end within 3 periods: no other chevron orbit was found near those "
-            "guesses.")
+                        f"{v['chevron_index']} (omega {v['omega']:.6f}"
+                        + (f", leading |mu| {v['leading_abs']:.4f}" if "leading_abs" in v
+                           else "") + ")" for k, v in g.items())
+            + ".")
         kind = "stable" if c["leading_abs"] < 1 else "**unstable**"
         L.append(
             f"- **The central chevron** exists: Newton in the mirror-symmetric subspace "
@@ -336,7 +368,7 @@ def render(docs: Path) -> None:
                 + (": it breaks the mirror symmetry, i.e. it moves the interface toward one "
                    "end." if where == "antisymmetric" else "."))
         L.append("")
-        L.append("Delays of the two orbits (pair 1 to 29):\n")
+        L.append(f"Delays of the two orbits (pair 1 to {d['n_flagella'] - 1}):\n")
         L.append("| orbit | tau_j |")
         L.append("| --- | --- |")
         L.append("| simulated | " + " ".join(f"{t:+.3f}" for t in s["tau"]) + " |")
