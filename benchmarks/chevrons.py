@@ -6,6 +6,7 @@ Usage::
     python benchmarks/chevrons.py sensitivity docs/ DIR   # table from the ensembles in DIR
     python benchmarks/chevrons.py central docs/ DIR       # rerun the central samples longer
     python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
+    python benchmarks/chevrons.py scan docs/ 30 0.3 1     # Newton from every interface pair
     python benchmarks/chevrons.py render docs/            # rewrite the page from the data
 
 ``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
@@ -121,6 +122,24 @@ def split_spectrum(docs: Path, n_c: int, dx: float, seed: int) -> None:
         out[name] = [[float(m.real), float(m.imag)] for m in mu]
     path = docs / "finite_data" / f"chevron_split_{n_c}_{dx:g}_{seed}.json"
     path.write_text(json.dumps(out, indent=1) + "\n")
+
+
+def scan(docs: Path, n_c: int, dx: float, seed: int) -> None:
+    """Plain Newton from a re-timed guess at every interface pair 2 .. N_c / 2 + 1 (the
+    other half is the mirror image): where each one converges."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    h, period = simulated_start(params, t_end=100.0)
+    flow = FlowMap(params, steps=STEPS)
+    orbit = shoot(flow, h, period)
+    rows = []
+    for target in range(2, n_c // 2 + 2):
+        g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
+        found = shoot(flow, g, orbit.period, max_newton=20)
+        rows.append({"target": target, "chevron_index": found.chevron_index,
+                     "state": found.state, "omega": found.omega,
+                     "residual": found.residual})
+        path = docs / "finite_data" / f"chevron_scan_{n_c}_{dx:g}_{seed}.json"
+        path.write_text(json.dumps(rows, indent=1) + "\n")
 
 
 def orbits(docs: Path, specs: tuple[tuple[int, float, int], ...] = ORBITS) -> None:
@@ -354,6 +373,20 @@ def render(docs: Path) -> None:
             f"{c['omega']:.6f}, closure {c['residuals'][-1]:.1e}. Its leading multiplier in the "
             f"full space has modulus **{c['leading_abs']:.4f}** (argument "
             f"{c['leading_arg']:+.3f}): {kind}.")
+        scan_path = docs / "finite_data" / (
+            f"chevron_scan_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
+        if scan_path.exists():
+            rows = json.loads(scan_path.read_text())
+            ends: dict[str, list[int]] = {}
+            for r in rows:
+                key = (f"pair {r['chevron_index']} (omega {r['omega']:.5f})"
+                       if r["residual"] < 1e-8 else "no convergence")
+                ends.setdefault(key, []).append(r["target"])
+            L.append(
+                f"- **Every interface position:** plain Newton from a re-timed guess at each "
+                f"pair {rows[0]['target']} .. {rows[-1]['target']} (the rest is the mirror "
+                "image) converged to: " + "; ".join(
+                    f"{k} from {', '.join(map(str, v))}" for k, v in ends.items()) + ".")
         split_path = docs / "finite_data" / (
             f"chevron_split_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
         if split_path.exists():
@@ -408,6 +441,8 @@ if __name__ == "__main__":
         orbits(target, chosen or ORBITS)
     elif mode == "sensitivity":
         sensitivity(target, Path(sys.argv[3]))
+    elif mode == "scan":
+        scan(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "split":
         split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "central":
