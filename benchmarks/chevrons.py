@@ -41,7 +41,8 @@ from metachron.params import ModelParams
 
 #: Orbit computations: (N_c, dx, seed). sbdf2 with 300 steps per period (dt about 4e-3, the
 #: ensemble's).
-ORBITS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (30, 0.15, 1), (50, 0.3, 1))
+ORBITS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (30, 0.15, 1), (50, 0.3, 1),
+                                              (100, 0.3, 1))
 STEPS = 300
 #: Sensitivity ensembles: name -> extra options of ``metachron ensemble``.
 VARIANTS: dict[str, str] = {
