@@ -378,16 +378,19 @@ def render(docs: Path) -> None:
             f"chevron_scan_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
         if scan_path.exists():
             rows = json.loads(scan_path.read_text())
-            ends: dict[str, list[int]] = {}
+            ends: dict[str, list[dict[str, Any]]] = {}
             for r in rows:
-                key = (f"pair {r['chevron_index']} (omega {r['omega']:.5f})"
-                       if r["residual"] < 1e-8 else "no convergence")
-                ends.setdefault(key, []).append(r["target"])
+                key = (f"pair {r['chevron_index']}" if r["residual"] < 1e-8
+                       else "no convergence")
+                ends.setdefault(key, []).append(r)
             L.append(
                 f"- **Every interface position:** plain Newton from a re-timed guess at each "
                 f"pair {rows[0]['target']} .. {rows[-1]['target']} (the rest is the mirror "
                 "image) converged to: " + "; ".join(
-                    f"{k} from {', '.join(map(str, v))}" for k, v in ends.items()) + ".")
+                    f"{k} from {', '.join(str(r['target']) for r in v)} (omega "
+                    f"{min(r['omega'] for r in v):.5f} .. {max(r['omega'] for r in v):.5f}, "
+                    "the spread being the discrete map's O(dt^2) dependence on the section)"
+                    for k, v in ends.items()) + ".")
         split_path = docs / "finite_data" / (
             f"chevron_split_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
         if split_path.exists():
