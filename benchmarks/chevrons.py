@@ -389,7 +389,8 @@ def render(docs: Path) -> None:
                 "image) converged to: " + "; ".join(
                     f"{k} from {', '.join(str(r['target']) for r in v)} (omega "
                     f"{min(r['omega'] for r in v):.5f} .. {max(r['omega'] for r in v):.5f}, "
-                    "the spread being the discrete map's O(dt^2) dependence on the section)"
+                    "a spread not traced: most likely the discrete map's dependence on where "
+                    "the section cuts the orbit, its IMEX-Euler start-up step included)"
                     for k, v in ends.items()) + ".")
         split_path = docs / "finite_data" / (
             f"chevron_split_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
