@@ -272,8 +272,9 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
             + ", ".join(str(v["chevron_index"]) for v in d["plain_newton_from_guesses"].values())
             + ".")
     out += ["",
-            "So at the paper's parameters the model has, for N_c = 30, one stable chevron up "
-            "to mirror image, with its interface about 8 pairs from an end; the mirror-"
+            "So at the paper's parameters Newton finds, for N_c = 30, one stable chevron (up "
+            "to mirror image) from every interface guess, with its interface about 8 pairs "
+            "from an end (other orbits may exist beyond the guesses' reach); the mirror-"
             "symmetric chevron, whose tau_s = 0 would make the central peak of Fig. 5b, "
             "exists as a periodic orbit but is a saddle with one real unstable multiplier, "
             "so random starts leave it, and the interface slides to one side (see the "
