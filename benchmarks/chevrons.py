@@ -419,7 +419,9 @@ def render(docs: Path) -> None:
     L += _explanation(data, _rows(docs), late)
     L += ["## Sensitivity of open N_c = 30 (the Fig. 5b question)", "",
           "Ensembles of 20 samples each (seed 16, one worker, defaults of `metachron ensemble` "
-          "but the option shown): `" + ENSEMBLE + "` with `{extra}` from the table. "
+          "but the option shown): `" + ENSEMBLE + "` with `{extra}` from the table; the "
+          "paper's explicit Euler (`paper`, stable only below dt = 1.3e-5, 320 times the "
+          "steps) with `--samples 4`. "
           "`chevron_index` is the first pair (1-based) of the second domain; the mirror "
           "image of index 9 (8 pairs in the first domain) is index 22 or 23 (23 when the pair "
           "next to the interface is counted as neutral), so 9 and 23 are one position seen "
@@ -435,7 +437,8 @@ def render(docs: Path) -> None:
     section = [MARK_BEGIN, "", "## Open N_c = 30: sensitivity of the chevron positions", "",
                "Why metachron disagrees with Fig. 5b (no central peak): see "
                "[chevrons](../chevrons.md), which also gives the commands. Ensembles of 20 "
-               "samples (seed 16) for each variant:", "", *table, "", MARK_END]
+               "samples (seed 16) for each variant (4 for the explicit Euler `paper` scheme); "
+               "no variant has a central peak:", "", *table, "", MARK_END]
     report.write_text(text + "\n" + "\n".join(section) + "\n")
 
 
