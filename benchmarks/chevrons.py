@@ -438,7 +438,9 @@ def render(docs: Path) -> None:
                "Why metachron disagrees with Fig. 5b (no central peak): see "
                "[chevrons](../chevrons.md), which also gives the commands. Ensembles of 20 "
                "samples (seed 16) for each variant (4 for the explicit Euler `paper` scheme); "
-               "no variant has a central peak:", "", *table, "", MARK_END]
+               "no variant has a central peak (the one sample with |tau_s| < 0.01 had been "
+               "stopped on the unstable central orbit and leaves it when run on, see the "
+               "chevrons page):", "", *table, "", MARK_END]
     report.write_text(text + "\n" + "\n".join(section) + "\n")
 
 
