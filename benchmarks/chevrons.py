@@ -416,6 +416,11 @@ def render(docs: Path) -> None:
         L.append("")
     late_path = docs / "finite_data" / "chevron_central_sample.json"
     late = json.loads(late_path.read_text())["text"] if late_path.exists() else None
+    missing = [f"N_c = {n}, dx = {dx:g}" for n, dx, seed in ORBITS
+               if not _orbit_path(docs, n, dx, seed).exists()]
+    if missing:
+        L += ["Not computed (the run did not finish in the time it had): "
+              + "; ".join(missing) + ".", ""]
     L += _explanation(data, _rows(docs), late)
     L += ["## Sensitivity of open N_c = 30 (the Fig. 5b question)", "",
           "Ensembles of 20 samples each (seed 16, one worker, defaults of `metachron ensemble` "
