@@ -93,6 +93,7 @@ nav:
       - Theory report (generated tables): theory_report.md
       - "Robustness: noise, disorder, asymmetry": robustness.md
       - Exact twisted states at finite coupling: finite-coupling.md
+      - Chevrons of open chains as periodic orbits: chevrons.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - Notebooks:

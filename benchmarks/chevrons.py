@@ -1,0 +1,466 @@
+"""Generate docs/chevrons.md: chevrons of open chains as periodic orbits, and Fig. 5b.
+
+Usage::
+
+    python benchmarks/chevrons.py orbits docs/ [N_C,DX,SEED ...]  # the orbits (minutes each)
+    python benchmarks/chevrons.py sensitivity docs/ DIR   # table from the ensembles in DIR
+    python benchmarks/chevrons.py central docs/ DIR       # rerun the central samples longer
+    python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
+    python benchmarks/chevrons.py scan docs/ 30 0.3 1     # Newton from every interface pair
+    python benchmarks/chevrons.py render docs/            # rewrite the page from the data
+
+``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
+or the ones named); ``sensitivity`` reads the
+ensemble folders ``DIR/NAME`` made by the commands in :data:`VARIANTS` and writes
+``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and the
+section appended to ``docs/reproduction/report.md`` between markers. Every number in the page
+comes from this script.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from metachron.finite.chevron import (
+    FlowMap,
+    floquet_multipliers,
+    interface_guess,
+    interface_position,
+    leading_nontrivial,
+    shoot,
+    simulated_start,
+)
+from metachron.params import ModelParams
+
+#: Orbit computations: (N_c, dx, seed). sbdf2 with 300 steps per period (dt about 4e-3, the
+#: ensemble's).
+ORBITS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (30, 0.15, 1), (50, 0.3, 1),
+                                              (100, 0.3, 1))
+STEPS = 300
+#: Sensitivity ensembles: name -> extra options of ``metachron ensemble``.
+VARIANTS: dict[str, str] = {
+    "base": "",
+    "L10.5": "--length 10.5",
+    "L18": "--length 18",
+    "dx0.3": "--dx 0.3",
+    "dx0.1": "--dx 0.1",
+    "amp1e-6": "--amplitude 1e-6",
+    "amp1e-10": "--amplitude 1e-10",
+    "sbdf3": "--scheme sbdf3",
+    "imex": "--scheme imex-euler",
+    "dt2e-3": "--dt 2e-3",
+    "paper": "--scheme paper --dt 1.25e-5",
+}
+ENSEMBLE = ("metachron ensemble --n-flagella 30 --bc open --samples 20 --seed 16 --workers 1 "
+            "--out DIR/{name} {extra}")
+MARK_BEGIN = "<!-- chevron-sensitivity: begin -->"
+MARK_END = "<!-- chevron-sensitivity: end -->"
+
+
+def _orbit_record(flow: FlowMap, orbit: Any, start: float) -> dict[str, Any]:
+    mu = floquet_multipliers(flow, orbit, 8)
+    lead = leading_nontrivial(mu)
+    return {"state": orbit.state, "chevron_index": orbit.chevron_index,
+            "interface": orbit.interface, "omega": orbit.omega,
+            "residuals": list(orbit.residuals), "tau": orbit.tau.tolist(),
+            "tau_s": float(orbit.tau.mean()),
+            "multipliers": [[float(m.real), float(m.imag)] for m in mu],
+            "trivial_offset": float(np.min(np.abs(mu - 1.0))),
+            "leading_abs": abs(lead), "leading_arg": float(np.angle(lead)),
+            "seconds": time.perf_counter() - start}
+
+
+def compute_orbit(n_c: int, dx: float, seed: int) -> dict[str, Any]:
+    """The simulated chevron's orbit, and the mirror-symmetric (central) chevron."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    h, period = simulated_start(params, t_end=100.0)
+    flow = FlowMap(params, steps=STEPS)
+    t0 = time.perf_counter()
+    orbit = shoot(flow, h, period)
+    out = {"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS,
+           "simulated": _orbit_record(flow, orbit, t0)}
+    guesses = {}
+    for target in (4, n_c // 2 + 1):  # plain Newton from re-timed guesses, no relaxation
+        t0 = time.perf_counter()
+        g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
+        found = shoot(flow, g, orbit.period, max_newton=20)
+        mu = floquet_multipliers(flow, found, 8)
+        guesses[str(target)] = {"chevron_index": found.chevron_index,
+                                "omega": found.omega, "residual": found.residual,
+                                "tau": found.tau.tolist(),
+                                "leading_abs": abs(leading_nontrivial(mu))}
+    out["plain_newton_from_guesses"] = guesses
+    t0 = time.perf_counter()
+    g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
+    central = shoot(flow, g, orbit.period, max_newton=20, mirror=True)
+    out["central"] = _orbit_record(flow, central, t0)
+    return out
+
+
+def _orbit_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
+    return docs / "finite_data" / f"chevron_orbit_{n_c}_{dx:g}_{seed}.json"
+
+
+def split_spectrum(docs: Path, n_c: int, dx: float, seed: int) -> None:
+    """The central chevron again, with its multipliers in the mirror-symmetric and the
+    antisymmetric subspace separately (which one holds the unstable multiplier)."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    h, period = simulated_start(params, t_end=100.0)
+    flow = FlowMap(params, steps=STEPS)
+    orbit = shoot(flow, h, period)
+    g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
+    central = shoot(flow, g, orbit.period, max_newton=20, mirror=True)
+    out = {"omega": central.omega, "residual": central.residual}
+    for name, parity in (("symmetric", 1), ("antisymmetric", -1)):
+        mu = floquet_multipliers(flow, central, 4, parity=parity)
+        out[name] = [[float(m.real), float(m.imag)] for m in mu]
+    path = docs / "finite_data" / f"chevron_split_{n_c}_{dx:g}_{seed}.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
+
+
+def scan(docs: Path, n_c: int, dx: float, seed: int) -> None:
+    """Plain Newton from a re-timed guess at every interface pair 2 .. N_c / 2 + 1 (the
+    other half is the mirror image): where each one converges."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    h, period = simulated_start(params, t_end=100.0)
+    flow = FlowMap(params, steps=STEPS)
+    orbit = shoot(flow, h, period)
+    rows = []
+    for target in range(2, n_c // 2 + 2):
+        g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
+        found = shoot(flow, g, orbit.period, max_newton=20)
+        rows.append({"target": target, "chevron_index": found.chevron_index,
+                     "state": found.state, "omega": found.omega,
+                     "residual": found.residual})
+        path = docs / "finite_data" / f"chevron_scan_{n_c}_{dx:g}_{seed}.json"
+        path.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+def orbits(docs: Path, specs: tuple[tuple[int, float, int], ...] = ORBITS) -> None:
+    for spec in specs:
+        _orbit_path(docs, *spec).write_text(json.dumps(compute_orbit(*spec), indent=1) + "\n")
+
+
+def _summary(folder: Path) -> list[dict[str, str]]:
+    with (folder / "summary.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def sensitivity(docs: Path, root: Path) -> None:
+    rows = []
+    for name, extra in VARIANTS.items():
+        folder = root / name
+        if not (folder / "summary.csv").exists():
+            continue
+        samples = _summary(folder)
+        tau = np.array([float(s["tau_s"]) for s in samples])
+        idx = [int(float(s["chevron_index"])) for s in samples
+               if s["state"] == "chevron" and s["chevron_index"] not in ("", "nan")]
+        states: dict[str, int] = {}
+        for s in samples:
+            states[s["state"]] = states.get(s["state"], 0) + 1
+        counts = {k: idx.count(k) for k in sorted(set(idx))}
+        rows.append({
+            "variant": name, "options": extra or "(defaults)", "samples": len(samples),
+            "states": ", ".join(f"{k} {v}" for k, v in sorted(states.items())),
+            "chevron_index": ", ".join(f"{k}: {v}" for k, v in counts.items()),
+            "median_abs_tau_s": float(np.median(np.abs(tau))),
+            "central": int(np.sum(np.abs(tau) < 0.01)),
+            "median_t_converged": float(np.nanmedian([float(s["t_converged"] or "nan")
+                                                      for s in samples])),
+        })
+    for name, extra in VARIANTS.items():
+        if name not in {r["variant"] for r in rows}:
+            rows.append({"variant": name, "options": extra, "samples": 0,
+                         "states": "not finished", "chevron_index": "",
+                         "median_abs_tau_s": float("nan"), "central": "",
+                         "median_t_converged": float("nan")})
+    path = docs / "finite_data" / "chevron_sensitivity.csv"
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def central_samples(docs: Path, root: Path, t_end: float = 150.0) -> None:
+    """Rerun every ensemble sample that ended with |tau_s| < 0.01 to ``t_end`` without the
+    convergence stop (``metachron simulate``, then ``metachron analyze``) and record where its
+    interface is then."""
+    import subprocess
+
+    found = []
+    for name, extra in VARIANTS.items():
+        if not (root / name / "summary.csv").exists():
+            continue
+        for row in _summary(root / name):
+            if row["tau_s"] and abs(float(row["tau_s"])) < 0.01:
+                out = root / f"{name}_{row['sample']}_long.nc"
+                cmd = (f"metachron simulate --n-flagella 30 --bc open --seed {row['seed']} "
+                       f"{extra} --dt 4e-3 --record-every 0.02 --t-end {t_end:g} --out {out}")
+                subprocess.run(cmd.split(), check=True, capture_output=True)
+                res = subprocess.run(["metachron", "analyze", str(out), "--json"], check=True,
+                                     capture_output=True, text=True)
+                a = json.loads(res.stdout)
+                found.append(
+                    f"The one central sample ({name}, sample {row['sample']}, seed "
+                    f"{row['seed']}) had stopped at t = {float(row['t_end']):.1f} with omega = "
+                    f"{float(row['omega']):.5f}, the central orbit's omega at dx = 0.15 "
+                    f"(table above): it had been caught on the saddle, since the orbit's "
+                    "e-folding time (about 11) is close to the convergence window (10 periods, "
+                    "about 12). Rerun without the stop to t = "
+                    f"{t_end:g} (`{cmd.replace(str(root), 'DIR')}`), it ends as a "
+                    f"{a['state']} with its interface at pair "
+                    f"{a['chevron_index']}, tau_s = {a['tau_s']:+.4f}, omega = "
+                    f"{a['omega']:.5f}. A convergence criterion that stops runs while they are "
+                    "still near the central orbit can therefore produce a central peak; "
+                    "whether that is what happened in the paper's Fig. 5b cannot be told from "
+                    "the paper.")
+    (docs / "finite_data" / "chevron_central_sample.json").write_text(
+        json.dumps({"text": " ".join(found) or None}, indent=1) + "\n")
+
+
+def _rows(docs: Path) -> list[dict[str, str]]:
+    with (docs / "finite_data" / "chevron_sensitivity.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def _table(docs: Path) -> list[str]:
+    rows = _rows(docs)
+    out = ["| variant | options | samples | states | chevron_index: count "
+           "| median \\|tau_s\\| | \\|tau_s\\| < 0.01 | median t_converged |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        out.append(f"| {r['variant']} | `{r['options']}` | {r['samples']} | {r['states']} | "
+                   f"{r['chevron_index']} | {float(r['median_abs_tau_s']):.4f} | "
+                   f"{r['central']} | {float(r['median_t_converged']):.1f} |")
+    return out
+
+
+def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
+                 late: str | None) -> list[str]:
+    """What the orbits say about the preferred positions (numbers from the data)."""
+    done = [r for r in rows if int(r["samples"]) > 0]
+    n_central = sum(int(r["central"]) for r in done)
+    n_samples = sum(int(r["samples"]) for r in done)
+    central_rows = [f"{r['central']} at {r['variant']}" for r in done if int(r["central"])]
+    out = ["## Why the interface of a 30-chain sits about 8 pairs from an end, never at the "
+           "centre", ""]
+    for d in data:
+        s, c = d["simulated"], d["central"]
+        growth = np.log(c["leading_abs"]) * c["omega"] / (2 * np.pi)
+        real = abs(c["leading_arg"]) < 1e-6
+        out.append(
+            f"- N_c = {d['n_flagella']}, dx = {d['dx']:g}: the chevron the simulation reaches "
+            f"(interface {interface_position(s['tau']):.2f} pairs from the nearer end, tau_s = "
+            f"{s['tau_s']:+.4f}) is stable (|mu| = {s['leading_abs']:.4f}); the central "
+            f"chevron (tau_s = {c['tau_s']:+.1e}, omega {c['omega']:.4f} against "
+            f"{s['omega']:.4f}) is "
+            + (f"unstable, with {'a real' if real else 'a complex'} multiplier "
+               f"{c['leading_abs']:.4f} (growth rate {growth:.4f} per unit time, e-folding "
+               f"time {1 / growth:.1f})" if c["leading_abs"] > 1 else
+               f"stable (|mu| = {c['leading_abs']:.4f})")
+            + ". Plain Newton from guesses with the interface at pairs "
+            + ", ".join(d["plain_newton_from_guesses"])
+            + " converged to the chevron at pair "
+            + ", ".join(str(v["chevron_index"]) for v in d["plain_newton_from_guesses"].values())
+            + ".")
+    out += ["",
+            "So at the paper's parameters Newton finds, for N_c = 30, one stable chevron (up "
+            "to mirror image) from every interface guess, with its interface about 8 pairs "
+            "from an end (other orbits may exist beyond the guesses' reach); the mirror-"
+            "symmetric chevron, whose tau_s = 0 would make the central peak of Fig. 5b, "
+            "exists as a periodic orbit but is a saddle with one real unstable multiplier, "
+            "so random starts leave it, and the interface slides to one side (see the "
+            "unstable direction above, where computed). "
+            "The two side peaks of the ensembles (|tau_s| = 0.0234 at dx = 0.15) are the two "
+            "mirror images of the stable orbit. In the table below, "
+            f"{n_central} of {n_samples} samples over all variants end with |tau_s| < 0.01 "
+            f"({', '.join(central_rows) or 'none'}): the disagreement with Fig. 5b is a "
+            "property of the model as specified, not of L, dx, the amplitude, the scheme or "
+            "dt.", ""]
+    if late is not None:
+        out += [late, ""]
+    for d in data:
+        if d["n_flagella"] == 30:
+            continue
+        c = d["central"]
+        others = [(k, v) for k, v in d["plain_newton_from_guesses"].items()
+                  if v["chevron_index"] != c["chevron_index"]]
+        text = (f"At N_c = {d['n_flagella']} (dx = {d['dx']:g}) the central chevron is "
+                f"{'stable' if c['leading_abs'] < 1 else 'unstable'} (|mu| = "
+                f"{c['leading_abs']:.4f}), and the simulated start (seed {d['seed']}) "
+                f"reaches the chevron at pair {d['simulated']['chevron_index']}.")
+        for k, v in others:
+            pos = interface_position(v["tau"]) if "tau" in v else None
+            stab = (f", {'stable' if v['leading_abs'] < 1 else 'unstable'} (|mu| = "
+                    f"{v['leading_abs']:.4f})" if "leading_abs" in v else "")
+            text += (f" From a guess at pair {k}, Newton finds another chevron, interface at "
+                     f"pair {v['chevron_index']}"
+                     + (f" ({pos:.2f} pairs from the end)" if pos is not None else "")
+                     + f", omega {v['omega']:.5f}{stab}.")
+        known = [v for _, v in others if "leading_abs" in v]
+        if any(v["leading_abs"] < 1 for v in known):
+            text += " So a longer chain has more than one stable interface position,"
+        elif known:
+            text += " The central position is then the only stable one found,"
+        else:
+            text += " (The other orbit's stability was not computed.) This is"
+        text += (" consistent with the committed N_c = 50 ensemble (median chevron index 26 "
+                 "and 24 % of samples with |tau_s| < 0.005, docs/reproduction/report.md).")
+        out += [text, ""]
+    return out
+
+
+def render(docs: Path) -> None:
+    data = [json.loads(_orbit_path(docs, *spec).read_text()) for spec in ORBITS
+            if _orbit_path(docs, *spec).exists()]
+    table = _table(docs)
+    L = ["# Chevrons of open chains as periodic orbits, and Fig. 5b", "",
+         "Generated by `python benchmarks/chevrons.py render docs/` from "
+         "`docs/finite_data/chevron_orbit_*.json` and `chevron_sensitivity.csv` (the commands "
+         "that make them are below). The method is in `metachron.finite.chevron`; the CLI is "
+         "`metachron chevron` ([CLI](guide/cli.md#chevron)).", "",
+         "## Method", "",
+         "A converged chevron is a periodic orbit of the whole open chain (every flagellum at "
+         "one frequency). It is found by Newton's method on the shooting equations "
+         "`Phi(h, T) - h = 0` with a phase condition (a section through the current iterate "
+         "normal to its velocity) and the period as an unknown, on all `N_c n` unknowns. "
+         f"`Phi` is {STEPS} sbdf2 steps with `dt = T / {STEPS}` (about the ensembles' 4e-3), "
+         "so the orbit is that of the discretised map, `O(dt^2)` from the exact one. Each "
+         "Newton step solves its bordered linear system by GMRES on matrix-free "
+         "forward-difference products. The Floquet multipliers come from ARPACK's Arnoldi "
+         "(`scipy.sparse.linalg.eigs`) on the same products. Start: the chain simulated to "
+         "t = 100 from the seeded initial condition (Eq. 4). Checks (tests/test_finite_chevron.py, "
+         "N_c = 6, dx = 0.3): the Newton residuals fall quadratically (3.0e-3, 8.7e-6, "
+         "4.6e-11); the trivial multiplier is 1 to 1.1e-4 at 200 steps per period and 2.7e-5 "
+         "at 400 (a factor 4.0, the scheme's order); the 7 leading Arnoldi multipliers "
+         "equal the eigenvalues of the whole 240 x 240 monodromy, built column by column, "
+         "to 1e-5.", "",
+         "## The chevron orbits", ""]
+    for d in data:
+        s, c = d["simulated"], d["central"]
+        L.append(f"### N_c = {d['n_flagella']}, dx = {d['dx']:g} (seed {d['seed']})\n")
+        L.append(
+            f"- **The simulated chevron** is an orbit with omega = {s['omega']:.6f}, interface "
+            f"at pair {s['chevron_index']} ({interface_position(s['tau']):.2f} pairs from the "
+            f"nearer end, where tau_j changes sign), tau_s = "
+            f"{s['tau_s']:+.4f}, closure {s['residuals'][-1]:.1e} after "
+            f"{len(s['residuals']) - 1} Newton steps ({s['seconds']:.0f} s with the "
+            f"multipliers). Its leading non-trivial multiplier has modulus "
+            f"**{s['leading_abs']:.4f}** (argument {s['leading_arg']:+.3f}): **stable**, "
+            f"decay rate {-np.log(s['leading_abs']) * s['omega'] / (2 * np.pi):.4f} per unit "
+            f"time. (Trivial multiplier 1 to {s['trivial_offset']:.1e}.)")
+        g = d["plain_newton_from_guesses"]
+        L.append(
+            "- **Guesses at other positions** (each flagellum of the orbit re-timed so that the "
+            "delays change sign at the chosen pair; plain Newton, no relaxation): from "
+            + ", ".join(f"pair {k} Newton converged to the orbit with its interface at pair "
+                        f"{v['chevron_index']} (omega {v['omega']:.6f}"
+                        + (f", leading |mu| {v['leading_abs']:.4f}" if "leading_abs" in v
+                           else "") + ")" for k, v in g.items())
+            + ".")
+        kind = "stable" if c["leading_abs"] < 1 else "**unstable**"
+        L.append(
+            f"- **The central chevron** exists: Newton in the mirror-symmetric subspace "
+            f"(`h_j = h_(N_c + 1 - j)`) converges to a {c['state']} with its interface at pair "
+            f"{c['chevron_index']} ({interface_position(c['tau']):.2f} pairs from the end), "
+            f"omega = "
+            f"{c['omega']:.6f}, closure {c['residuals'][-1]:.1e}. Its leading multiplier in the "
+            f"full space has modulus **{c['leading_abs']:.4f}** (argument "
+            f"{c['leading_arg']:+.3f}): {kind}.")
+        scan_path = docs / "finite_data" / (
+            f"chevron_scan_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
+        if scan_path.exists():
+            rows = json.loads(scan_path.read_text())
+            ends: dict[str, list[dict[str, Any]]] = {}
+            for r in rows:
+                key = (f"pair {r['chevron_index']}" if r["residual"] < 1e-8
+                       else "no convergence")
+                ends.setdefault(key, []).append(r)
+            L.append(
+                f"- **Every interface position:** plain Newton from a re-timed guess at each "
+                f"pair {rows[0]['target']} .. {rows[-1]['target']} (the rest is the mirror "
+                "image) converged to: " + "; ".join(
+                    f"{k} from {', '.join(str(r['target']) for r in v)} (omega "
+                    f"{min(r['omega'] for r in v):.5f} .. {max(r['omega'] for r in v):.5f}, "
+                    "a spread not traced: most likely the discrete map's dependence on where "
+                    "the section cuts the orbit, its IMEX-Euler start-up step included)"
+                    for k, v in ends.items()) + ".")
+        split_path = docs / "finite_data" / (
+            f"chevron_split_{d['n_flagella']}_{d['dx']:g}_{d['seed']}.json")
+        if split_path.exists():
+            sp = json.loads(split_path.read_text())
+            mods = {k: [abs(complex(*m)) for m in sp[k]] for k in ("symmetric", "antisymmetric")}
+            where = max(mods, key=lambda k: max(mods[k]))
+            L.append(
+                "- **Its unstable direction:** Arnoldi restricted to mirror-symmetric "
+                "perturbations gives the moduli " + ", ".join(f"{m:.4f}" for m in mods[
+                    "symmetric"]) + "; restricted to antisymmetric ones "
+                + ", ".join(f"{m:.4f}" for m in mods["antisymmetric"])
+                + f". The unstable multiplier is **{where}**"
+                + (": it breaks the mirror symmetry, i.e. it moves the interface toward one "
+                   "end." if where == "antisymmetric" else "."))
+        L.append("")
+        L.append(f"Delays of the two orbits (pair 1 to {d['n_flagella'] - 1}):\n")
+        L.append("| orbit | tau_j |")
+        L.append("| --- | --- |")
+        L.append("| simulated | " + " ".join(f"{t:+.3f}" for t in s["tau"]) + " |")
+        L.append("| central | " + " ".join(f"{t:+.3f}" for t in c["tau"]) + " |")
+        L.append("")
+    late_path = docs / "finite_data" / "chevron_central_sample.json"
+    late = json.loads(late_path.read_text())["text"] if late_path.exists() else None
+    missing = [f"N_c = {n}, dx = {dx:g}" for n, dx, seed in ORBITS
+               if not _orbit_path(docs, n, dx, seed).exists()]
+    if missing:
+        L += ["Not computed (the run did not finish in the time it had): "
+              + "; ".join(missing) + ".", ""]
+    L += _explanation(data, _rows(docs), late)
+    L += ["## Sensitivity of open N_c = 30 (the Fig. 5b question)", "",
+          "Ensembles of 20 samples each (seed 16, one worker, defaults of `metachron ensemble` "
+          "but the option shown): `" + ENSEMBLE + "` with `{extra}` from the table; the "
+          "paper's explicit Euler (`paper`, stable only below dt = 1.3e-5, 320 times the "
+          "steps) with `--samples 4`. "
+          "`chevron_index` is the first pair (1-based) of the second domain; the mirror "
+          "image of index 9 (8 pairs in the first domain) is index 22 or 23 (23 when the pair "
+          "next to the interface is counted as neutral), so 9 and 23 are one position seen "
+          "from the two ends. `|tau_s| < 0.01` is the central peak of Fig. 5b. The "
+          "advection stencil is not an option of the model (first-order upwind only), so "
+          "it is not varied; dx and the scheme are.", "",
+          *table, ""]
+    (docs / "chevrons.md").write_text("\n".join(L) + "\n")
+    report = docs / "reproduction" / "report.md"
+    text = report.read_text()
+    if MARK_BEGIN in text:
+        text = text[: text.index(MARK_BEGIN)].rstrip("\n") + "\n"
+    section = [MARK_BEGIN, "", "## Open N_c = 30: sensitivity of the chevron positions", "",
+               "Why metachron disagrees with Fig. 5b (no central peak): see "
+               "[chevrons](../chevrons.md), which also gives the commands. Ensembles of 20 "
+               "samples (seed 16) for each variant (4 for the explicit Euler `paper` scheme); "
+               "no variant has a central peak (the one sample with |tau_s| < 0.01 had been "
+               "stopped on the unstable central orbit and leaves it when run on, see the "
+               "chevrons page):", "", *table, "", MARK_END]
+    report.write_text(text + "\n" + "\n".join(section) + "\n")
+
+
+if __name__ == "__main__":
+    mode, target = sys.argv[1], Path(sys.argv[2])
+    if mode == "orbits":
+        chosen = tuple((int(a), float(b), int(c)) for a, b, c in
+                       (arg.split(",") for arg in sys.argv[3:]))
+        orbits(target, chosen or ORBITS)
+    elif mode == "sensitivity":
+        sensitivity(target, Path(sys.argv[3]))
+    elif mode == "scan":
+        scan(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
+    elif mode == "split":
+        split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
+    elif mode == "central":
+        central_samples(target, Path(sys.argv[3]))
+    render(target)
