@@ -51,7 +51,7 @@ def test_top_level_help_and_version_are_light(argv: list[str]) -> None:
 
 
 LIGHT_HELP = ("demo", "simulate", "analyze", "plot", "stability", "phase-model",
-              "phase-reduce", "reproduce", "sweep", "twisted")
+              "phase-reduce", "reproduce", "sweep", "twisted", "chevron")
 
 
 @pytest.mark.parametrize("command", LIGHT_HELP)

@@ -55,7 +55,7 @@ ZERO_OK = NEGATIVE_OK | {
     ("simulate", "--eps"), ("ensemble", "--eps"),  # an uncoupled array
     ("simulate", "--coupling-decay"), ("ensemble", "--coupling-decay"),  # equal weights r^0
     ("simulate", "--seed"), ("ensemble", "--seed"), ("phase-model", "--seed"),
-    ("demo", "--seed"), ("sweep", "--seed"),
+    ("demo", "--seed"), ("sweep", "--seed"), ("chevron", "--seed"),
     # the extensions of issue 17: zero is the paper's model
     *((cmd, flag) for cmd in ("simulate", "ensemble", "phase-model")
       for flag in ("--noise", "--freq-spread", "--asymmetry")),
@@ -103,6 +103,8 @@ STRINGS = {
     # plot: a run file is not a sweep (--phase-diagram); --quantity only with --phase-diagram
     ("plot", "--phase-diagram"): ("", "eps", "eps,n_flagella", "a,b,c", ","),
     ("plot", "--quantity"): ("share_metachronal", "bogus", ""),
+    # chevron: interface pairs lie in [2, N_c - 1]
+    ("chevron", "--interface"): ("", "abc", "0", "9", "2,,3", "1.5", "nan"),
     # twisted: n must lie in (-N_c/2, N_c/2]; eps a number in [0, 1/2) or A:B:STEPS
     ("twisted", "--winding"): ("", "abc", "nan", "1.5", "-2", "3", "2:1", "0:", "a:b"),
     ("twisted", "--eps"): ("", "abc", "nan", "inf", "-0.1", "0.5", "1e308", "0.1:0.2",
@@ -139,6 +141,8 @@ def bases(tmp: Path, run_file: Path) -> dict[str, list[str]]:
                      str(tmp / "ens")],
         "reproduce": ["reproduce", "fig3", "--quick", "--no-progress", "--out",
                       str(tmp / "rep")],
+        "chevron": ["chevron", "--n-flagella", "3", "--dx", "0.6", "--t-start", "40", "--steps",
+                    "400", "--multipliers", "2"],
         "twisted": ["twisted", "--n-flagella", "4", "--winding", "0", "--eps", "0.1", "--dx",
                     "0.6", "--closure-steps", "64"],
         "sweep": ["sweep", "--n-flagella", "4", "--samples", "1", "--t-max", "4",

@@ -195,3 +195,8 @@ def print_json(obj: dict[str, Any]) -> None:
     json.dump(clean({**obj, "format_version": JSON_FORMAT_VERSION}), sys.stdout, indent=2,
               sort_keys=True)
     sys.stdout.write("\n")
+
+
+def plain_text(doc: str | None) -> str:
+    """A command module's docstring as ``--help`` text: without reST literal markup."""
+    return (doc or "").replace("``", "")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from metachron.cli._common import plain_text
 from metachron.errors import ParameterError
 
 #: One-line summary in ``metachron --help``.
@@ -28,7 +29,7 @@ def add_parser(subparsers: Any) -> None:
     """Register ``metachron chevron``."""
     p = subparsers.add_parser(
         "chevron", help=HELP,
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=plain_text(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, required=True, metavar="N",
                    help=f"number of flagella N_c in the open chain, 3 <= N <= {MAX_CHAIN}")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial phases (default 0)")
@@ -80,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--n-flagella", args.n_flagella, f"must be in [3, {MAX_CHAIN}]")
     params = ModelParams(n_flagella=args.n_flagella, bc="open", c=args.c, eps=args.eps,
                          length=args.length, dx=args.dx, seed=args.seed)
+    if params.eps <= 0:  # uncoupled flagella: no chevron, no common period
+        raise ParameterError("eps", args.eps, "must be > 0: a chevron needs coupled flagella")
     if not 0 < args.t_start <= 1e4:
         raise ParameterError("--t-start", args.t_start, "must be in (0, 1e4]")
     if not 16 <= args.steps <= 10**5:

@@ -19,21 +19,8 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from metachron.cli._common import plain_text
 from metachron.errors import ParameterError
-
-#: ``metachron twisted --help`` (plain text: no reST markup).
-DESCRIPTION = """\
-Exact twisted states of a ring at finite coupling and their stability.
-
-One state (--winding n, --eps E): the periodic orbit h_{j+1}(xi, t) = h_j(xi, t + tau),
-psi_0 = omega tau = 2 pi n / N_c, of Eq. 1 by harmonic balance in time, its closure in the
-simulator (sbdf2 over one period) and the leading Floquet exponent of every Bloch block k
-(Hill's method). stable: every growth rate below 1e-8 omega.
-
-Branches (--winding 0:K and/or --eps A:B:STEPS): each winding number continued in eps by
-pseudo-arclength, with omega, max_growth_rate and stable on the grid (n, eps) written to --out
-(netCDF) and optionally plotted (--plot).
-Exit status 0 on success, 2 for bad input or no convergence."""
 
 #: One-line summary in ``metachron --help``.
 HELP = "exact twisted states at finite coupling and their Floquet stability"
@@ -49,7 +36,7 @@ def add_parser(subparsers: Any) -> None:
     """Register ``metachron twisted``."""
     p = subparsers.add_parser(
         "twisted", help=HELP,
-        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=plain_text(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n-flagella", type=int, required=True, metavar="N",
                    help="number of flagella N_c >= 2 in the ring")
     p.add_argument("--winding", default="1", metavar="n|A:B",
