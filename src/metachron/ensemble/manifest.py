@@ -14,7 +14,7 @@ existed reads that field as its default.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -87,42 +87,69 @@ def _differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "
     return out
 
 
-def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
-    """Create ``out_dir`` with the manifest, or check that it holds the same ensemble.
+def prepare_manifest_folder(
+    out_dir: str | Path,
+    new: Mapping[str, Any],
+    *,
+    name: str,
+    fmt: str,
+    kind: str,
+    contents: tuple[str, str],
+    normalize: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> None:
+    """Create ``out_dir`` with the manifest ``new``, or check that it holds the same run.
+
+    The one rule of every resumable folder (ensembles, sweeps): a manifest ``name`` of format
+    ``fmt`` that must equal ``new`` (but for version and hash) to resume; no manifest while
+    the results folder ``contents = (dirname, what)`` is not empty is refused.
 
     Raises
     ------
     MetachronError
-        If ``out_dir`` holds an ensemble with other parameters, an unreadable manifest, or
-        sample files without a manifest. Nothing is written in that case.
+        If ``out_dir`` holds a ``kind`` with other parameters, an unreadable manifest, or
+        results without a manifest. Nothing is written in that case.
     """
     out = Path(out_dir)
-    manifest_path = out / MANIFEST_NAME
+    path = out / name
     if out.exists() and not out.is_dir():
         raise MetachronError(f"--out {str(out)!r} exists and is not a directory")
-    if manifest_path.exists():
+    if path.exists():
         try:
-            old = json.loads(manifest_path.read_text())
+            old = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
-            raise MetachronError(f"cannot read the manifest {str(manifest_path)!r}: {exc}; "
+            raise MetachronError(f"cannot read the manifest {str(path)!r}: {exc}; "
                                  "choose another --out") from exc
-        if not isinstance(old, dict) or old.get("format") != MANIFEST_FORMAT:
-            raise MetachronError(f"{str(manifest_path)!r} is not a metachron ensemble manifest")
+        if not isinstance(old, dict) or old.get("format") != fmt:
+            raise MetachronError(f"{str(path)!r} is not a metachron {kind} manifest")
+        if normalize is not None:
+            old = normalize(old)
         skip = ("metachron_version", "manifest_hash")
-        if isinstance(old.get("model"), Mapping):
-            old["model"] = shared_model(old["model"])
         diff = _differences({k: v for k, v in old.items() if k not in skip},
-                            {k: v for k, v in manifest(spec).items() if k not in skip})
+                            {k: v for k, v in new.items() if k not in skip})
         if diff:
             raise MetachronError(
-                f"{str(out)!r} holds an ensemble with other parameters ("
-                + "; ".join(diff[:6]) + "); nothing was changed: choose another --out, or "
-                "rerun with that ensemble's parameters to resume it"
+                f"{str(out)!r} holds {'an' if kind[0] in 'aeiou' else 'a'} {kind} with other "
+                "parameters (" + "; ".join(diff[:6]) + "); nothing was changed: choose another "
+                f"--out, or rerun with that {kind}'s parameters to resume it"
             )
         return
-    if (out / SAMPLES_DIRNAME).exists() and any((out / SAMPLES_DIRNAME).iterdir()):
-        raise MetachronError(f"{str(out)!r} holds sample files but no {MANIFEST_NAME}; "
-                             "choose another --out")
+    dirname, what = contents
+    if (out / dirname).exists() and any((out / dirname).iterdir()):
+        raise MetachronError(f"{str(out)!r} holds {what} but no {name}; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(manifest_path) as tmp:
-        tmp.write_text(json.dumps(manifest(spec), indent=2, sort_keys=True) + "\n")
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
+
+
+def _shared_model_of(old: dict[str, Any]) -> dict[str, Any]:
+    if isinstance(old.get("model"), Mapping):
+        old["model"] = shared_model(old["model"])
+    return old
+
+
+def prepare_directory(spec: EnsembleSpec, out_dir: str | Path) -> None:
+    """Create ``out_dir`` with the ensemble's manifest, or check that it holds the same
+    ensemble (:func:`prepare_manifest_folder`)."""
+    prepare_manifest_folder(out_dir, manifest(spec), name=MANIFEST_NAME, fmt=MANIFEST_FORMAT,
+                            kind="ensemble", contents=(SAMPLES_DIRNAME, "sample files"),
+                            normalize=_shared_model_of)

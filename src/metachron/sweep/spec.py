@@ -34,7 +34,6 @@ import numpy as np
 from metachron import __version__
 from metachron.ensemble import AnalysisSettings, EnsembleSpec
 from metachron.errors import MetachronError, ParameterError
-from metachron.io import atomic_path
 from metachron.params import ARRAY_BOUNDARIES, ModelParams
 
 SWEEP_MANIFEST_NAME = "sweep.json"
@@ -309,38 +308,9 @@ def read_sweep_manifest(out_dir: str | Path) -> SweepSpec:
 
 
 def prepare_sweep_directory(spec: SweepSpec, out_dir: str | Path) -> None:
-    """Create ``out_dir`` with the manifest, or check that it holds the same sweep.
+    """Create ``out_dir`` with the sweep's manifest, or check that it holds the same sweep
+    (the ensemble's rule: :func:`metachron.ensemble.manifest.prepare_manifest_folder`)."""
+    from metachron.ensemble.manifest import prepare_manifest_folder
 
-    Raises
-    ------
-    MetachronError
-        If ``out_dir`` holds a sweep with other parameters, an unreadable manifest, or point
-        folders without a manifest. Nothing is written in that case.
-    """
-    out = Path(out_dir)
-    path = out / SWEEP_MANIFEST_NAME
-    if out.exists() and not out.is_dir():
-        raise MetachronError(f"--out {str(out)!r} exists and is not a directory")
-    if path.exists():
-        try:
-            old = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise MetachronError(f"cannot read the manifest {str(path)!r}: {exc}; choose "
-                                 "another --out") from exc
-        if not isinstance(old, dict) or old.get("format") != SWEEP_FORMAT:
-            raise MetachronError(f"{str(path)!r} is not a metachron sweep manifest")
-        new = spec.manifest()
-        skip = ("metachron_version", "manifest_hash")
-        diff = [f"{k}: {old.get(k)!r} there, {new.get(k)!r} now"
-                for k in sorted(set(old) | set(new)) if k not in skip and old.get(k) != new.get(k)]
-        if diff:
-            raise MetachronError(f"{str(out)!r} holds a sweep with other parameters ("
-                                 + "; ".join(diff[:4]) + "); nothing was changed: choose another "
-                                 "--out, or rerun with that sweep's parameters to resume it")
-        return
-    if (out / POINTS_DIRNAME).exists() and any((out / POINTS_DIRNAME).iterdir()):
-        raise MetachronError(f"{str(out)!r} holds point folders but no {SWEEP_MANIFEST_NAME}; "
-                             "choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(spec.manifest(), indent=2, sort_keys=True) + "\n")
+    prepare_manifest_folder(out_dir, spec.manifest(), name=SWEEP_MANIFEST_NAME, fmt=SWEEP_FORMAT,
+                            kind="sweep", contents=(POINTS_DIRNAME, "point folders"))
