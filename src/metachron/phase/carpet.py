@@ -45,7 +45,7 @@ from numpy.typing import ArrayLike
 from metachron.errors import ParameterError
 from metachron.lattice import Lattice
 from metachron.phase.coupling_function import CouplingFunction
-from metachron.phase.phase_model import PhaseModelRun
+from metachron.phase.phase_model import PhaseModelRun, step_count
 from metachron.phase.stability import (
     ComplexArray,
     classify_growth,
@@ -159,11 +159,7 @@ def integrate_carpet(
         raise ParameterError("theta0", f"{phi.shape[-1]} phases",
                              f"must have one per site ({lattice.n_sites})")
     step = carpet_time_step(lattice, gamma, eps, omega) if dt is None else float(dt)
-    if not (math.isfinite(step) and step > 0):
-        raise ParameterError("dt", dt, "must be a finite number > 0")
-    if not (math.isfinite(t_max) and t_max >= 0):
-        raise ParameterError("t_max", t_max, "must be a finite number >= 0")
-    n_steps = math.ceil(t_max / step - 1e-12)
+    n_steps = step_count(step, dt, t_max)
     threshold = tol * eps * omega
     t = np.full(phi.shape[0], n_steps * step)
     done = np.zeros(phi.shape[0], dtype=bool)

@@ -205,6 +205,16 @@ class PhaseModelRun:
     dt: float
 
 
+def step_count(step: float, dt: float | None, t_max: float) -> int:
+    """Steps of size ``step`` (``dt`` as given, for the message) to reach ``t_max``; both
+    validated. Shared by the 1D phase model and the carpets (:mod:`metachron.phase.carpet`)."""
+    if not (math.isfinite(step) and step > 0):
+        raise ParameterError("dt", dt, "must be a finite number > 0")
+    if not (math.isfinite(t_max) and t_max >= 0):
+        raise ParameterError("t_max", t_max, "must be a finite number >= 0")
+    return math.ceil(t_max / step - 1e-12)
+
+
 def default_time_step(gamma: CouplingFunction, eps: float, omega: float) -> float:
     """RK4 step ``0.25 / (eps omega sum_m m R_m)``, well inside RK4's stability region."""
     return 0.25 / (eps * omega * max(gamma.lipschitz_bound(), 1e-12))
@@ -270,11 +280,7 @@ def integrate_phase_model(
     detune = None if detuning is None else np.broadcast_to(
         np.asarray(detuning, dtype=float), phi.shape)
     step = default_time_step(gamma, eps, omega) if dt is None else float(dt)
-    if not (math.isfinite(step) and step > 0):
-        raise ParameterError("dt", dt, "must be a finite number > 0")
-    if not (math.isfinite(t_max) and t_max >= 0):
-        raise ParameterError("t_max", t_max, "must be a finite number >= 0")
-    n_steps = math.ceil(t_max / step - 1e-12)
+    n_steps = step_count(step, dt, t_max)
     threshold = tol * eps * omega
     t = np.full(phi.shape[0], n_steps * step)
     done = np.zeros(phi.shape[0], dtype=bool)
