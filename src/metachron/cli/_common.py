@@ -200,3 +200,35 @@ def print_json(obj: dict[str, Any]) -> None:
 def plain_text(doc: str | None) -> str:
     """A command module's docstring as ``--help`` text: without reST literal markup."""
     return (doc or "").replace("``", "")
+
+
+def add_ensemble_run_arguments(r: argparse._ArgumentGroup, x: argparse._ArgumentGroup,
+                               a: Any) -> None:
+    """The run options of ``ensemble`` and ``sweep`` (group ``r``: final time, scheme, dt and
+    the online analysis ``a``'s defaults, an :class:`~metachron.ensemble.AnalysisSettings`)
+    and their execution options (group ``x``)."""
+    from metachron.config import DEFAULT_CONNECT_TIMEOUT, SCHEME_NAMES
+
+    r.add_argument("--t-max", type=float, default=200.0,
+                   help="final time of a sample that has not converged (time units; default 200)")
+    r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
+                   help="time-stepper (default sbdf2)")
+    r.add_argument("--dt", type=float, default=4e-3,
+                   help="time step (default 4e-3, as demo: half the cost of simulate's 2e-3, "
+                   "accuracy in docs/benchmarks.md)")
+    r.add_argument("--record-every", type=float, default=a.record_every,
+                   help=f"frame interval of the online analysis (time units, multiple of dt; "
+                   f"default {a.record_every})")
+    r.add_argument("--window-periods", type=float, default=a.window_periods,
+                   help=f"convergence: stationary window in beat periods "
+                   f"(default {a.window_periods:g})")
+    r.add_argument("--tol-period-fraction", type=float, default=a.tol_period_fraction,
+                   help=f"convergence: band width of tau_j as a fraction of the beat period "
+                   f"(default {a.tol_period_fraction:g})")
+    r.add_argument("--no-stop", action="store_true",
+                   help="run every sample to --t-max even once converged")
+    add_execution_arguments(x)
+    x.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
+                   help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
+    x.add_argument("--retry-failed", action="store_true",
+                   help="recompute samples recorded as failed")

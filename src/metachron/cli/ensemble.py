@@ -15,11 +15,10 @@ from typing import TYPE_CHECKING
 
 from metachron.cli._common import (
     MODEL_DEFAULTS,
-    add_execution_arguments,
+    add_ensemble_run_arguments,
     add_robustness_arguments,
     print_json,
 )
-from metachron.config import SCHEME_NAMES
 from metachron.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -31,7 +30,6 @@ HELP = "run an ensemble of random initial conditions (Figs. 3, 5); resumable"
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``ensemble``."""
-    from metachron.config import DEFAULT_CONNECT_TIMEOUT
     from metachron.ensemble.spec import AnalysisSettings
 
     d, a = MODEL_DEFAULTS, AnalysisSettings()
@@ -70,30 +68,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
                    f"{d.coupling_decay})")
     add_robustness_arguments(g, 0.0)
     r = p.add_argument_group("run")
-    r.add_argument("--t-max", type=float, default=200.0,
-                   help="final time of a sample that has not converged (time units; default 200)")
-    r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
-                   help="time-stepper (default sbdf2)")
-    r.add_argument("--dt", type=float, default=4e-3,
-                   help="time step (default 4e-3, as demo: half the cost of simulate's 2e-3, "
-                   "accuracy in docs/benchmarks.md)")
-    r.add_argument("--record-every", type=float, default=a.record_every,
-                   help=f"frame interval of the online analysis (time units, multiple of dt; "
-                   f"default {a.record_every})")
-    r.add_argument("--window-periods", type=float, default=a.window_periods,
-                   help=f"convergence: stationary window in beat periods "
-                   f"(default {a.window_periods:g})")
-    r.add_argument("--tol-period-fraction", type=float, default=a.tol_period_fraction,
-                   help=f"convergence: band width of tau_j as a fraction of the beat period "
-                   f"(default {a.tol_period_fraction:g})")
-    r.add_argument("--no-stop", action="store_true",
-                   help="run every sample to --t-max even once converged")
     x = p.add_argument_group("execution")
-    add_execution_arguments(x)
-    x.add_argument("--connect-timeout", type=float, default=DEFAULT_CONNECT_TIMEOUT,
-                   help=f"seconds to wait for the scheduler (default {DEFAULT_CONNECT_TIMEOUT:g})")
-    x.add_argument("--retry-failed", action="store_true",
-                   help="recompute samples recorded as failed")
+    add_ensemble_run_arguments(r, x, a)
     p.add_argument("--json", action="store_true", help="print a JSON summary of the call")
     p.set_defaults(func=run)
 

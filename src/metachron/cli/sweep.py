@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from metachron.cli._common import MODEL_DEFAULTS, add_execution_arguments, print_json
+from metachron.cli._common import MODEL_DEFAULTS, add_ensemble_run_arguments, print_json
 from metachron.errors import ParameterError
 
 #: One-line summary in ``metachron --help``.
@@ -27,7 +27,7 @@ _MODEL_OPTIONS: tuple[tuple[str, str], ...] = (
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``sweep`` (the numerical stack is imported here, not at the module's top)."""
-    from metachron.config import MAX_RUNS_UNCONFIRMED, SCHEME_NAMES
+    from metachron.config import MAX_RUNS_UNCONFIRMED
     from metachron.ensemble.spec import AnalysisSettings
 
     d, a = MODEL_DEFAULTS, AnalysisSettings()
@@ -58,26 +58,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         g.add_argument(f"--{name.replace('_', '-')}", metavar="LIST|RANGE", default=None,
                        help=f"{text} (default {default:g}, not swept)")
     r = p.add_argument_group("run (as in 'metachron ensemble')")
-    r.add_argument("--t-max", type=float, default=200.0,
-                   help="final time of a sample that has not converged (time units; default 200)")
-    r.add_argument("--scheme", choices=SCHEME_NAMES, default="sbdf2",
-                   help="time-stepper (default sbdf2)")
-    r.add_argument("--dt", type=float, default=4e-3, help="time step (default 4e-3)")
-    r.add_argument("--record-every", type=float, default=a.record_every,
-                   help=f"frame interval of the online analysis (default {a.record_every})")
-    r.add_argument("--window-periods", type=float, default=a.window_periods,
-                   help=f"convergence window in beat periods (default {a.window_periods:g})")
-    r.add_argument("--tol-period-fraction", type=float, default=a.tol_period_fraction,
-                   help=f"convergence band as a fraction of the period "
-                   f"(default {a.tol_period_fraction:g})")
-    r.add_argument("--no-stop", action="store_true",
-                   help="run every sample to --t-max even once converged")
     x = p.add_argument_group("execution")
-    add_execution_arguments(x)
-    x.add_argument("--connect-timeout", type=float, default=10.0,
-                   help="seconds to wait for the scheduler (default 10)")
-    x.add_argument("--retry-failed", action="store_true",
-                   help="recompute samples recorded as failed")
+    add_ensemble_run_arguments(r, x, a)
     x.add_argument("--yes", action="store_true",
                    help=f"start a sweep of more than {MAX_RUNS_UNCONFIRMED} runs")
     p.add_argument("--json", action="store_true", help="print a JSON summary of the call")
