@@ -562,3 +562,22 @@ def test_blow_up_in_an_ensemble_is_recorded_with_time_parameters_and_advice(
         assert "length=30.0" in error
         assert "eps=0.45" in error
         assert error.endswith("; try a smaller dt")
+
+
+def test_closed_output_pipe_exits_quietly_with_the_sigpipe_status() -> None:
+    """``metachron ... --json | head``: the reader leaves after 10 bytes of a 1.2 MB answer.
+
+    Before the fix the command printed "error: [Errno 32] Broken pipe" and exited 2.
+    """
+    from metachron.cli.main import CLOSED_PIPE_STATUS
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "metachron.cli.main", "stability", "--n-flagella", "200",
+         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None
+    assert proc.stderr is not None
+    assert len(proc.stdout.read(10)) == 10
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == CLOSED_PIPE_STATUS == 141
+    assert err == b""

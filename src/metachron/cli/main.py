@@ -116,6 +116,28 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
     return {}
 
 
+#: Exit status of a command whose reader closed its output (``| head``): 128 + SIGPIPE, as a
+#: shell reports for a process killed by the signal.
+CLOSED_PIPE_STATUS = 141
+
+
+def _closed_pipe() -> int:
+    """Leave quietly when the reader of stdout has gone (``metachron ... --json | head``).
+
+    The unflushed rest of stdout is discarded: stdout is pointed at the null device, so the
+    interpreter's final flush does not raise a second ``BrokenPipeError`` (the recipe of the
+    Python documentation, "Note on SIGPIPE").
+    """
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a file descriptor (captured, replaced)
+        pass
+    return CLOSED_PIPE_STATUS
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -132,6 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MetachronError as exc:
         print(f"metachron {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _closed_pipe()
     except OSError as exc:
         print(f"metachron {args.command}: error: {exc}", file=sys.stderr)
         return 2
