@@ -23,6 +23,7 @@ HELP = "beat frequency, time delays tau_j(t) (Eq. 5), tau_s and the state of a r
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """Register ``analyze``."""
+    from metachron.observables.noisy import BURN_FRACTION
     from metachron.observables.states import TOL_PERIOD_FRACTION, TOL_PHASE, WINDOW_PERIODS
 
     p = subparsers.add_parser(
@@ -34,7 +35,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "chevron, unsynchronized). On a carpet (square or hex lattice): omega, the delays per "
         "lattice direction (tau_s_row, tau_s_col, tau_s_diag), the state (in-phase, "
         "plane-wave, defects, unsynchronized), the wave vector [m, n] and the phase "
-        "singularities, from the phase of each flagellum's free end.",
+        "singularities, from the phase of each flagellum's free end. On a noisy run (noise > 0 "
+        "in the file, or --noisy): the time fraction in each state, the phase-slip rate, the "
+        "order parameter and the correlation length of tau_j (docs/guide/observables.md).",
     )
     p.add_argument("run", type=Path, metavar="RUN.nc", help="run file written by 'simulate'")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -66,6 +69,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
     p.add_argument(
         "--omega", type=float, help="beat angular frequency, if known (default: measured)"
     )
+    p.add_argument(
+        "--noisy",
+        action="store_true",
+        help="report the noisy-run observables (time_fraction, phase_slip_rate, "
+        "order_parameter, correlation_length, state, state_share) even if the run has no "
+        "noise (default: only when its noise D > 0)",
+    )
+    p.add_argument(
+        "--burn-in",
+        type=float,
+        metavar="T",
+        help="noisy-run observables: time left out at the start of the run "
+        f"(default {BURN_FRACTION:g} of its duration)",
+    )
     p.set_defaults(func=run)
 
 
@@ -96,6 +113,36 @@ def summary(result: Analysis) -> str:
             f"tol {result.tol:.3g}); tau_s is the last window's mean"
         )
     return "\n".join(lines)
+
+
+def noisy_summary(report: dict[str, Any]) -> str:
+    """Summary lines of the noisy-run observables of :func:`noisy_report`."""
+    shares = ", ".join(f"{key} {value:.3f}" for key, value in report["time_fraction"].items())
+    corr = report["correlation_length"]
+    return "\n".join([
+        f"noisy analysis   t = {report['noisy_t_start']:.4g} .. {report['noisy_t_end']:.4g} "
+        f"({report['samples']} samples; steady-state verdict {report['steady_state']})",
+        f"time fraction    {shares}",
+        f"dominant state   {report['state_label']} ({report['state_share']:.3f} of the time)",
+        f"phase slips      {report['phase_slip_rate']:.4g} per pair per unit time "
+        f"({report['slips']} slips)",
+        f"order parameter  {report['order_parameter']:.4g}",
+        "correlation      " + ("longer than half the array" if corr is None
+                               else f"{corr:.3g} pair spacings"),
+    ])
+
+
+def noisy_report(ds: xr.Dataset, result: Analysis, burn_in: float | None,
+                 tol_phase: float) -> dict[str, Any]:
+    """``result.to_dict()`` with the noisy-run observables: ``state`` becomes the dominant
+    instantaneous state, the steady-state verdict moves to ``steady_state``."""
+    from metachron.observables.noisy import analyze_noisy
+
+    delays = result.delays
+    noisy = analyze_noisy(ds, delays["time"].values, delays.values, result.omega,
+                          burn_in=burn_in, tol_phase=tol_phase)
+    return {**result.to_dict(), "steady_state": result.state,
+            "noise": float(ds.attrs.get("noise", 0.0)), **noisy.to_dict()}
 
 
 def carpet_report(ds: xr.Dataset, args: argparse.Namespace) -> dict[str, Any]:
@@ -132,7 +179,13 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.delays_out)
     ds = read_run(args.run)
     validate_run_dataset(ds)
+    noisy = args.noisy or float(ds.attrs.get("noise", 0.0)) > 0.0
+    if args.burn_in is not None and not noisy:
+        raise ParameterError("--burn-in", args.burn_in,
+                             "only with the noisy-run observables (--noisy or a noisy run)")
     if run_lattice(ds.attrs).kind != "chain":
+        if args.noisy:
+            raise ParameterError("--noisy", "set", "only for a 1D run (a chain or a ring)")
         if args.delays_out is not None:
             raise ParameterError("--delays-out", str(args.delays_out),
                                  "only for a 1D run (a carpet's delays are per direction)")
@@ -147,13 +200,16 @@ def run(args: argparse.Namespace) -> int:
     result = analyze(
         ds, window=args.window, tol=args.tol, tol_phase=args.tol_phase, omega=args.omega
     )
+    noisy_part = noisy_report(ds, result, args.burn_in, args.tol_phase) if noisy else None
     if args.delays_out is not None:
         delays = result.delays.to_dataset()
         delays.attrs = {"source": str(args.run), **result.to_dict()}
         delays.attrs.pop("steady_delays")
         write_dataset(delays, args.delays_out)
     if args.json:
-        print_json(result.to_dict())
+        print_json(result.to_dict() if noisy_part is None else noisy_part)
     else:
         print(summary(result))
+        if noisy_part is not None:
+            print(noisy_summary(noisy_part))
     return 0
