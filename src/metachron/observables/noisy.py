@@ -47,7 +47,7 @@ whose Eq. 5 window is recorded), with the wrapped phase differences
     correlation length is the lag at which ``C`` first falls below ``1/e``, interpolated
     linearly between the two integer lags around the crossing, in pair spacings (one
     flagellum spacing). ``None`` (NaN) when ``C`` stays above ``1/e`` up to the largest lag,
-    or when the delays do not vary along the array (``<delta^2> = 0``).
+    when the delays do not vary along the array (``<delta^2> = 0``), or for a single pair.
 """
 
 from __future__ import annotations
@@ -348,7 +348,8 @@ def noisy_observables(times: ArrayLike, tau: ArrayLike, omega: float, bc: str, *
         twisted_share=twisted, phase_slip_rate=phase_slip_rate(t, psi),
         slips=int(np.sum(slip_counts(psi))), order_parameter=order,
         mean_cos_psi=float(np.mean(np.cos(psi))),
-        correlation_length=correlation_length(delays, bc), burn_in=float(burn_in),
+        correlation_length=(correlation_length(delays, bc) if delays.shape[1] >= 2
+                            else math.nan), burn_in=float(burn_in),
         t_start=float(t[0]), t_end=float(t[-1]), samples=int(t.size))
 
 
