@@ -27,6 +27,7 @@ from metachron.observables.noisy import (
     slip_counts,
     time_fractions,
 )
+from test_cli_simulate import run_cli as cli
 
 NOISY_KEYS = {"time_fraction", "phase_slip_rate", "order_parameter", "correlation_length",
               "state", "state_share", "state_label", "twisted_share", "steady_state"}
@@ -194,15 +195,6 @@ def test_bad_input_is_refused() -> None:
 
 
 # -- the command line on a real noisy simulation ------------------------------------------------
-
-
-def cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    try:
-        rc = main(argv)
-    except SystemExit as exc:
-        rc = exc.code if isinstance(exc.code, int) else 1
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 @pytest.fixture(scope="module")
