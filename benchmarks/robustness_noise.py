@@ -138,9 +138,11 @@ def _mean(rows: list[dict[str, Any]], key: str) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
-def summarize(rows: list[dict[str, Any]]) -> dict[str, float]:
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Sample means of the observables, and the locked share (no slip while analysed)."""
-    return {"twisted": _mean(rows, "twisted_share"), "slips": _mean(rows, "phase_slip_rate"),
+    labels = sorted(r["state_label"] for r in rows)
+    return {"labels": ", ".join(f"{lab} x{labels.count(lab)}" for lab in dict.fromkeys(labels)),
+            "twisted": _mean(rows, "twisted_share"), "slips": _mean(rows, "phase_slip_rate"),
             "order": _mean(rows, "order_parameter"), "cos": _mean(rows, "mean_cos_psi"),
             "share": _mean(rows, "state_share"), "corr": _mean(rows, "correlation_length"),
             "locked": float(np.mean([r["slips"] == 0 for r in rows]))}
@@ -154,7 +156,7 @@ def loss_of_order(noises: list[float], locked: list[float]) -> tuple[float, floa
     return (max(kept), lost[0]) if lost and kept else None
 
 
-def draw(noises: list[float], sim: list[dict[str, float]], phase: list[dict[str, float]],
+def draw(noises: list[float], sim: list[dict[str, Any]], phase: list[dict[str, Any]],
          path: Path) -> None:
     """Twisted-state share and slip rate against D, both models."""
     import matplotlib.pyplot as plt
@@ -210,7 +212,7 @@ psi_j(t) = omega tau_j(t) in (-pi, pi]:
 
 
 def block(params: dict[str, Any], ratio: float, noises: list[float],
-          sim: list[dict[str, float]], phase: list[dict[str, float]], counts: list[int],
+          sim: list[dict[str, Any]], phase: list[dict[str, Any]], counts: list[int],
           failed: list[str], wall: float, quick: bool) -> list[str]:
     """The page's block between the markers."""
     t_end, samples = params["t_end"], params["samples"]
@@ -232,16 +234,18 @@ def block(params: dict[str, Any], ratio: float, noises: list[float],
              "number n != 0; `slips`: per pair per unit time; `locked`: share of samples "
              "without any slip in the analysed stretch; `share`: mean share of the dominant "
              "state; `R`: order parameter; `xi`: correlation length of tau_j (flagellum "
-             "spacings).", "",
+             "spacings); `dominant sim`: each simulated sample's dominant state with its "
+             "count.", "",
              "| D | D_theta | twisted sim | twisted phase | slips sim | slips phase | locked sim "
              "| locked phase | share sim | R sim | mean cos psi sim | mean cos psi phase | xi sim "
-             "| samples sim |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| samples sim | dominant sim |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for d, s, p, n in zip(noises, sim, phase, counts, strict=True):
         lines.append(f"| {d:g} | {ratio * d:.3g} | {s['twisted']:.2f} | {p['twisted']:.2f} | "
                      f"{s['slips']:.3g} | {p['slips']:.3g} | {s['locked']:.2f} | "
                      f"{p['locked']:.2f} | {s['share']:.2f} | {s['order']:.3f} | "
-                     f"{s['cos']:.3f} | {p['cos']:.3f} | {s['corr']:.2g} | {n} |")
+                     f"{s['cos']:.3f} | {p['cos']:.3f} | {s['corr']:.2g} | {n} | "
+                     f"{s['labels']} |")
     lines.append("")
     for name, rows in (("simulation", sim), ("phase model", phase)):
         loss = loss_of_order(noises, [r["locked"] for r in rows])
