@@ -142,7 +142,10 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Sample means of the observables, and the locked share (no slip while analysed)."""
     labels = sorted(r["state_label"] for r in rows)
     return {"labels": ", ".join(f"{lab} x{labels.count(lab)}" for lab in dict.fromkeys(labels)),
-            "twisted": _mean(rows, "twisted_share"), "slips": _mean(rows, "phase_slip_rate"),
+            "twisted": _mean(rows, "twisted_share"),
+            "max_n": max((abs(int(k[2:])) for r in rows for k in r["time_fraction"]
+                          if k.startswith("n=")), default=0),
+            "slips": _mean(rows, "phase_slip_rate"),
             "order": _mean(rows, "order_parameter"), "cos": _mean(rows, "mean_cos_psi"),
             "share": _mean(rows, "state_share"), "corr": _mean(rows, "correlation_length"),
             "locked": float(np.mean([r["slips"] == 0 for r in rows]))}
@@ -158,17 +161,20 @@ def loss_of_order(noises: list[float], locked: list[float]) -> tuple[float, floa
 
 def draw(noises: list[float], sim: list[dict[str, Any]], phase: list[dict[str, Any]],
          path: Path) -> None:
-    """Twisted-state share and slip rate against D, both models."""
+    """Twisted-state share, slip rate and mean cos psi against D, both models."""
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.2))
+    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(11, 3.2))
     for label, rows, style in (("simulation", sim, "o-"), ("phase model", phase, "s--")):
         ax1.plot(noises, [r["twisted"] for r in rows], style, label=label)
         ax2.plot(noises, [max(r["slips"], 1e-7) for r in rows], style, label=label)
+        ax3.plot(noises, [r["cos"] for r in rows], style, label=label)
     ax1.set(xscale="log", xlabel="noise intensity D of Eq. 1", ylabel="time share with n != 0",
             title=f"ring of {N_FLAGELLA}", ylim=(-0.02, 1.02))
     ax2.set(xscale="log", yscale="log", xlabel="noise intensity D of Eq. 1",
             ylabel="slips per pair per unit time", title="phase slips (1e-7: none)")
+    ax3.set(xscale="log", xlabel="noise intensity D of Eq. 1", ylabel="mean cos psi",
+            title="neighbour coherence", ylim=(-0.05, 1.05))
     ax1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -258,6 +264,13 @@ def block(params: dict[str, Any], ratio: float, noises: list[float],
             lines.append(f"- {name}: metachronal order (locked share >= 1/2) is lost between "
                          f"D = {loss[0]:g} and D = {loss[1]:g} (D_theta = {ratio * loss[0]:.3g} "
                          f"to {ratio * loss[1]:.3g}).")
+    incoherent = [(d, r["max_n"]) for d, r in zip(noises, sim, strict=True) if r["cos"] < 0.5]
+    if incoherent:
+        lines.append(f"- simulation at D = {', '.join(f'{d:g}' for d, _ in incoherent)}: mean "
+                     "cos psi < 0.5, the neighbours are nearly incoherent; its time share with "
+                     "n != 0 there is that of a winding number wandering over many values "
+                     f"(|n| up to {', '.join(str(m) for _, m in incoherent)}), not metachronal "
+                     "order.")
     lines += [f"- simulated samples that failed (not averaged): {len(failed)}"
               + "".join(f"\n  - {f}" for f in failed)]
     lines += ["", "The two models share the noise through D_theta only: the phase model's "
