@@ -32,10 +32,13 @@ START, END = "<!-- noise-simulation:start -->", "<!-- noise-simulation:end -->"
 FIGURE = "figures/robustness_noise_simulation.png"
 N_FLAGELLA = 30
 #: The full measurement: noise intensities D of Eq. 1, samples per D, horizon, time step.
-#: (At D = 0.3 a ring of 30 blew up at dt = 4e-3 by t = 36; at D >= 0.2 the beat frequency of
-#: the run's last quarter is no longer measurable: the spectral peak falls to omega ~ 0.4.)
-FULL = {"noises": (0.003, 0.01, 0.02, 0.05, 0.1), "samples": 4, "t_end": 400.0, "dt": 4e-3,
-        "phase_samples": 16}
+#: (At D = 0.3 a ring of 30 blew up at dt = 4e-3 by t = 36; at D >= 0.05 the beat frequency
+#: of the run's last quarter is no longer measurable: the spectral peak falls to omega ~ 0.5.)
+FULL = {"noises": (0.003, 0.01, 0.015, 0.02, 0.03, 0.05), "samples": 4, "t_end": 400.0,
+        "dt": 4e-3, "phase_samples": 16}
+#: A simulated sample whose measured beat frequency is below this is not analysable (the
+#: coupled ring beats at omega ~ 5.1-5.6; below ~2 the spectral peak is the noise's).
+OMEGA_FLOOR = 2.5
 QUICK = {"noises": (0.01, 0.05), "samples": 1, "t_end": 40.0, "dt": 4e-3, "phase_samples": 4}
 #: Phase model of docs/robustness.md's "Noise: the phase model of a ring of 30".
 PHASE_EPS, PHASE_OMEGA, PHASE_ALPHA = 0.4, 1.1, -0.3 * math.pi
@@ -148,7 +151,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "slips": _mean(rows, "phase_slip_rate"),
             "order": _mean(rows, "order_parameter"), "cos": _mean(rows, "mean_cos_psi"),
             "share": _mean(rows, "state_share"), "corr": _mean(rows, "correlation_length"),
-            "locked": float(np.mean([r["slips"] == 0 for r in rows]))}
+            "locked": float(np.mean([r["slips"] == 0 for r in rows])) if rows else math.nan}
 
 
 def loss_of_order(noises: list[float], locked: list[float]) -> tuple[float, float] | None:
@@ -166,6 +169,7 @@ def draw(noises: list[float], sim: list[dict[str, Any]], phase: list[dict[str, A
 
     fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(11, 3.2))
     for label, rows, style in (("simulation", sim, "o-"), ("phase model", phase, "s--")):
+        # a D without analysable samples is NaN: a gap in the curve
         ax1.plot(noises, [r["twisted"] for r in rows], style, label=label)
         ax2.plot(noises, [max(r["slips"], 1e-7) for r in rows], style, label=label)
         ax3.plot(noises, [r["cos"] for r in rows], style, label=label)
@@ -193,18 +197,22 @@ psi_j(t) = omega tau_j(t) in (-pi, pi]:
   `n=<n>` by the instantaneous winding number n(t) = round(sum_j psi_j(t) / 2 pi) (Eq. 7);
   it changes only when some psi_j crosses pi. Open chain: `in-phase`, `metachronal`,
   `chevron@<k>` (the second domain starts at pair k: the chevron position) or
-  `unsynchronized`, from the state rule of `analyze` applied to tau_j(t) itself (neutral band
-  `tol_phase`).
+  `unsynchronized`, from the state rule of `analyze` (neutral band `tol_phase`) applied to
+  the beat-averaged delays (two moving averages over one beat period, as in the convergence
+  criterion, of psi_j unwrapped in time: without them the signs of the near-zero delays
+  around a chevron's interface flip with the noise).
 - `state`, `state_label`, `state_share`: the dominant key of `time_fraction`, its share, and
   its state (ring: `in-phase` for n = 0, `metachronal` otherwise; an incoherent ring also has
   n = 0 most of the time, so read `state` with the order parameter and the slip rate);
   `twisted_share` (ring): the share with n != 0. The convergence-based state of a quiet run
   moves to `steady_state`.
-- `phase_slip_rate`: slips per pair per unit time. psi_j(t) is unwrapped along time; a slip of
-  pair j is counted each time the unwrapped psi_j has moved by 2 pi, either way, from its
-  value at the last counted slip (at the burn-in to start with), the noisy phase model's rule,
-  so jitter about psi = pi is not counted; rate = all slips / (pairs x analysed time); `slips`
-  is their number.
+- `phase_slip_rate`: slips per pair per unit time, from the free-end phases theta_j(t)
+  (below), continuous in time: a slip of pair j is counted each time Psi_j = theta_{j+1} -
+  theta_j has moved by 2 pi, either way, from its value at the last counted slip (at the
+  burn-in to start with), the noisy phase model's rule, so jitter about psi = pi is not
+  counted; rate = all slips / (pairs x analysed time); `slips` is their number. (Not from
+  tau_j: where a pair's two waveforms differ, as at an open chain's ends, the minimum of
+  Eq. 5 hops by up to +-pi between frames, and unwrapping the hops counts spurious slips.)
 - `order_parameter`: time average of the Kuramoto |(1/N_c) sum_j exp(i theta_j)|, with theta_j
   the phase of flagellum j's free-end displacement h_j(L, t) demodulated at the beat frequency
   (the carpet analysis's phase, docs/guide/carpets.md). `mean_cos_psi`: time average of
@@ -241,12 +249,20 @@ def block(params: dict[str, Any], ratio: float, noises: list[float],
              "without any slip in the analysed stretch; `share`: mean share of the dominant "
              "state; `R`: order parameter; `xi`: correlation length of tau_j (flagellum "
              "spacings); `dominant sim`: each simulated sample's dominant state with its "
-             "count.", "",
+             f"count. A simulated sample whose measured beat frequency is below {OMEGA_FLOOR:g} "
+             "(the coupled ring beats at about 5.1-5.6) is not analysed: there the spectral "
+             "peak of the run's last quarter is the noise's, not the beat's, and the delays of "
+             "Eq. 5 searched over that period mean nothing (listed below).", "",
              "| D | D_theta | twisted sim | twisted phase | slips sim | slips phase | locked sim "
              "| locked phase | share sim | R sim | mean cos psi sim | mean cos psi phase | xi sim "
              "| samples sim | dominant sim |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for d, s, p, n in zip(noises, sim, phase, counts, strict=True):
+        if n == 0:
+            lines.append(f"| {d:g} | {ratio * d:.3g} | - | {p['twisted']:.2f} | - | "
+                         f"{p['slips']:.3g} | - | {p['locked']:.2f} | - | - | - | "
+                         f"{p['cos']:.3f} | - | 0 | not analysable |")
+            continue
         lines.append(f"| {d:g} | {ratio * d:.3g} | {s['twisted']:.2f} | {p['twisted']:.2f} | "
                      f"{s['slips']:.3g} | {p['slips']:.3g} | {s['locked']:.2f} | "
                      f"{p['locked']:.2f} | {s['share']:.2f} | {s['order']:.3f} | "
@@ -325,6 +341,10 @@ def main() -> None:
                          lambda d=d, k=k: simulated_sample(d, k, params["t_end"], params["dt"]))
             wall += row["wall_seconds"]
             rows.append(row)
+        for r in rows:
+            if "failed" not in r and r["omega"] < OMEGA_FLOOR:
+                r["failed"] = (f"measured beat frequency omega = {r['omega']:.3g} < "
+                               f"{OMEGA_FLOOR:g}: the spectral peak is not the beat")
         ok = [r for r in rows if "failed" not in r]
         failed += [f"D = {d:g}, sample {r['sample']}: {r['failed']}" for r in rows
                    if "failed" in r]

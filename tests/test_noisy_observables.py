@@ -16,9 +16,11 @@ from metachron.cli.main import main
 from metachron.errors import ParameterError
 from metachron.io import read_run, write_run
 from metachron.observables import analyze
+from metachron.observables.carpet_run import free_end_phases
 from metachron.observables.noisy import (
     analyze_noisy,
     autocorrelation,
+    beat_averaged_delays,
     correlation_length,
     instantaneous_labels,
     noisy_observables,
@@ -33,11 +35,15 @@ NOISY_KEYS = {"time_fraction", "phase_slip_rate", "order_parameter", "correlatio
               "state", "state_share", "state_label", "twisted_share", "steady_state"}
 
 
-def twisted_delays(n_flagella: int, winding: int, n_time: int, jitter: float,
+def twisted_phases(n_flagella: int, winding: int, n_time: int, jitter: float,
                    rng: np.random.Generator) -> np.ndarray:
-    """Delays of the twisted state ``n = winding`` with uniform jitter of the phases."""
-    theta = (2 * np.pi * winding * np.arange(n_flagella) / n_flagella
-             + jitter * rng.uniform(-1, 1, (n_time, n_flagella)))
+    """Phases of the twisted state ``n = winding`` (rotating frame), uniformly jittered."""
+    return (2 * np.pi * winding * np.arange(n_flagella) / n_flagella
+            + jitter * rng.uniform(-1, 1, (n_time, n_flagella)))
+
+
+def delays_of(theta: np.ndarray) -> np.ndarray:
+    """The ring's delays ``wrap(theta_{j+1} - theta_j) / omega``."""
     return wrap_phase(np.roll(theta, -1, axis=1) - theta) / OMEGA
 
 
@@ -48,16 +54,19 @@ def test_ring_time_fraction_is_exact() -> None:
     # 600 samples in n = 1, then 400 in n = -1 (phases jittered by up to 0.1 rad: every
     # wrapped difference stays far from pi, so n(t) is exactly the built one)
     rng = np.random.default_rng(3)
-    tau = np.vstack([twisted_delays(12, 1, 600, 0.1, rng), twisted_delays(12, -1, 400, 0.1, rng)])
-    times = 0.05 * np.arange(tau.shape[0])
-    obs = noisy_observables(times, tau, OMEGA, "periodic", t_burn=0.0, burn_in=0.0)
+    theta = np.vstack([twisted_phases(12, 1, 600, 0.1, rng),
+                       twisted_phases(12, -1, 400, 0.1, rng)])
+    tau, times = delays_of(theta), 0.05 * np.arange(theta.shape[0])
+    phases = {"theta_times": times, "theta": theta}
+    obs = noisy_observables(times, tau, OMEGA, "periodic", t_burn=0.0, burn_in=0.0, **phases)
     assert obs.time_fraction == {"n=-1": 0.4, "n=1": 0.6}
     assert (obs.state, obs.state_label, obs.state_share) == ("metachronal", "n=1", 0.6)
     assert obs.twisted_share == 1.0
     # the two n = 1 -> -1 switches are not slips: each pair moves by 2 pi (-2/12) only
     assert obs.slips == 0
     # leaving out the first 200 samples (t < 10): 400 and 400, a tie goes to the first key
-    late = noisy_observables(times, tau, OMEGA, "periodic", t_burn=10.0, burn_in=10.0)
+    late = noisy_observables(times, tau, OMEGA, "periodic", t_burn=10.0, burn_in=10.0,
+                             **phases)
     assert late.time_fraction == {"n=-1": 0.5, "n=1": 0.5}
     assert (late.state_label, late.samples, late.t_start) == ("n=-1", 800, 10.0)
 
@@ -74,8 +83,27 @@ def test_chain_chevron_positions_are_exact() -> None:
         "chevron@4", "chevron@6", "metachronal"]
     assert time_fractions(instantaneous_labels(tau, OMEGA, "open")) == {
         "metachronal": 0.5, "chevron@4": 0.3, "chevron@6": 0.2}
-    obs = noisy_observables(0.1 * np.arange(1000), tau, OMEGA, "open", t_burn=0.0, burn_in=0.0)
-    assert (obs.state, obs.state_share, obs.twisted_share) == ("metachronal", 0.5, None)
+    # noisy_observables classifies the beat-averaged delays: two moving averages of
+    # round(T / 0.1) = 12 samples lose 11 samples at each end, and each switch is blurred
+    # symmetrically (its label changes within a sample of the switch)
+    times = 0.1 * np.arange(1000)
+    obs = noisy_observables(times, tau, OMEGA, "open", t_burn=0.0, burn_in=0.0,
+                            theta_times=times, theta=np.zeros((1000, 10)))
+    assert obs.samples == 1000 - 22
+    assert obs.time_fraction == pytest.approx(
+        {"metachronal": 489 / 978, "chevron@4": 289 / 978, "chevron@6": 200 / 978},
+        abs=1.01 / 978)
+    assert (obs.state, obs.twisted_share, obs.order_parameter) == ("metachronal", None, 1.0)
+
+
+def test_beat_average_of_a_pair_jittering_about_antiphase() -> None:
+    # psi alternating between pi - 0.05 and -pi + 0.05 (a pair near antiphase) averages to
+    # pi, not to 0: the phases are unwrapped in time before the average
+    times = 0.1 * np.arange(200)
+    psi = np.where(np.arange(200) % 2 == 0, np.pi - 0.05, -np.pi + 0.05)[:, None]
+    smooth = beat_averaged_delays(times, psi / OMEGA, OMEGA) * OMEGA
+    inner = smooth[np.isfinite(smooth[:, 0]), 0]
+    assert np.abs(np.abs(inner) - np.pi).max() < 0.01
 
 
 # -- phase slips ------------------------------------------------------------------------------
@@ -101,9 +129,9 @@ def test_slips_either_way_and_jitter_about_pi() -> None:
 
 
 def test_drifting_pair_run_file_has_known_slips() -> None:
-    # h_2(t) = beat(t + v t): Eq. 5 gives tau(t) = v t modulo T exactly, so psi advances by
-    # omega v per unit time; from t_burn to the last delay sample the number of slips is
-    # floor(omega v (t_last - t_burn) / 2 pi)
+    # h_2(t) = beat(t + v t): the free-end phase difference advances by omega v per unit
+    # time, so from the first to the last phase sample after t_burn the number of slips is
+    # floor(omega v (t_last - t_first) / 2 pi)
     dt, t_end, v = 0.05, 40.0, 0.085
     time = np.arange(0.0, t_end + dt / 2, dt)
     ds = make_run(np.column_stack([np.zeros_like(time), v * time]), t_end=t_end,
@@ -111,11 +139,12 @@ def test_drifting_pair_run_file_has_known_slips() -> None:
     result = analyze(ds, omega=OMEGA)
     obs = analyze_noisy(ds, result.delays["time"].values, result.delays.values, OMEGA,
                         burn_in=5.0)
-    turns = OMEGA * v * (obs.t_end - obs.t_start) / (2 * np.pi)
+    centres, _ = free_end_phases(ds["h"].values[:, :, -1], time, OMEGA)
+    span = centres[-1] - centres[centres >= 5.0][0]
+    turns = OMEGA * v * span / (2 * np.pi)
     assert 0.2 < turns % 1 < 0.8  # the count is not at a boundary
     assert obs.slips == math.floor(turns) == 2
-    assert obs.phase_slip_rate == pytest.approx(obs.slips / (obs.t_end - obs.t_start),
-                                                rel=1e-12)
+    assert obs.phase_slip_rate == pytest.approx(obs.slips / span, rel=1e-12)
     assert math.isnan(obs.correlation_length)  # one pair: no length along the array
 
 

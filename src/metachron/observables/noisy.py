@@ -13,11 +13,15 @@ whose Eq. 5 window is recorded), with the wrapped phase differences
     The share of the analysed samples spent in each instantaneous state. Ring: keyed
     ``"n=<n>"`` by the instantaneous winding number ``n(t) = round(sum_j psi_j(t) / 2 pi)``
     (Eq. 7, :func:`metachron.angles.winding_number`); it changes only when some ``psi_j``
-    crosses ``pi``. Open chain: keyed by the instantaneous state of
-    :func:`metachron.observables.states.classify_state` applied to ``tau_j(t)`` itself
-    (``tol_phase`` neutral band): ``"in-phase"``, ``"metachronal"`` (every non-neutral pair of
-    one sign), ``"chevron@<k>"`` (two domains, the second starting at pair ``k``, 1-based:
-    the chevron position) or ``"unsynchronized"`` (more than one sign change).
+    crosses ``pi``, so the jitter of the delays does not move it. Open chain: keyed by the
+    state of :func:`metachron.observables.states.classify_state` (``tol_phase`` neutral band)
+    of the beat-averaged delays (:func:`beat_averaged_delays`: the two moving averages over
+    one beat period of the convergence criterion, of ``psi_j`` unwrapped in time; without
+    them the signs of the near-zero delays around a chevron's interface flip with the noise
+    and most instants would count as unsynchronized): ``"in-phase"``, ``"metachronal"``
+    (every non-neutral pair of one sign), ``"chevron@<k>"`` (two domains, the second
+    starting at pair ``k``, 1-based: the chevron position) or ``"unsynchronized"`` (more
+    than one sign change). The chain loses about one beat period at each end of its delays.
 ``state``, ``state_label``, ``state_share``
     The key of ``time_fraction`` with the largest share (``state_label``), its share, and its
     state name: ``"in-phase"`` for ``n = 0`` and ``"metachronal"`` for ``n != 0`` on a ring,
@@ -26,19 +30,25 @@ whose Eq. 5 window is recorded), with the wrapped phase differences
 ``twisted_share``
     Ring: the share of the analysed samples with ``n(t) != 0``.
 ``phase_slip_rate``
-    Slips per pair per unit time. ``psi_j(t)`` is unwrapped along time (a change of more
-    than ``pi`` between two samples is a crossing of ``+-pi``); a slip of pair ``j`` is
-    counted each time the unwrapped ``psi_j`` has moved by ``2 pi``, either way, from its
-    value at the last counted slip (at ``t_burn`` to start with): the rule of the noisy phase
-    model, so jitter about ``psi = pi`` does not count. The rate is the number of slips over
-    all pairs divided by ``(number of pairs) x (t_end - t_burn)`` of the delay samples.
+    Slips per pair per unit time, from the free-end phases ``theta_j(t)`` (below), which are
+    continuous in time: with ``Psi_j = theta_{j+1} - theta_j``, a slip of pair ``j`` is
+    counted each time ``Psi_j`` has moved by ``2 pi``, either way, from its value at the last
+    counted slip (at ``t_burn`` to start with): the rule of the noisy phase model, so jitter
+    about ``psi = pi`` does not count, and each slip is one crossing of ``pi`` by the wrapped
+    difference. The rate is the number of slips over all pairs divided by ``(number of
+    pairs) x`` the analysed span of the phase samples. (Not from ``tau_j``: where the two
+    waveforms of a pair differ, as at the ends of an open chain, the minimum of Eq. 5 hops
+    by up to ``+-pi`` from frame to frame, and unwrapping those hops counts spurious slips:
+    16 on the last pair of a noisy open chain of 12 whose free-end phases show none.)
 ``order_parameter``
     The time average of the Kuramoto ``|(1 / N_c) sum_j exp(i theta_j(t))|``, with
     ``theta_j`` the phase of flagellum ``j``'s free-end displacement demodulated at the beat
     frequency (:func:`metachron.observables.carpet_run.free_end_phases`, the carpet
-    analysis's phase), over its samples in the analysed stretch.
+    analysis's phase; it starts one beat period after the record and ends one before its
+    end), over its samples in the analysed stretch.
 ``mean_cos_psi``
-    The time average of ``mean_j cos psi_j(t)`` (as the noisy phase model reports it).
+    The time average of ``mean_j cos psi_j(t)`` over the delay samples (as the noisy phase
+    model reports it).
 ``correlation_length``
     With ``delta_j(t) = tau_j(t) - <tau(t)>_j`` (the mean over pairs at each sample), the
     autocorrelation along the array ``C(r) = <delta_j delta_{j+r}> / <delta_j^2>``, averaged
@@ -61,7 +71,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.angles import winding_number, wrap_phase
 from metachron.errors import ParameterError, RunFileError
-from metachron.observables.states import TOL_PHASE, classify_state
+from metachron.observables.delays import pair_indices
+from metachron.observables.states import (
+    AVERAGE_PASSES,
+    TOL_PHASE,
+    classify_state,
+    period_average,
+)
 from metachron.types import FloatArray
 
 TWO_PI = 2.0 * math.pi
@@ -292,10 +308,29 @@ class NoisyObservables:
                 for key, v in out.items()}
 
 
+def beat_averaged_delays(times: ArrayLike, tau: ArrayLike, omega: float) -> FloatArray:
+    """``tau_j(t)`` averaged over one beat period twice, through the phases unwrapped in time.
+
+    ``psi_j = omega tau_j`` is unwrapped along time, smoothed by
+    :func:`~metachron.observables.states.period_average` (:data:`AVERAGE_PASSES` centred
+    moving averages of ``round(T / dt)`` samples, those of the convergence criterion), wrapped
+    back into ``(-pi, pi]`` and divided by ``omega``; NaN where a window is incomplete.
+    """
+    t = np.asarray(times, dtype=float)
+    delays = np.asarray(tau, dtype=float).reshape(t.size, -1)
+    step = float(np.mean(np.diff(t))) if t.size > 1 else 1.0
+    psi = omega * delays
+    finite = np.isfinite(psi).all(axis=1)
+    path = np.full_like(psi, np.nan)
+    path[finite] = np.unwrap(psi[finite], axis=0)
+    frames = max(1, round(2.0 * math.pi / omega / step))
+    smooth: FloatArray = wrap_phase(period_average(path, frames, AVERAGE_PASSES)) / omega
+    return smooth
+
+
 def noisy_observables(times: ArrayLike, tau: ArrayLike, omega: float, bc: str, *,
-                      t_burn: float, burn_in: float, theta_times: ArrayLike | None = None,
-                      theta: ArrayLike | None = None,
-                      tol_phase: float = TOL_PHASE) -> NoisyObservables:
+                      theta_times: ArrayLike, theta: ArrayLike, t_burn: float,
+                      burn_in: float, tol_phase: float = TOL_PHASE) -> NoisyObservables:
     """The observables of the module docstring from ``tau_j(t)`` and the phases ``theta_j(t)``.
 
     Parameters
@@ -307,10 +342,11 @@ def noisy_observables(times: ArrayLike, tau: ArrayLike, omega: float, bc: str, *
         Beat angular frequency (``psi_j = omega tau_j``).
     bc
         ``"periodic"`` or ``"open"``.
+    theta_times, theta
+        Phases per flagellum, ``(n_theta, N_c)``, unwrapped in time, and their times: the
+        order parameter and the phase slips.
     t_burn, burn_in
         Samples before ``t_burn`` are left out; ``burn_in`` is recorded as given.
-    theta_times, theta
-        Phases per flagellum and their times, for ``order_parameter`` (NaN if not given).
     tol_phase
         Neutral band of an open chain's instantaneous state.
 
@@ -321,33 +357,32 @@ def noisy_observables(times: ArrayLike, tau: ArrayLike, omega: float, bc: str, *
     Raises
     ------
     RunFileError
-        If fewer than two delay samples lie in the analysed stretch.
+        If fewer than two delay samples, or phase samples, lie in the analysed stretch.
     """
     t = np.asarray(times, dtype=float)
     delays = np.asarray(tau, dtype=float).reshape(t.size, -1)
-    keep = (t >= t_burn) & np.isfinite(delays).all(axis=1)
-    if np.count_nonzero(keep) < 2:
-        raise RunFileError(f"{np.count_nonzero(keep)} delay samples after t_burn = {t_burn:g}; "
-                           "the noisy observables need at least two (a shorter --burn-in or "
-                           "a longer run)")
-    t, delays = t[keep], delays[keep]
-    psi = wrap_phase(omega * delays)
-    fractions = time_fractions(instantaneous_labels(delays, omega, bc, tol_phase))
+    # an open chain's instantaneous state is that of the beat-averaged delays
+    states = beat_averaged_delays(t, delays, omega) if bc == "open" else delays
+    keep = (t >= t_burn) & np.isfinite(delays).all(axis=1) & np.isfinite(states).all(axis=1)
+    th_t = np.asarray(theta_times, dtype=float)
+    phases = np.asarray(theta, dtype=float).reshape(th_t.size, -1)
+    inside = th_t >= t_burn
+    if np.count_nonzero(keep) < 2 or np.count_nonzero(inside) < 2:
+        raise RunFileError(f"{np.count_nonzero(keep)} delay and {np.count_nonzero(inside)} "
+                           f"phase samples after t_burn = {t_burn:g}; the noisy observables "
+                           "need at least two of each (a shorter --burn-in or a longer run)")
+    t, delays, states = t[keep], delays[keep], states[keep]
+    fractions = time_fractions(instantaneous_labels(states, omega, bc, tol_phase))
     state, label, share = dominant_state(fractions)
     twisted = (None if bc != "periodic"
                else float(sum(v for k, v in fractions.items() if k != "n=0")))
-    order = math.nan
-    if theta is not None and theta_times is not None:
-        th_t = np.asarray(theta_times, dtype=float)
-        phases = np.asarray(theta, dtype=float).reshape(th_t.size, -1)
-        inside = (th_t >= t_burn) & (th_t <= t[-1])
-        if inside.any():
-            order = order_parameter(phases[inside])
+    lower, upper = pair_indices(phases.shape[1], bc)
+    links = phases[inside][:, upper] - phases[inside][:, lower]
     return NoisyObservables(
         time_fraction=fractions, state=state, state_label=label, state_share=share,
-        twisted_share=twisted, phase_slip_rate=phase_slip_rate(t, psi),
-        slips=int(np.sum(slip_counts(psi))), order_parameter=order,
-        mean_cos_psi=float(np.mean(np.cos(psi))),
+        twisted_share=twisted, phase_slip_rate=phase_slip_rate(th_t[inside], links),
+        slips=int(np.sum(slip_counts(links))), order_parameter=order_parameter(phases[inside]),
+        mean_cos_psi=float(np.mean(np.cos(omega * delays))),
         correlation_length=(correlation_length(delays, bc) if delays.shape[1] >= 2
                             else math.nan), burn_in=float(burn_in),
         t_start=float(t[0]), t_end=float(t[-1]), samples=int(t.size))
@@ -385,6 +420,6 @@ def analyze_noisy(ds: Any, times: ArrayLike, tau: ArrayLike, omega: float, *,
     elif not 0 <= burn_in < duration:
         raise ParameterError("burn_in", burn_in, f"in [0, {duration:g}) (the run's duration)")
     centres, theta = free_end_phases(ds["h"].values[:, :, -1], record, omega)
-    return noisy_observables(times, tau, omega, str(ds.attrs["bc"]),
-                             t_burn=float(record[0]) + burn_in, burn_in=burn_in,
-                             theta_times=centres, theta=theta, tol_phase=tol_phase)
+    return noisy_observables(times, tau, omega, str(ds.attrs["bc"]), theta_times=centres,
+                             theta=theta, t_burn=float(record[0]) + burn_in, burn_in=burn_in,
+                             tol_phase=tol_phase)
