@@ -272,9 +272,9 @@ class NoisyObservables:
     twisted_share
         Ring: share of samples with winding number ``n != 0``; ``None`` on a chain.
     phase_slip_rate, slips
-        Slips per pair per unit time, and their total number.
+        Slips per pair per unit time of the phases theta_j, and their total number.
     order_parameter
-        Time-averaged Kuramoto order parameter of the free-end phases (NaN if not given).
+        Time-averaged Kuramoto order parameter of the free-end phases (or of the phases given).
     mean_cos_psi
         Time average of ``mean_j cos(omega tau_j)``.
     correlation_length
