@@ -166,6 +166,7 @@ def draw(noises: list[float], sim: list[dict[str, Any]], phase: list[dict[str, A
          path: Path) -> None:
     """Twisted-state share, slip rate and mean cos psi against D, both models."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(11, 3.2))
     for label, rows, style in (("simulation", sim, "o-"), ("phase model", phase, "s--")):
@@ -179,6 +180,8 @@ def draw(noises: list[float], sim: list[dict[str, Any]], phase: list[dict[str, A
             ylabel="slips per pair per unit time", title="phase slips (1e-7: none)")
     ax3.set(xscale="log", xlabel="noise intensity D of Eq. 1", ylabel="mean cos psi",
             title="neighbour coherence", ylim=(-0.05, 1.05))
+    for ax in (ax1, ax2, ax3):
+        ax.xaxis.set_minor_formatter(NullFormatter())  # the log axis' minor labels overlap
     ax1.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
