@@ -12,6 +12,7 @@ from metachron.errors import ParameterError
 from metachron.finite.bloch import leading_exponents
 from metachron.finite.drifting import (
     combination,
+    hilbert_phases,
     lyapunov,
     mean_frequencies,
     section,
@@ -53,12 +54,19 @@ def test_combination_prefers_the_lowest_order() -> None:
 
 
 def test_mean_frequencies_and_section_of_sinusoids() -> None:
-    """Columns sin(w_j t): mean frequencies to 1e-6; the section of column 0 crosses upward
-    at t = 2 pi k / w_0 (to the interpolation error dt^2), where column 1 = sin(w_1 t_k)."""
+    """Columns sin(w_j t): mean frequencies to 1e-6, Hilbert phases advancing at w_j (on
+    average to 3e-4, locally to 3 % away from the record's ends); the section of column 0
+    crosses upward at t = 2 pi k / w_0 (to the interpolation error dt^2), where column 1 is
+    sin(w_1 t_k)."""
     t = 1e-3 * np.arange(200001)
     w = np.array([1.3, 2.1])
     ends = np.sin(np.outer(t, w))
     np.testing.assert_allclose(mean_frequencies(t, ends), w, rtol=1e-6)
+    phase = hilbert_phases(ends)
+    inner = slice(20000, -20000)  # away from the ends of the record (the transform's edges)
+    rate = np.diff(phase[inner], axis=0) / 1e-3
+    np.testing.assert_allclose(rate.mean(axis=0), w, rtol=3e-4)
+    np.testing.assert_allclose(rate, np.broadcast_to(w, rate.shape), rtol=0.03)
     tc, pts = section(t, ends, level=0.0)
     k = np.round(tc * w[0] / (2 * math.pi))
     np.testing.assert_allclose(tc, 2 * math.pi * k / w[0], atol=1e-6)

@@ -11,6 +11,8 @@ measures the ingredients from trajectories of Eq. (1) stepped with a scheme of
 - :func:`record_ring`: the free-end displacement ``h_j(L, t)`` of every flagellum, sampled;
 - :func:`spectral_lines`: the strongest lines of a signal (Hann window, the frequency refined
   by a parabola through the log-power of the three bins around each peak);
+- :func:`mean_frequencies`, :func:`hilbert_phases`: each flagellum's mean frequency and
+  phase (the phase differences of neighbours are the signals of the modulation);
 - :func:`combination`: the integers ``(m1, m2)`` whose ``m1 f1 + m2 f2`` is nearest a line;
 - :func:`section`: the samples of signals where one flagellum's free end crosses zero upward;
 - :func:`lyapunov`: Benettin's method on two nearby trajectories, with the error of the mean
@@ -118,6 +120,16 @@ def mean_frequencies(times: FloatArray, ends: FloatArray) -> FloatArray:
         tc = times[up] + (times[up + 1] - times[up]) * s[up] / (s[up] - s[up + 1])
         out.append(2.0 * math.pi * (tc.size - 1) / (tc[-1] - tc[0]))
     return np.asarray(out)
+
+
+def hilbert_phases(ends: FloatArray) -> FloatArray:
+    """Unwrapped phase of each column (mean removed) from its analytic signal (Hilbert
+    transform along axis 0), shape of ``ends``: the phase of each flagellum's free end."""
+    from scipy.signal import hilbert
+
+    x = np.asarray(ends, dtype=float)
+    result: FloatArray = np.unwrap(np.angle(hilbert(x - x.mean(axis=0), axis=0)), axis=0)
+    return result
 
 
 def section(times: FloatArray, ends: FloatArray, reference: int = 0,
