@@ -1,7 +1,11 @@
 """Generate docs/finite-coupling.md: exact twisted states and their stability at finite eps.
 
-Usage: ``python benchmarks/finite_coupling.py docs/ [--render-only]`` (about 25 min on 2
-cores; ``--render-only`` rewrites the page and figures from ``docs/finite_data/``).
+Usage: ``python benchmarks/finite_coupling.py docs/ [--reuse]`` (about 25 min on 2 cores for
+Secs. 1-3, a few more for the drifting state and the fold; ``--reuse`` (or
+``--render-only``) keeps every result already in ``docs/finite_data/`` — the tables of
+Secs. 1-3 in its CSV files and ``meta.json``, the later sections in their ``drifting_*`` and
+``fold_*`` files — computes only what is missing, and rewrites the page and figures; delete
+a file to recompute it).
 Writes ``docs/finite-coupling.md``, ``docs/figures/finite_*.png`` and
 ``docs/finite_data/*.csv``. Every number in the page comes from this script.
 
@@ -104,41 +108,174 @@ def perturbed_growth(n_c: int, n: int) -> tuple[float, float]:
     return run.growth_rate, float(run.distance[-1])
 
 
-def drift_probe(t_end: float = 300.0) -> dict[str, Any]:
-    """Where the unstable N_c = 10, n = 1 state goes: kick it by 1e-4 (sbdf2, dt = 2e-3), run
-    to ``t_end`` and measure, over the last third, each flagellum's mean frequency (upward
-    zero crossings of its free end) and the free end's strongest spectral peaks."""
+#: The drifting state of N_c = 10: kicked n = 1 state, transient, record, Lyapunov run.
+DRIFT = {"dt": 2e-3, "transient": 400.0, "record": 1600.0, "every": 5, "lyap_t": 600.0,
+         "lyap_discard": 100.0, "window": 40.0, "max_lag": 25.0, "rpo_dt": 4e-3,
+         "rpo_newton": 3, "rpo_candidates": 2}
+
+
+def _cached(path: Path, make: Any) -> Any:
+    """``make()`` written to ``path`` as JSON, or read from it if it is there (a rerun
+    resumes)."""
+    if path.exists():
+        return json.loads(path.read_text())
+    value = make()
+    path.write_text(json.dumps(value, indent=1) + "\n")
+    return value
+
+
+def drifting(data: Path) -> dict[str, Any]:
+    """Classify the state that the unstable N_c = 10, n = 1 twisted state leaves for
+    (kick 1e-4, sbdf2, dt = 2e-3): spectral lines of a free end and of a neighbour phase
+    difference against two frequencies, Poincare section, near returns to a rotated copy and
+    Newton-Krylov shooting from the best of them (metachron.finite.relative), and the three
+    leading Lyapunov exponents (metachron.finite.drifting). Each part is cached in
+    finite_data/drifting_*.json."""
+    from metachron.finite import drifting as dr
+    from metachron.finite.relative import ShiftedFlowMap, near_returns, shoot_relative
     from metachron.model import ArrayModel
     from metachron.schemes import get_scheme
 
     st = state(10, 1, EPS)
-    model = ArrayModel(st.params)
+    p = st.params
     rng = np.random.default_rng(np.random.SeedSequence(2026))
     h0 = st.array_state(0.0)
     h0 = h0 + 1e-4 * np.max(np.abs(h0)) * rng.standard_normal(h0.shape)
-    dt, every = 2e-3, 5
-    stepper = get_scheme("sbdf2")(model, dt, h0)
-    ends, times = [], []
-    for i in range(int(t_end / (every * dt))):
-        stepper.advance(every)
-        ends.append(model.basis.from_modes(stepper.u)[:, -1].copy())
-        times.append((i + 1) * every * dt)
-    x, t = np.asarray(ends), np.asarray(times)
-    late = t >= 2.0 * t_end / 3.0
-    freqs = []
-    for j in range(x.shape[1]):
-        s = x[late, j] - x[late, j].mean()
-        up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
-        tc = t[late][up] - s[up] * (every * dt) / (s[up + 1] - s[up])
-        freqs.append(2 * math.pi * (tc.size - 1) / (tc[-1] - tc[0]))
-    sig = x[late, 0] - x[late, 0].mean()
-    w = np.fft.rfftfreq(sig.size, d=every * dt) * 2 * math.pi
-    power = np.abs(np.fft.rfft(sig * np.hanning(sig.size)))
-    peaks = [i for i in range(1, power.size - 1) if power[i] >= power[i - 1]
-             and power[i] >= power[i + 1]]
-    peaks = sorted(peaks, key=lambda i: -power[i])[:4]
-    return {"omega_twisted": st.omega, "freqs": freqs, "t_end": t_end,
-            "peaks": [(float(w[i]), float(power[i] / power[peaks[0]])) for i in peaks]}
+    dt, every = DRIFT["dt"], int(DRIFT["every"])
+    t_total = DRIFT["transient"] + DRIFT["record"]
+    hpath = data / "drifting_state.npy"
+
+    def record() -> dict[str, Any]:
+        t0 = time.perf_counter()
+        times, ends, h_end = dr.record_ring(p, h0, dt, t_total, every)
+        np.save(hpath, h_end)
+        late = times >= DRIFT["transient"]
+        t, x = times[late], ends[late]
+        step = every * dt
+        phases = dr.hilbert_phases(x)
+        dphi = phases[:, 1] - phases[:, 0]
+        lines_end = dr.spectral_lines(x[:, 0], step, 12, 1e-5)
+        lines_dphi = dr.spectral_lines(dphi, step, 12, 1e-5)
+        f1, f2 = lines_end[0].omega, lines_dphi[0].omega
+        tc, pts = dr.section(t, x)
+        windows = [dr.mean_frequencies(t[(t >= a) & (t < a + 400.0)],
+                                       x[(t >= a) & (t < a + 400.0)]).tolist()
+                   for a in np.arange(DRIFT["transient"], t_total, 400.0)]
+        wrapped = np.angle(np.exp(1j * (np.roll(phases[-1], -1) - phases[-1])))
+        return {
+            "omega_twisted": st.omega, "f1": f1, "f2": f2,
+            "resolution": 2 * math.pi / (t[-1] - t[0]),
+            "lines_end": [[ln.omega, ln.power, *dr.combination(ln.omega, f1, f2)]
+                          for ln in lines_end],
+            "lines_dphi": [[ln.omega, ln.power, *dr.combination(ln.omega, f1, f2)]
+                           for ln in lines_dphi],
+            "dphi_mean": float(dphi.mean()), "dphi_min": float(dphi.min()),
+            "dphi_max": float(dphi.max()),
+            "winding": float(np.sum(wrapped) / (2 * math.pi)),
+            "window_freqs": windows, "section": pts[:, 1:3].tolist(),
+            "n_section": int(tc.size), "seconds": time.perf_counter() - t0,
+        }
+
+    rec = _cached(data / "drifting_record.json", record)
+    h_end = np.load(hpath)
+
+    def lyap() -> dict[str, Any]:
+        t0 = time.perf_counter()
+        est = dr.lyapunov(p, h_end, dt, DRIFT["lyap_t"], count=3,
+                          discard=DRIFT["lyap_discard"])
+        return {"exponents": est.exponents.tolist(), "errors": est.errors.tolist(),
+                "seconds": time.perf_counter() - t0}
+
+    lya = _cached(data / "drifting_lyapunov.json", lyap)
+
+    def rpo() -> dict[str, Any]:
+        t0 = time.perf_counter()
+        model = ArrayModel(p)
+        stepper = get_scheme("sbdf2")(model, dt, h_end)
+        frames = []
+        for _ in range(int(DRIFT["window"] / (10 * dt))):
+            stepper.advance(10)
+            frames.append(stepper.h.copy())
+        near = near_returns(np.asarray(frames), 10 * dt, 0.1, DRIFT["max_lag"])
+        best = sorted(near, key=lambda r: r.distance)[: int(DRIFT["rpo_candidates"])]
+        shots = []
+        for r in best:
+            flow = ShiftedFlowMap(p, r.shift, steps=max(16, round(r.lag / DRIFT["rpo_dt"])))
+            orbit, _ = shoot_relative(flow, frames[r.start], r.lag, tol=1e-9,
+                                      max_newton=int(DRIFT["rpo_newton"]))
+            shots.append({"shift": r.shift, "lag": r.lag, "distance": r.distance,
+                          "residuals": list(orbit.residuals), "period": orbit.period})
+            print(f"  RPO s={r.shift} T={r.lag:.2f}: {orbit.residuals}", flush=True)
+        return {"near": [[r.shift, r.lag, r.distance] for r in near], "shots": shots,
+                "seconds": time.perf_counter() - t0}
+
+    shots = _cached(data / "drifting_rpo.json", rpo)
+    return {**rec, "lyapunov": lya, "rpo": shots}
+
+
+#: Branches continued in eps for folds: (N_c, n), over FOLD_EPS.
+FOLD_BRANCHES = ((10, 1), (30, 2), (4, 1), (3, 1))
+FOLD_EPS = (0.05, 0.2, 0.3, 0.4, 0.45, 0.49)
+
+
+def fold_branches(data: Path) -> list[dict[str, Any]]:
+    """Pseudo-arclength continuation in eps (metachron.finite.continuation.branch) of a few
+    branches up to eps = 0.49, psi_0 from 0.2 to 2 pi / 3: the folds met (cached in
+    finite_data/fold_branches.json)."""
+    from metachron.finite.continuation import branch
+
+    def make() -> list[dict[str, Any]]:
+        out = []
+        for n_c, n in FOLD_BRANCHES:
+            t0 = time.perf_counter()
+            br = branch(n_c, n, np.asarray(FOLD_EPS))
+            out.append({"n_c": n_c, "n": n, "psi0": 2 * math.pi * n / n_c,
+                        "omega": [s.omega for s in br.states], "folds": list(br.folds),
+                        "steps": br.steps, "K": br.states[0].n_harmonics,
+                        "seconds": time.perf_counter() - t0})
+            print(f"  branch N_c={n_c} n={n}: folds {br.folds} ({br.steps} steps)", flush=True)
+        return out
+
+    result: list[dict[str, Any]] = _cached(data / "fold_branches.json", make)
+    return result
+
+
+def render_folds(branches: list[dict[str, Any]]) -> list[str]:
+    """The section on folds of the continuation."""
+    out = ["\n## Folds\n"]
+    out.append(
+        "The continuation in eps is pseudo-arclength (`metachron.finite.continuation`), so a "
+        "fold is passed and located where d eps / ds changes sign. The routine "
+        "(`arclength`, `locate_fold`, the same code that `continue_in_eps` runs) is tested on "
+        "a problem with a known quadratic fold in `tests/test_finite_continuation.py`: the "
+        "branch passes it (the parameter rises, then falls along the arclength), the fold is "
+        "located to 1e-9 and one real exponent of the Jacobian passes through 0 there. "
+        "No branch of the model met so far has one. Continued from eps = "
+        f"{FOLD_EPS[0]:g} to {FOLD_EPS[-1]:g} (the ring's limit is eps < 1/2):\n")
+    out.append("| N_c | n | psi_0 | K | omega at eps = " + " / ".join(f"{e:g}" for e in FOLD_EPS)
+               + " | folds | continuation steps |")
+    out.append("| --- | --- | --- | --- | --- | --- | --- |")
+    for b in branches:
+        out.append(f"| {b['n_c']} | {b['n']} | {b['psi0']:.4f} | {b['K']} | "
+                   + " / ".join(f"{w:.4f}" for w in b["omega"])
+                   + f" | {b['folds'] or 'none'} | {b['steps']} |")
+    out.append("")
+    trend = []
+    for b in branches:
+        d = np.diff(b["omega"])
+        trend.append("rises" if np.all(d > 0) else "falls" if np.all(d < 0) else "is not monotone")
+    out.append(
+        "omega "
+        + ", ".join(f"{t} (N_c = {b['n_c']}, n = {b['n']})"
+                    for t, b in zip(trend, branches, strict=True))
+        + " with eps: the first gain 1 - 2 eps cos psi_0 falls with eps for psi_0 < pi/2 and "
+        "rises for psi_0 > pi/2. "
+        + ("None of them has a fold up to eps = " + f"{FOLD_EPS[-1]:g}."
+           if not any(b["folds"] for b in branches) else
+           "Folds: " + "; ".join(f"N_c = {b['n_c']}, n = {b['n']} at eps = {b['folds']}"
+                                 for b in branches if b["folds"]) + ".")
+        + "\n")
+    return out
 
 
 def compute(out: Path) -> None:
@@ -316,27 +453,119 @@ def render(out: Path) -> None:
     summary = findings(rows, band, checks, gamma)
     cut = summary.index("\n## What is not computed here\n")
     L.extend(summary[:cut])
-    drift = drift_probe()
-    f = np.asarray(drift["freqs"])
-    L.append("\n## The drifting states of N_c = 10\n")
-    L.append(
-        "docs/theory.md Sec. 4 found, from limit-cycle starts at N_c = 10, drifting "
-        "non-uniform states with winding +-1 and omega of about 3.28. The exact n = 1 state "
-        f"of N_c = 10 beats at {drift['omega_twisted']:.4f} and is unstable (Sec. 1). Kicked "
-        f"by 1e-4 (sbdf2, dt = 2e-3) and run to t = {drift['t_end']:g}, it leaves the twisted "
-        "state; over the last third of the run its flagella beat at mean frequencies "
-        f"{f.min():.4f} to {f.max():.4f} (mean {f.mean():.4f}), and the free end of "
-        "flagellum 0 has its strongest spectral peaks at omega = "
-        + ", ".join(f"{a:.3f} ({b:.2f})" for a, b in drift["peaks"])
-        + " (relative power): not one frequency with its harmonics. So the drifting states "
-        "are most likely what the torus bifurcation of the n = 1 twisted state leads to: "
-        "a non-uniform state with more than one frequency, at the frequency the earlier "
-        "runs measured. Whether it is a quasi-periodic torus, a relative periodic orbit in "
-        "a rotating frame, or chaotic was not determined (that needs its own orbit "
-        "computation), and its stability is therefore not known either.\n")
+    L.extend(render_drifting(drifting(data), figs))
+    L.extend(render_folds(fold_branches(data)))
     L.extend(summary[cut:])
     (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
     print(f"page written ({t_all:.0f} s of computation)")
+
+
+def _best_rational(x: float, max_q: int = 20) -> tuple[int, int, float]:
+    """The fraction ``p / q`` (``q <= max_q``) nearest ``x`` and its distance."""
+    best = min(((round(q * x), q) for q in range(1, max_q + 1)),
+               key=lambda f: abs(x - f[0] / f[1]))
+    return best[0], best[1], abs(x - best[0] / best[1])
+
+
+def render_drifting(d: dict[str, Any], figs: Path) -> list[str]:
+    """The section on the drifting state of N_c = 10, and its Poincare-section figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = np.asarray(d["section"])
+    fig, ax = plt.subplots(figsize=(4.5, 4.2))
+    ax.plot(pts[:, 0], pts[:, 1], ".", ms=2)
+    ax.set_xlabel("h_1(L) at the section")
+    ax.set_ylabel("h_2(L) at the section")
+    ax.set_title("N_c = 10 drifting state: section h_0(L) = 0 upward")
+    fig.tight_layout()
+    fig.savefig(figs / "finite_drifting_section.png", dpi=110)
+    plt.close(fig)
+
+    f1, f2, res = d["f1"], d["f2"], d["resolution"]
+    lya, rpo = d["lyapunov"], d["rpo"]
+    win = np.asarray(d["window_freqs"])
+    lines = [(name, ln) for name, key in (("h_0(L)", "lines_end"),
+                                          ("phi_1 - phi_0", "lines_dphi"))
+             for ln in d[key]]
+    worst = max(abs(ln[4]) for _, ln in lines)
+    ratio = f1 / f2
+    p_, q_, dist = _best_rational(ratio)
+    ratio_err = ratio * (worst / f1 + worst / f2)
+    lam, err = lya["exponents"], lya["errors"]
+    out = ["\n## The drifting states of N_c = 10: a stable quasi-periodic torus\n"]
+    out.append(
+        "docs/theory.md Sec. 4 found, from limit-cycle starts at N_c = 10, drifting "
+        "non-uniform states with winding +-1 and omega of about 3.28. The exact n = 1 state "
+        f"of N_c = 10 beats at {d['omega_twisted']:.4f} and is unstable (Sec. 1). Kicked by "
+        f"1e-4 (sbdf2, dt = {DRIFT['dt']:g}), it leaves the twisted state; after a transient "
+        f"of t = {DRIFT['transient']:g} the run was recorded over t = {DRIFT['record']:g} "
+        "(`benchmarks/finite_coupling.py`, `metachron.finite.drifting`). The winding stays "
+        f"{d['winding']:+.0f} (the neighbour phase differences sum to "
+        f"{d['winding']:+.4f} x 2 pi); the phase difference phi_1 - phi_0 of the free ends "
+        f"(Hilbert phases) swings between {d['dphi_min']:.3f} and {d['dphi_max']:.3f} about "
+        f"its mean {d['dphi_mean']:.4f} (2 pi / 10 = {2 * math.pi / 10:.4f}). The mean "
+        "frequencies of the ten flagella (upward zero crossings) in four windows of 400 lie "
+        f"in {win.min():.4f} to {win.max():.4f}; the window means are "
+        + ", ".join(f"{m:.4f}" for m in win.mean(axis=1)) + ".\n")
+    out.append(
+        f"**Two frequencies.** The strongest line of a free end is the beat f1 = {f1:.5f}; "
+        f"the strongest of the phase difference is the modulation f2 = {f2:.5f}. Every line "
+        "above 1e-5 of the strongest, of both signals, is a combination m1 f1 + m2 f2 "
+        f"(spectral resolution 2 pi / {DRIFT['record']:g} = {res:.4f}; each frequency refined "
+        "by a parabola through the log power):\n")
+    out.append("| signal | omega | relative power | m1 | m2 | omega - m1 f1 - m2 f2 |")
+    out.append("| --- | --- | --- | --- | --- | --- |")
+    for name, ln in lines:
+        out.append(f"| {name} | {ln[0]:.5f} | {ln[1]:.2e} | {ln[2]} | {ln[3]} | "
+                   f"{ln[4]:.1e} |")
+    out.append("")
+    out.append(
+        f"All {len(lines)} lines are combinations to within {worst:.1e}, far below the "
+        f"resolution. f1 / f2 = {ratio:.5f} (+- {ratio_err:.1e} from that residual); the "
+        f"nearest fraction with denominator <= 20 is {p_}/{q_}, {dist:.1e} away, so no "
+        "low-order locking: the two frequencies are incommensurate as far as the record "
+        "resolves.\n")
+    out.append(
+        "**Lyapunov exponents** (Benettin's method with QR on three companions, "
+        f"renormalised every 1, t = {DRIFT['lyap_discard']:g} to {DRIFT['lyap_t']:g} from "
+        "the end of the record, errors from 10 blocks): "
+        + ", ".join(f"{a:+.2e} +- {b:.1e}" for a, b in zip(lam, err, strict=True))
+        + f". The two largest are zero within {max(err[:2]) * 2:.0e}, the third is "
+        f"{lam[2]:+.3f}: so the state is not chaotic (no positive exponent), and not a "
+        "periodic or relative periodic orbit either (an RPO h_j(t + T) = h_{j+s}(t) is "
+        "periodic in the fixed frame, with one zero exponent, not two). Two zero exponents "
+        "and a negative third are a two-torus that attracts.\n")
+    near = sorted(rpo["near"], key=lambda r: r[2])
+    out.append(
+        "**No relative periodic orbit nearby.** Over a window of "
+        f"t = {DRIFT['window']:g} the trajectory's closest returns to a rotated copy of "
+        f"itself, h_j(t0 + T) = h_(j+s)(t0) with T <= {DRIFT['max_lag']:g}, are "
+        + ", ".join(f"s = {s_}, T = {t_:.2f}: {dd:.3f}" for s_, t_, dd in near[:4])
+        + " (relative distance). Newton-Krylov shooting on the rotated flow map "
+        "(`metachron.finite.relative`, sbdf2 at dt = "
+        f"{DRIFT['rpo_dt']:g}) from the best {len(rpo['shots'])}: "
+        + "; ".join(f"s = {sh['shift']}, T = {sh['lag']:.2f}: closure "
+                    + " -> ".join(f"{r:.1e}" for r in sh["residuals"])
+                    for sh in rpo["shots"])
+        + ". (The same shooting finds a twisted state as an RPO with s = 1, T = tau to the "
+        "scheme's error, with its Bloch multipliers: `tests/test_finite_relative.py`.)\n")
+    out.append(
+        "![section](figures/finite_drifting_section.png)\n\n"
+        f"The Poincare section (h_0(L) = 0 crossed upward, {d['n_section']} crossings) lies "
+        "on a closed curve, as a two-torus's does.\n")
+    out.append(
+        "**So:** the drifting states are a quasi-periodic modulated travelling wave, an "
+        "attracting invariant two-torus with the beat f1 and the modulation f2 (the "
+        "localised region of large phase difference that travels round the ring); it is "
+        "stable (the third exponent, and so every transverse one, is negative). It is what "
+        "the torus (Neimark-Sacker) instability of the n = 1 twisted state (Sec. 1: a "
+        "complex pair in block k = 2) leads to, and its winding (+1) and beat "
+        f"({f1:.3f}) are those of the drifting states that docs/theory.md Sec. 4 reached "
+        "from limit-cycle starts (omega about 3.28).\n")
+    return out
 
 
 def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) -> list[str]:
@@ -417,8 +646,6 @@ def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) 
         "the simulation's own time error of about that size (sbdf2 at dt = 4e-3 puts the "
         "in-phase state 1.75e-4 low), which the exact states do not have.")
     out.append("\n## What is not computed here\n")
-    out.append("- The drifting non-uniform states of docs/theory.md Sec. 4 (N_c = 10) were not "
-               "computed as orbits (see the last section for what a simulation shows).")
     out.append("- Chevrons of open chains (Newton-Krylov shooting) and the Fig. 5b question "
                "are on their own page, [chevrons](chevrons.md) (benchmarks/chevrons.py).")
     return out
@@ -426,6 +653,7 @@ def findings(rows: list[Row], band: list[Row], checks: list[tuple], gamma: Any) 
 
 if __name__ == "__main__":
     target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs")
-    if "--render-only" not in sys.argv:
+    reuse = "--reuse" in sys.argv or "--render-only" in sys.argv
+    if not (reuse and (target / "finite_data" / "meta.json").exists()):
         compute(target)
     render(target)

@@ -102,7 +102,8 @@ class RelativeOrbit:
 
 
 def shoot_relative(flow: ShiftedFlowMap, h0: FloatArray, period0: float, *,
-                   tol: float = 1e-9, max_newton: int = 12) -> tuple[RelativeOrbit, ChevronOrbit]:
+                   tol: float = 1e-9, max_newton: int = 12, gmres_restart: int = 60,
+                   gmres_maxiter: int = 6) -> tuple[RelativeOrbit, ChevronOrbit]:
     """Newton-Krylov shooting for a fixed point of ``G`` near ``(h0, period0)``
     (:func:`metachron.finite.chevron.shoot` on the rotated map).
 
@@ -110,7 +111,8 @@ def shoot_relative(flow: ShiftedFlowMap, h0: FloatArray, period0: float, *,
     delays and class are those of the flow over one ``T``, not of a periodic orbit). A run
     that did not reach ``tol`` is returned as it stands (check ``residual``).
     """
-    found = shoot(flow, h0, period0, tol=tol, max_newton=max_newton)
+    found = shoot(flow, h0, period0, tol=tol, max_newton=max_newton,
+                  gmres_restart=gmres_restart, gmres_maxiter=gmres_maxiter)
     orbit = RelativeOrbit(flow.shift, found.period, found.h0, found.residuals,
                           flow.params.n_flagella)
     return orbit, found
