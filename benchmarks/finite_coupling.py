@@ -206,11 +206,17 @@ def drifting(data: Path) -> dict[str, Any]:
             h, period, residuals, note = frames[r.start], r.lag, [], "not converged"
             for _ in range(int(DRIFT["rpo_newton"])):
                 try:
-                    orbit, _ = shoot_relative(flow, h, period, tol=1e-9, max_newton=1)
+                    orbit, rec = shoot_relative(flow, h, period, tol=1e-9, max_newton=1)
                 except (ParameterError, FloatingPointError) as exc:
                     note = f"diverged ({exc})"
                     break
                 residuals.append(orbit.residuals[0])
+                jump = float(np.linalg.norm(orbit.h0 - h) / np.linalg.norm(h))
+                if not math.isfinite(orbit.residual):
+                    note = (f"diverged: the Newton step ({rec.gmres_iterations[0]} GMRES "
+                            f"iterations) is {jump:.1f} times the state's norm, and the map "
+                            "blows up from there")
+                    break
                 h, period = orbit.h0, orbit.period
                 if orbit.residual < 1e-9:
                     residuals.append(orbit.residual)
@@ -278,13 +284,16 @@ def render_folds(branches: list[dict[str, Any]]) -> list[str]:
     trend = []
     for b in branches:
         d = np.diff(b["omega"])
-        trend.append("rises" if np.all(d > 0) else "falls" if np.all(d < 0) else "is not monotone")
+        trend.append("stays constant to round-off" if np.max(np.abs(d)) < 1e-9 * b["omega"][0]
+                     else "rises" if np.all(d > 0) else "falls" if np.all(d < 0)
+                     else "is not monotone")
     out.append(
         "omega "
         + ", ".join(f"{t} (N_c = {b['n_c']}, n = {b['n']})"
                     for t, b in zip(trend, branches, strict=True))
         + " with eps: the first gain 1 - 2 eps cos psi_0 falls with eps for psi_0 < pi/2 and "
-        "rises for psi_0 > pi/2. "
+        "rises for psi_0 > pi/2, and at psi_0 = pi/2 every odd harmonic's gain is 1 (the beat "
+        "has only odd harmonics), so omega = omega_iso at every eps. "
         + ("None of them has a fold up to eps = " + f"{FOLD_EPS[-1]:g}."
            if not any(b["folds"] for b in branches) else
            "Folds: " + "; ".join(f"N_c = {b['n_c']}, n = {b['n']} at eps = {b['folds']}"
@@ -570,6 +579,10 @@ def render_drifting(d: dict[str, Any], figs: Path) -> list[str]:
         + "; ".join(f"s = {sh['shift']}, T = {sh['lag']:.2f}: closure "
                     + " -> ".join(f"{r:.1e}" for r in sh["residuals"]) + f", {sh['note']}"
                     for sh in rpo["shots"])
+        + (". Neither converges: at a near return of a two-torus the closure's linearisation "
+           "is nearly singular (the modulation's phase is a second neutral direction), so "
+           "Newton takes a huge step" if all(sh["note"] != "converged" for sh in rpo["shots"])
+           else "")
         + ". (The same shooting finds a twisted state as an RPO with s = 1, T = tau to the "
         "scheme's error, with its Bloch multipliers: `tests/test_finite_relative.py`.)\n")
     out.append(

@@ -75,6 +75,16 @@ def test_in_phase_frequency_is_eq8() -> None:
         assert state.omega == pytest.approx(free.omega / (1.0 - 2.0 * eps), rel=1e-11)
 
 
+def test_quarter_wave_frequency_is_the_isolated_one() -> None:
+    """psi_0 = pi/2 (N_c = 4, n = 1): the beat has only odd harmonics (half-wave symmetry), and
+    every odd gain 1 - 2 eps cos(m pi/2) is 1, so omega = omega_iso at any eps."""
+    free = twisted_state(4, 0, eps=0.0, dx=0.3)
+    for eps in (0.2, 0.45):
+        state = twisted_state(4, 1, eps=eps, dx=0.3)
+        assert state.half_wave_symmetric
+        assert state.omega == pytest.approx(free.omega, rel=1e-11)
+
+
 def test_longer_range_in_phase_frequency() -> None:
     """R = 2, w = (1, 1/2): lambda_0 = 3, so omega = omega(0) / (1 - 3 eps)."""
     free = twisted_state(12, 0, eps=0.0, dx=0.3)
