@@ -482,7 +482,7 @@ def render(out: Path) -> None:
     summary = findings(rows, band, checks, gamma)
     cut = summary.index("\n## What is not computed here\n")
     L.extend(summary[:cut])
-    L.extend(render_drifting(drift, figs))
+    L.extend(render_drifting(drift, figs, next(r for r in rows if (r.n_c, r.n) == (10, 1))))
     L.extend(render_folds(folds))
     L.extend(summary[cut:])
     (out / "finite-coupling.md").write_text("\n".join(L) + "\n")
@@ -496,8 +496,9 @@ def _best_rational(x: float, max_q: int = 20) -> tuple[int, int, float]:
     return best[0], best[1], abs(x - best[0] / best[1])
 
 
-def render_drifting(d: dict[str, Any], figs: Path) -> list[str]:
-    """The section on the drifting state of N_c = 10, and its Poincare-section figure."""
+def render_drifting(d: dict[str, Any], figs: Path, row: Row) -> list[str]:
+    """The section on the drifting state of N_c = 10, and its Poincare-section figure
+    (``row``: the exact n = 1 state of N_c = 10 at eps = 0.4)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -508,7 +509,7 @@ def render_drifting(d: dict[str, Any], figs: Path) -> list[str]:
     ax.plot(pts[:, 0], pts[:, 1], ".", ms=2)
     ax.set_xlabel("h_1(L) at the section")
     ax.set_ylabel("h_2(L) at the section")
-    ax.set_title("N_c = 10 drifting state: section h_0(L) = 0 upward")
+    ax.set_title("N_c = 10 drifting state, section h_0(L) = 0", fontsize=10)
     fig.tight_layout()
     fig.savefig(figs / "finite_drifting_section.png", dpi=110)
     plt.close(fig)
@@ -585,6 +586,15 @@ def render_drifting(d: dict[str, Any], figs: Path) -> list[str]:
            else "")
         + ". (The same shooting finds a twisted state as an RPO with s = 1, T = tau to the "
         "scheme's error, with its Bloch multipliers: `tests/test_finite_relative.py`.)\n")
+    im = row.critical_freq
+    alias = min((abs(im + m * row.omega) for m in range(-3, 4)), key=lambda v: abs(v - f2))
+    out.append(
+        "**Where f2 comes from.** The unstable complex pair of the n = 1 twisted state "
+        f"(Sec. 1, block k = {row.critical_k}) has Im lambda = {im:.4f}; in a flagellum's "
+        "signal such a Floquet mode shows at the frequencies abs(Im lambda + m omega), "
+        f"omega = {row.omega:.4f}, of which {alias:.4f} is nearest f2 = {f2:.4f} "
+        f"({alias / f2 - 1:+.1%}): the modulation is the unstable mode of the twisted state, "
+        "saturated (and its frequency shifted) at finite amplitude.\n")
     out.append(
         "![section](figures/finite_drifting_section.png)\n\n"
         f"The Poincare section (h_0(L) = 0 crossed upward, {d['n_section']} crossings) lies "
