@@ -155,8 +155,8 @@ def drifting(data: Path) -> dict[str, Any]:
         step = every * dt
         phases = dr.hilbert_phases(x)
         dphi = phases[:, 1] - phases[:, 0]
-        lines_end = dr.spectral_lines(x[:, 0], step, 12, 1e-5)
-        lines_dphi = dr.spectral_lines(dphi, step, 12, 1e-5)
+        lines_end = dr.spectral_lines(x[:, 0], step, 40, 1e-5)
+        lines_dphi = dr.spectral_lines(dphi, step, 40, 1e-5)
         f1, f2 = lines_end[0].omega, lines_dphi[0].omega
         tc, pts = dr.section(t, x)
         windows = [dr.mean_frequencies(t[(t >= a) & (t < a + 400.0)],
@@ -523,7 +523,9 @@ def render_drifting(d: dict[str, Any], figs: Path, row: Row) -> list[str]:
     worst = max(abs(ln[4]) for _, ln in lines)
     ratio = f1 / f2
     p_, q_, dist = _best_rational(ratio)
-    ratio_err = ratio * (worst / f1 + worst / f2)
+    # a line of order |m1| + |m2| carries that many times the error of f1, f2
+    per = max(abs(ln[4]) / max(1, abs(ln[2]) + abs(ln[3])) for _, ln in lines)
+    ratio_err = ratio * (per / f1 + per / f2)
     lam, err = lya["exponents"], lya["errors"]
     out = ["\n## The drifting states of N_c = 10: a stable quasi-periodic torus\n"]
     out.append(
@@ -554,7 +556,8 @@ def render_drifting(d: dict[str, Any], figs: Path, row: Row) -> list[str]:
     out.append("")
     out.append(
         f"All {len(lines)} lines are combinations to within {worst:.1e}, far below the "
-        f"resolution. f1 / f2 = {ratio:.5f} (+- {ratio_err:.1e} from that residual); the "
+        f"resolution. f1 / f2 = {ratio:.5f} (+- {ratio_err:.1e}, from the largest residual "
+        f"per unit order, {per:.1e}); the "
         f"nearest fraction with denominator <= 20 is {p_}/{q_}, {dist:.1e} away, so no "
         "low-order locking: the two frequencies are incommensurate as far as the record "
         "resolves.\n")
