@@ -42,12 +42,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "samples are skipped. Sample k's seed derives from the master seed, so results do not "
         "depend on the number of workers.",
     )
-    p.add_argument("--n-flagella", required=True, metavar="LIST",
-                   help="comma-separated numbers of flagella N_c >= 2, e.g. 10,30,50,70,100")
+    p.add_argument("--n-flagella", metavar="LIST",
+                   help="comma-separated numbers of flagella N_c >= 2, e.g. 10,30,50,70,100 "
+                   "(the 1D array; a carpet takes --lattice and --shape instead)")
+    p.add_argument("--lattice", choices=("chain", "square", "hex"), default="chain",
+                   help="geometry: chain (default, the 1D array of --n-flagella) or a carpet, "
+                   "square or hex, of every --shape")
+    p.add_argument("--shape", metavar="LIST",
+                   help="a carpet ensemble's shapes ROWSxCOLS, comma-separated, e.g. 8x8,16x16")
     p.add_argument("--samples", type=int, required=True,
-                   help="samples per (N_c, bc) (the paper: 100)")
-    p.add_argument("--bc", default="periodic",
-                   help="array boundary: periodic, open, or periodic,open (default periodic)")
+                   help="samples per (N_c or shape, bc) (the paper: 100)")
+    p.add_argument("--bc", action="append", metavar="BC",
+                   help="array boundary: periodic, open, or periodic,open for both (default "
+                   "periodic); on a carpet each --bc is one boundary for both axes or one per "
+                   "axis, rows first (periodic,open): repeat --bc for several")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--out", "-o", type=Path, required=True, metavar="DIR",
                    help="ensemble folder (created; an existing one is resumed if its "
@@ -77,14 +85,32 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
 def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
     """The :class:`EnsembleSpec` of the command-line options (validated)."""
     from metachron.ensemble import AnalysisSettings, EnsembleSpec, parse_bc_list, parse_int_list
+    from metachron.ensemble.parsing import parse_shape_list
 
-    ns = parse_int_list("--n-flagella", args.n_flagella)
+    given = list(args.bc) if args.bc else ["periodic"]
+    shapes: tuple[tuple[int, int], ...] = ()
+    ns: tuple[int, ...] = ()
+    carpet = args.lattice != "chain"
+    if carpet:
+        if args.n_flagella is not None:
+            raise ParameterError("--n-flagella", args.n_flagella,
+                                 f"not with --lattice {args.lattice}: give --shape RxC[,RxC...]")
+        if args.shape is None:
+            raise ParameterError("--shape", None, f"is required with --lattice {args.lattice}")
+        shapes, bcs = parse_shape_list(args.shape), tuple(given)
+    else:
+        if args.shape is not None:
+            raise ParameterError("--shape", args.shape, "needs --lattice square or hex")
+        if args.n_flagella is None:
+            raise ParameterError("--n-flagella", None, "is required (or --lattice and --shape)")
+        ns, bcs = parse_int_list("--n-flagella", args.n_flagella), parse_bc_list(",".join(given))
     if args.samples is None or args.samples < 1:
         raise ParameterError("--samples", args.samples, "a positive integer")
-    bcs = parse_bc_list(args.bc)
-    # validated against the first array asked for (EnsembleSpec checks every one), not the
-    # default ring of 30
-    model = MODEL_DEFAULTS.replace(n_flagella=ns[0], bc=bcs[0], eps=args.eps, c=args.c,
+    # validated against the 1D array of the first size asked for (EnsembleSpec checks every
+    # array and carpet), not the default ring of 30
+    first_n = shapes[0][0] * shapes[0][1] if carpet else ns[0]
+    model = MODEL_DEFAULTS.replace(n_flagella=max(first_n, 2), bc="periodic" if carpet else bcs[0],
+                                   eps=args.eps, c=args.c,
                                    length=args.length, dx=args.dx, amplitude=args.amplitude,
                                    coupling_range=args.coupling_range,
                                    coupling_decay=args.coupling_decay, noise=args.noise,
@@ -95,7 +121,8 @@ def spec_from_args(args: argparse.Namespace) -> EnsembleSpec:
                                 stop_on_convergence=not args.no_stop)
     return EnsembleSpec(n_flagella=ns, bcs=bcs, samples=args.samples,
                         master_seed=args.seed, model=model, t_max=args.t_max,
-                        scheme=args.scheme, dt=args.dt, analysis=analysis)
+                        scheme=args.scheme, dt=args.dt, analysis=analysis,
+                        lattice=args.lattice, shapes=shapes)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -121,10 +148,15 @@ def run(args: argparse.Namespace) -> int:
         return code
     counts = result.summary["state"].value_counts().to_dict() if len(result.summary) else {}
     if args.json:
+        extra = {}
+        if spec.carpet:
+            from metachron.ensemble.carpet_stats import carpet_statistics
+
+            extra = {"lattice": spec.lattice, "statistics": carpet_statistics(result.summary)}
         print_json({"out": str(result.out_dir), "computed": result.computed,
                     "skipped": result.skipped, "failed": result.failed,
                     "recomputed": result.recomputed, "states": counts,
-                    "wall_seconds": result.wall_seconds})
+                    "wall_seconds": result.wall_seconds, **extra})
     else:
         print(f"{result.out_dir}: {result.computed} computed, {result.skipped} already done, "
               f"{result.failed} failed; states {counts}; {result.wall_seconds:.1f} s")

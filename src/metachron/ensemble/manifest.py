@@ -5,7 +5,8 @@ the ensemble's parameters (:meth:`~metachron.ensemble.spec.EnsembleSpec.paramete
 ``model``, every :class:`~metachron.params.ModelParams` field except the per-sample
 ``n_flagella``, ``bc`` and ``seed``; ``master_seed``, ``n_flagella`` (list), ``bcs`` (list),
 ``samples``, ``t_max``, ``scheme``, ``dt``, ``analysis``, the online-analysis and convergence
-settings), ``metachron_version`` and ``manifest_hash``
+settings; an ensemble over carpets also ``lattice`` and ``shapes``, ``"RxC"``, with
+``n_flagella`` empty), ``metachron_version`` and ``manifest_hash``
 (:meth:`~metachron.ensemble.spec.EnsembleSpec.manifest_hash`). A rerun into the same folder
 must have the same parameters: it then resumes; a manifest written before a model field
 existed reads that field as its default.
@@ -57,6 +58,7 @@ def spec_from_manifest(data: Mapping[str, Any]) -> EnsembleSpec:
             samples=data["samples"], master_seed=data["master_seed"],
             model=ModelParams(**data["model"]), t_max=data["t_max"],
             scheme=data["scheme"], dt=data["dt"], analysis=AnalysisSettings(**data["analysis"]),
+            lattice=data.get("lattice", "chain"), shapes=tuple(data.get("shapes", ())),
         )
     except (KeyError, TypeError) as exc:
         raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc

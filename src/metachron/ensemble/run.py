@@ -3,7 +3,8 @@
 :func:`run_ensemble` runs every sample of an :class:`~metachron.ensemble.spec.EnsembleSpec`
 that has no valid sample file yet, on a local process pool or a Dask cluster
 (:mod:`metachron.ensemble.executors`), writes each finished sample atomically to
-``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` and the table ``DIR/summary.csv``. Rerunning the same
+``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (a carpet's ``{lattice}{R}x{C}_{bc}_{k:04d}.nc``) and
+the table ``DIR/summary.csv``. Rerunning the same
 ensemble into the same folder resumes it: finished samples are skipped, damaged sample files
 are recomputed; another ensemble's folder is refused.
 
@@ -38,6 +39,7 @@ from metachron.ensemble.executors import (
     sigterm_raises,
 )
 from metachron.ensemble.manifest import prepare_directory, read_manifest
+from metachron.ensemble.sample_carpet import current_carpet_state
 from metachron.ensemble.samplefile import optional_int, read_sample, write_sample
 from metachron.ensemble.spec import EnsembleSpec, SampleSpec
 from metachron.ensemble.summary import (
@@ -162,7 +164,9 @@ def current_state(ds: xr.Dataset, tol_phase: float) -> dict[str, Any]:
 def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd.DataFrame:
     """Build the summary table from the valid sample files of an ensemble folder.
 
-    States are reclassified from the stored steady delays (:func:`current_state`).
+    States are reclassified from the stored steady delays (:func:`current_state`); a
+    carpet's from its last phase field
+    (:func:`~metachron.ensemble.sample_carpet.current_carpet_state`).
     """
     out = Path(out_dir)
     spec = read_manifest(out) if spec is None else spec
@@ -174,8 +178,11 @@ def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd
                 ds = read_sample(path, s)
             except RunFileError:
                 continue
-            rows.append(summary_row({**ds.attrs, **current_state(ds, spec.analysis.tol_phase)}))
-    return summary_frame(rows)
+            tol = spec.analysis.tol_phase
+            state = (current_carpet_state(ds, s.params.geometry, tol) if s.carpet
+                     else current_state(ds, tol))
+            rows.append(summary_row({**ds.attrs, **state}))
+    return summary_frame(rows, spec.carpet)
 
 
 def check_start(spec: EnsembleSpec) -> None:
@@ -190,7 +197,7 @@ def check_start(spec: EnsembleSpec) -> None:
     ParameterError
         Naming ``amplitude`` (with its largest accepted value) or ``dt``.
     """
-    firsts = {(s.n_flagella, s.bc): s for s in reversed(spec.sample_specs())}
+    firsts = {(s.n_flagella, s.bc, s.shape): s for s in reversed(spec.sample_specs())}
     stepper_cls = get_scheme(spec.scheme)
     for sample in firsts.values():
         model = ArrayModel(sample.params)

@@ -4,7 +4,9 @@ The end of a sample follows :func:`metachron.observables.analyze` through the sa
 (:func:`metachron.observables.states.steady_state`): steady delays = mean of ``tau_j`` from
 ``t_converged`` on (the last window if not converged), ``tau_s`` = their mean (Eq. 6), state,
 winding number and ``2 pi n / (omega N_c)`` (Eq. 7); ``omega`` is measured on the final
-buffer. The dataset is the sample file of :mod:`metachron.ensemble.samplefile`.
+buffer. The dataset is the sample file of :mod:`metachron.ensemble.samplefile`. A carpet
+sample is analysed by :mod:`metachron.ensemble.online_carpet` into the sample file of
+:mod:`metachron.ensemble.sample_carpet`.
 
 A sample given a checkpoint file (the local executors give ``DIR/partial/KEY.checkpoint.npz``)
 saves its whole state there (the scheme's, the online analysis' and the recorder's) every
@@ -30,6 +32,8 @@ import numpy as np
 import xarray as xr
 
 from metachron.ensemble.online import OnlineAnalysis
+from metachron.ensemble.online_carpet import CarpetOnlineAnalysis
+from metachron.ensemble.sample_carpet import carpet_dataset
 from metachron.ensemble.samplefile import (
     failed_dataset,
     identity_attrs,
@@ -227,7 +231,11 @@ def simulate_sample(
         settings = dataclasses.replace(settings, stop_on_convergence=stop_on_convergence)
     params = spec.params
     t_stop = spec.t_max if t_end is None else t_end
-    obs = (_SavedAnalysis if checkpoint is not None else OnlineAnalysis)(params, settings)
+    obs: OnlineAnalysis | CarpetOnlineAnalysis
+    if spec.carpet:  # its own analysis, checkpointed as it is (sample_carpet)
+        obs = CarpetOnlineAnalysis(params, settings)
+    else:
+        obs = (_SavedAnalysis if checkpoint is not None else OnlineAnalysis)(params, settings)
     record = frame_every if frame_every is not None else settings.analysis_every * 5
     wall = time.perf_counter()
     initial_state = None
@@ -248,6 +256,11 @@ def simulate_sample(
     omega = obs.current_omega()
     if omega is None:
         raise MetachronError(f"no beating by t = {result.steps * spec.dt:g}; increase t_max")
+    theta0 = (result.theta0 if result.theta0 is not None
+              else np.asarray(initial_phases if initial_phases is not None else [], dtype=float))
+    if isinstance(obs, CarpetOnlineAnalysis):
+        ds = carpet_dataset(spec, obs, result, omega, theta0, time.perf_counter() - wall)
+        return SampleOutcome(with_checksum(ds), result if frame_every is not None else None)
     res = _steady_results(obs, omega)
     wall = time.perf_counter() - wall
     steady = res.pop("steady")
@@ -256,8 +269,6 @@ def simulate_sample(
     phase = np.round(times / settings.tau_every).astype(np.int64) % keep == 0
     times, tau = times[phase], tau[phase].astype(np.float32)
     h_final = obs.last_state if obs.last_state is not None else result.final_state
-    theta0 = (result.theta0 if result.theta0 is not None
-              else np.asarray(initial_phases if initial_phases is not None else [], dtype=float))
     pair = np.arange(1, obs.n_pairs + 1)
     ds = xr.Dataset(
         {

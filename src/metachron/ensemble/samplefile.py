@@ -9,13 +9,17 @@ Sample file ``DIR/samples/N{N_c}_{bc}_{k:04d}.nc`` (netCDF4, ``format = "metachr
 * ``steady_tau`` ``(pair,)``; ``h_final`` ``(flagellum, xi)``: the last state; ``theta0``
   ``(flagellum,)``: the initial phases of Eq. (4);
 * attributes: ``status`` (``"done"``/``"failed"``), ``error``, the identity ``n_flagella``,
-  ``bc``, ``sample``, ``seed``, ``master_seed``, ``manifest_hash``, the model fields,
+  ``bc``, ``sample``, ``seed``, ``master_seed``, ``manifest_hash`` (a carpet: ``lattice`` and
+  ``shape`` too), the model fields,
   ``scheme``, ``dt``, ``t_max``, results ``state``, ``omega``, ``period``, ``tau_s``,
   ``tau_std``, ``winding_number`` (NaN for open arrays, which have none),
   ``predicted_tau_s``, ``chevron_index`` (NaN unless a chevron), ``converged``,
   ``t_converged`` (NaN if not), ``spread``, ``t_end``, ``steps``, ``stop_reason``,
   ``wall_seconds``, and ``checksum`` (SHA-256 of the data and of every other attribute, so
   that a damaged or edited file is detected and recomputed).
+
+A carpet's sample file (``DIR/samples/{lattice}{R}x{C}_{bc}_{k:04d}.nc``) holds other data and
+results: :mod:`metachron.ensemble.sample_carpet`.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numpy as np
 import xarray as xr
 
 from metachron import __version__
-from metachron.ensemble.spec import SampleSpec
+from metachron.ensemble.spec import SampleSpec, shape_text
 from metachron.errors import RunFileError
 from metachron.io import open_dataset, write_dataset
 
@@ -59,7 +63,9 @@ def _legacy_missing(attrs: dict[str, Any]) -> None:
 
 
 def identity_attrs(spec: SampleSpec) -> dict[str, Any]:
-    """The attributes that identify a sample and its settings (every sample file has them)."""
+    """The attributes that identify a sample and its settings (every sample file has them;
+    a carpet's also ``lattice`` and ``shape``, ``"RxC"``)."""
+    geometry = {"lattice": spec.lattice, "shape": shape_text(spec.shape)} if spec.carpet else {}
     return {
         "format": SAMPLE_FORMAT,
         "format_version": SAMPLE_FORMAT_VERSION,
@@ -75,6 +81,7 @@ def identity_attrs(spec: SampleSpec) -> dict[str, Any]:
         "dt": spec.dt,
         "t_max": spec.t_max,
         "analysis": json.dumps(spec.analysis.to_dict(), sort_keys=True),
+        **geometry,
     }
 
 
@@ -139,6 +146,8 @@ def read_sample(path: str | Path, spec: SampleSpec | None = None) -> xr.Dataset:
     if spec is not None:
         expected = {"n_flagella": spec.n_flagella, "bc": spec.bc, "sample": spec.sample,
                     "seed": spec.seed, "manifest_hash": spec.manifest_hash}
+        if spec.carpet:
+            expected.update(lattice=spec.lattice, shape=shape_text(spec.shape))
         for key, value in expected.items():
             if _plain(ds.attrs.get(key)) != value:
                 raise RunFileError(

@@ -7,6 +7,15 @@ draws its initial phases from the seed ``derive_seed(master_seed, N_c, bc, k)``
 (:func:`metachron.seeding.derive_seed`), a pure function of its identity, so a sample gives the
 same result on any number of workers and in any order.
 
+An ensemble over carpets (``lattice`` ``"square"`` or ``"hex"``) has ``shapes`` ``(R, C)``
+instead of ``n_flagella``, and each of its ``bcs`` is one boundary for both axes or one per axis
+(``"periodic,open"``, rows first). Sample ``k`` of ``(shape, bc)`` draws its phases for the flat
+site index from :func:`carpet_seed`: ``derive_seed(master_seed, R C, bc, R, C, k)`` (the rule
+of the carpet phase-model benchmark; square and hexagonal carpets of one shape and boundary
+share their initial phases), except that a square lattice of one row is the 1D array and takes
+the 1D seed ``derive_seed(master_seed, C, bc, k)``. A 1D ensemble's parameters, hash and sample
+keys are those it had before carpets existed.
+
 The ensemble's identity is :meth:`EnsembleSpec.parameters` (every
 :class:`~metachron.params.ModelParams` field except the per-sample ``n_flagella``, ``bc`` and
 ``seed``: :data:`SHARED_MODEL_FIELDS`; the seeds, sizes, times, scheme and analysis settings)
@@ -26,15 +35,15 @@ from typing import Any
 
 from metachron.config import MAX_SAMPLES, SCHEME_NAMES
 from metachron.errors import ParameterError
+from metachron.lattice import parse_bc, parse_shape
 from metachron.params import ARRAY_BOUNDARIES, ModelParams
 from metachron.seeding import derive_seed
 from metachron.timegrid import total_steps
 
 SAMPLES_DIRNAME = "samples"
-#: Largest number of samples per (N_c, bc) accepted (a guard against typos).
 #: Model fields that vary per sample: its identity ``(N_c, bc)`` and its derived seed, and the
-#: geometry fields ``lattice`` and ``shape`` (an ensemble's samples are chains; carpets are not
-#: yet sampled by ensembles).
+#: geometry fields ``lattice`` and ``shape`` (the ensemble's ``lattice`` and one of its
+#: ``shapes``).
 PER_SAMPLE_FIELDS: tuple[str, ...] = ("n_flagella", "bc", "seed", "lattice", "shape")
 #: Model fields shared by all samples: every :class:`ModelParams` field but the per-sample ones
 #: (derived from the dataclass, so that a new model field reaches every sample and the hash).
@@ -45,6 +54,39 @@ SHARED_MODEL_FIELDS: tuple[str, ...] = tuple(
 #: when it differs from its default, so that the hash of an ensemble made before it is kept.
 _HASHED_V1_FIELDS: tuple[str, ...] = ("c", "eps", "length", "dx", "amplitude")
 _MODEL_DEFAULTS = ModelParams()
+#: Lattice kinds an ensemble samples besides the 1D ``"chain"``.
+CARPET_KINDS: tuple[str, ...] = ("square", "hex")
+#: ``derive_seed`` codes of a boundary per axis (rows first) that differs between the axes; a
+#: boundary shared by both axes uses its 1D name (code 0 periodic, 1 open).
+_MIXED_BC_CODES = {("periodic", "open"): 2, ("open", "periodic"): 3}
+
+
+def carpet_bc(bc: str) -> str:
+    """A carpet's boundary in its one spelling: ``"periodic"``, ``"open"`` (both axes) or
+    ``"periodic,open"`` / ``"open,periodic"`` (rows first)."""
+    rows, cols = parse_bc(bc)
+    return rows if rows == cols else f"{rows},{cols}"
+
+
+def carpet_seed(master_seed: int, shape: tuple[int, int], bc: str, sample: int) -> int:
+    """Seed of sample ``k`` of a carpet ``(shape, bc)`` (module docstring).
+
+    ``derive_seed(master_seed, R C, bc, R, C, k)``, with ``bc`` coded 0 (periodic), 1 (open),
+    2 (periodic rows, open cols) or 3 (open rows, periodic cols); a square lattice of one row
+    (shape ``1 x C``) takes the 1D seed ``derive_seed(master_seed, C, bc_cols, k)``, so that
+    it gives the 1D array's sample.
+    """
+    rows, cols = shape
+    axes = parse_bc(bc)
+    if rows == 1:
+        return derive_seed(master_seed, cols, axes[1], sample)
+    code: int | str = axes[0] if axes[0] == axes[1] else _MIXED_BC_CODES[axes]
+    return derive_seed(master_seed, rows * cols, code, rows, cols, sample)
+
+
+def shape_text(shape: tuple[int, int] | None) -> str:
+    """``"RxC"`` (empty for None, the 1D array)."""
+    return "" if shape is None else f"{shape[0]}x{shape[1]}"
 
 
 def _is_multiple(name: str, value: float, unit: float, unit_name: str) -> None:
@@ -160,6 +202,9 @@ class SampleSpec:
         Online-analysis settings.
     manifest_hash
         Hash of the ensemble's manifest; stored in the sample file.
+    lattice, shape
+        The geometry: ``"chain"`` and None for the 1D array, else the carpet's kind and
+        ``(rows, cols)`` (``bc`` is then its boundary, :func:`carpet_bc`).
     """
 
     n_flagella: int
@@ -173,17 +218,28 @@ class SampleSpec:
     dt: float
     analysis: AnalysisSettings
     manifest_hash: str
+    lattice: str = "chain"
+    shape: tuple[int, int] | None = None
+
+    @property
+    def carpet(self) -> bool:
+        """Whether the sample is a carpet (a square or hexagonal lattice)."""
+        return self.lattice != "chain"
 
     @property
     def params(self) -> ModelParams:
         """The model parameters of this sample (its own ``N_c``, ``bc`` and seed)."""
         fields: dict[str, Any] = dict(self.model)
+        if self.carpet:
+            fields.update(lattice=self.lattice, shape=self.shape)
         return ModelParams(n_flagella=self.n_flagella, bc=self.bc,  # type: ignore[arg-type]
                            seed=self.seed, **fields)
 
     @property
     def key(self) -> str:
-        """File stem ``N{N_c}_{bc}_{k:04d}``."""
+        """File stem ``N{N_c}_{bc}_{k:04d}`` (a carpet: :func:`carpet_sample_key`)."""
+        if self.carpet and self.shape is not None:
+            return carpet_sample_key(self.lattice, self.shape, self.bc, self.sample)
         return sample_key(self.n_flagella, self.bc, self.sample)
 
     def path(self, out_dir: str | Path) -> Path:
@@ -194,6 +250,12 @@ class SampleSpec:
 def sample_key(n_flagella: int, bc: str, sample: int) -> str:
     """File stem of a sample: ``N{N_c}_{bc}_{k:04d}``."""
     return f"N{n_flagella}_{bc}_{sample:04d}"
+
+
+def carpet_sample_key(lattice: str, shape: tuple[int, int], bc: str, sample: int) -> str:
+    """File stem of a carpet sample: ``{lattice}{R}x{C}_{bc}_{k:04d}``, a boundary per axis
+    written with ``-`` (``square8x8_periodic-open_0003``)."""
+    return f"{lattice}{shape_text(shape)}_{bc.replace(',', '-')}_{sample:04d}"
 
 
 def _int_field(name: str, value: Any, low: int, high: int) -> int:
@@ -226,9 +288,16 @@ class EnsembleSpec:
         Time-stepper and time step (default ``sbdf2`` with ``dt = 4e-3``).
     analysis
         Online-analysis and convergence settings.
+    lattice
+        ``"chain"`` (the 1D array, the default), or ``"square"`` / ``"hex"``: an ensemble over
+        carpets of ``shapes`` (``n_flagella`` is then empty).
+    shapes
+        A carpet ensemble's ``(rows, cols)`` (or ``"RxC"``), distinct; its ``bcs`` are
+        carpet boundaries (:func:`carpet_bc`: ``"periodic"``, ``"open"``, ``"periodic,open"``,
+        ``"open,periodic"``).
     """
 
-    n_flagella: tuple[int, ...]
+    n_flagella: tuple[int, ...] = ()
     bcs: tuple[str, ...] = ("periodic",)
     samples: int = 100
     master_seed: int = 0
@@ -237,22 +306,59 @@ class EnsembleSpec:
     scheme: str = "sbdf2"
     dt: float = _DEFAULT_DT
     analysis: AnalysisSettings = dataclasses.field(default_factory=AnalysisSettings)
+    lattice: str = "chain"
+    shapes: tuple[tuple[int, int], ...] = ()
+
+    @property
+    def carpet(self) -> bool:
+        """Whether this is an ensemble over carpets."""
+        return self.lattice != "chain"
+
+    def _check_geometry(self) -> None:
+        """Validate ``n_flagella`` and ``bcs`` (1D) or ``shapes`` and ``bcs`` (carpets)."""
+        set_ = object.__setattr__
+        if self.lattice not in ("chain", *CARPET_KINDS):
+            raise ParameterError("lattice", self.lattice, "must be chain, square or hex")
+        bcs = (self.bcs,) if isinstance(self.bcs, str) else tuple(self.bcs)
+        if not self.carpet:
+            if self.shapes:
+                raise ParameterError("shapes", list(self.shapes), "needs lattice square or hex")
+            ns = tuple(self.n_flagella)
+            if not ns:
+                raise ParameterError("n_flagella", list(ns), "at least one number of flagella")
+            for n in ns:
+                _int_field("n_flagella", n, 2, 100_000)
+            if len(set(ns)) != len(ns):
+                raise ParameterError("n_flagella", list(ns), "must not repeat a value")
+            set_(self, "n_flagella", ns)
+            if not bcs or any(b not in ARRAY_BOUNDARIES for b in bcs) or len(set(bcs)) != len(
+                    bcs):
+                raise ParameterError("bc", ",".join(map(str, bcs)),
+                                     "one or both of 'periodic', 'open' (no repeats)")
+            set_(self, "bcs", bcs)
+            return
+        if tuple(self.n_flagella):
+            raise ParameterError("n_flagella", list(self.n_flagella),
+                                 f"not with lattice {self.lattice!r}: give its shapes (RxC)")
+        given = (self.shapes,) if isinstance(self.shapes, str) else tuple(self.shapes)
+        shapes = tuple(parse_shape(s) if isinstance(s, str) else tuple(s) for s in given)
+        if not shapes:
+            raise ParameterError("shapes", [], f"at least one shape (RxC) for {self.lattice}")
+        if len(set(shapes)) != len(shapes):
+            raise ParameterError("shapes", [f"{s[0]}x{s[1]}" for s in shapes],
+                                 "must not repeat a value")
+        for rows, cols in shapes:
+            if rows * cols < 2:
+                raise ParameterError("shape", f"{rows}x{cols}", "needs at least 2 flagella")
+        set_(self, "shapes", shapes)
+        bcs = tuple(carpet_bc(b) for b in bcs)
+        if not bcs or len(set(bcs)) != len(bcs):
+            raise ParameterError("bc", ";".join(bcs), "at least one boundary, no repeats")
+        set_(self, "bcs", bcs)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        ns = tuple(self.n_flagella)
-        if not ns:
-            raise ParameterError("n_flagella", list(ns), "at least one number of flagella")
-        for n in ns:
-            _int_field("n_flagella", n, 2, 100_000)
-        if len(set(ns)) != len(ns):
-            raise ParameterError("n_flagella", list(ns), "must not repeat a value")
-        set_(self, "n_flagella", ns)
-        bcs = (self.bcs,) if isinstance(self.bcs, str) else tuple(self.bcs)
-        if not bcs or any(b not in ARRAY_BOUNDARIES for b in bcs) or len(set(bcs)) != len(bcs):
-            raise ParameterError("bc", ",".join(map(str, bcs)),
-                                 "one or both of 'periodic', 'open' (no repeats)")
-        set_(self, "bcs", bcs)
+        self._check_geometry()
         _int_field("samples", self.samples, 1, MAX_SAMPLES)
         _int_field("master_seed", self.master_seed, 0, 2**63 - 1)
         if self.scheme not in SCHEME_NAMES:
@@ -274,22 +380,45 @@ class EnsembleSpec:
         if self.t_max < self.analysis.analysis_every:
             raise ParameterError("t_max", self.t_max,
                                  f"must be >= analysis_every = {self.analysis.analysis_every:g}")
-        for n in ns:  # validates eps against every (N_c, bc)
-            for bc in bcs:
-                self.model.replace(n_flagella=n, bc=bc, seed=0)
+        for shape, n in self._sizes():  # validates eps against every (N_c or shape, bc)
+            for bc in self.bcs:
+                self._model_of(n, shape, bc)
+
+    def _sizes(self) -> list[tuple[tuple[int, int] | None, int]]:
+        """``(shape, N_c)`` of every size (``shape`` None for the 1D array)."""
+        if self.carpet:
+            return [(s, s[0] * s[1]) for s in self.shapes]
+        return [(None, n) for n in self.n_flagella]
+
+    def _model_of(self, n: int, shape: tuple[int, int] | None, bc: str) -> ModelParams:
+        if shape is None:
+            return self.model.replace(n_flagella=n, bc=bc, seed=0, lattice="chain", shape=None)
+        return self.model.replace(n_flagella=n, bc=bc, seed=0, lattice=self.lattice,
+                                  shape=shape)
 
     # -- samples ------------------------------------------------------------------------
 
     def sample_specs(self) -> list[SampleSpec]:
-        """All samples, ordered by ``bc``, then ``N_c``, then ``k``."""
+        """All samples, ordered by ``bc``, then ``N_c`` (a carpet: shape), then ``k``."""
         model = tuple((k, getattr(self.model, k)) for k in SHARED_MODEL_FIELDS)
         digest = self.manifest_hash()
+        common: dict[str, Any] = {
+            "master_seed": self.master_seed, "model": model, "t_max": self.t_max,
+            "scheme": self.scheme, "dt": self.dt, "analysis": self.analysis,
+            "manifest_hash": digest}
+        if self.carpet:  # ordered by bc, then shape, then k
+            return [
+                SampleSpec(n_flagella=n, bc=bc, sample=k,
+                           seed=carpet_seed(self.master_seed, shape, bc, k),
+                           lattice=self.lattice, shape=shape, **common)
+                for bc in self.bcs
+                for shape, n in self._sizes()
+                for k in range(self.samples)
+                if shape is not None
+            ]
         return [
-            SampleSpec(
-                n_flagella=n, bc=bc, sample=k, seed=derive_seed(self.master_seed, n, bc, k),
-                master_seed=self.master_seed, model=model, t_max=self.t_max,
-                scheme=self.scheme, dt=self.dt, analysis=self.analysis, manifest_hash=digest,
-            )
+            SampleSpec(n_flagella=n, bc=bc, sample=k, seed=derive_seed(self.master_seed, n, bc, k),
+                       **common)
             for bc in self.bcs
             for n in self.n_flagella
             for k in range(self.samples)
@@ -299,7 +428,7 @@ class EnsembleSpec:
 
     def parameters(self) -> dict[str, Any]:
         """The ensemble's parameters (everything that determines the results; the manifest)."""
-        return {
+        out = {
             "model": shared_model(self.model),
             "master_seed": self.master_seed,
             "n_flagella": list(self.n_flagella),
@@ -310,6 +439,10 @@ class EnsembleSpec:
             "dt": self.dt,
             "analysis": self.analysis.to_dict(),
         }
+        if self.carpet:  # a 1D ensemble's parameters (and hash) are those it always had
+            out["lattice"] = self.lattice
+            out["shapes"] = [shape_text(s) for s in self.shapes]
+        return out
 
     def manifest_hash(self) -> str:
         """First 16 hex digits of the SHA-256 of the canonical JSON of :meth:`parameters`.
