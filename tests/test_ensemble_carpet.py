@@ -58,9 +58,11 @@ def test_carpet_ensemble_writes_its_keys_seeds_and_columns(carpet: Path) -> None
         # 8x8 at eps = 0.2 from random phases: in phase, converged, stopped early
         assert row["state"] == "in-phase"
         assert (row["wave_vector_m"], row["wave_vector_n"], row["n_defects"]) == (0, 0, 0)
-        assert row["converged"] and row["stop_reason"] == "converged"
+        assert row["converged"]
+        assert row["stop_reason"] == "converged"
         assert row["t_end"] < CARPET.t_max
-        assert abs(row["tau_s_row"]) < 1e-9 and abs(row["tau_s_col"]) < 1e-9
+        assert abs(row["tau_s_row"]) < 1e-9
+        assert abs(row["tau_s_col"]) < 1e-9
         assert math.isnan(row["tau_s_diag"])
     manifest = json.loads((carpet / "ensemble.json").read_text())
     assert (manifest["lattice"], manifest["shapes"], manifest["n_flagella"]) == (
@@ -216,7 +218,8 @@ def _main_manifest_hash(spec: EnsembleSpec) -> str:
 ])
 def test_one_d_ensembles_keep_their_hash_keys_and_seeds(spec: EnsembleSpec) -> None:
     assert spec.manifest_hash() == _main_manifest_hash(spec)
-    assert "lattice" not in spec.parameters() and "shapes" not in spec.parameters()
+    assert "lattice" not in spec.parameters()
+    assert "shapes" not in spec.parameters()
     for s in spec.sample_specs():
         assert s.key == f"N{s.n_flagella}_{s.bc}_{s.sample:04d}"
         assert s.seed == derive_seed(spec.master_seed, s.n_flagella, s.bc, s.sample)
