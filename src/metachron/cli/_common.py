@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from metachron.errors import ParameterError
-from metachron.lattice import KINDS, parse_shape
+from metachron.lattice import KINDS, Lattice, parse_shape
 from metachron.params import ModelParams
 
 MODEL_DEFAULTS = ModelParams()
@@ -169,6 +169,37 @@ def complete_geometry(fields: dict[str, Any]) -> dict[str, Any]:
         rows, cols = parse_shape(fields["shape"])
         fields = {"n_flagella": rows * cols, **fields}
     return fields
+
+
+def add_lattice_arguments(parser: argparse._ActionsContainer, what: str) -> None:
+    """``--lattice`` and ``--shape`` of the phase commands (``what``: what a carpet gives)."""
+    parser.add_argument("--lattice", choices=KINDS, default="chain",
+                        help="geometry: chain (default, the 1D array of --n-flagella) or a "
+                        f"carpet, square or hex, of --shape: {what}")
+    parser.add_argument("--shape", metavar="ROWSxCOLS",
+                        help="a carpet's rows and columns, e.g. 16x16 (with --lattice)")
+
+
+def lattice_from_args(args: argparse.Namespace, n_flagella: Any) -> Lattice | None:
+    """The carpet that ``--lattice``, ``--shape`` and ``--bc`` give (validated, and ``--eps``
+    checked against its limit ``1/lambda_max(A)``), or None for the 1D array (then
+    ``n_flagella``, the value of ``--n-flagella``, is required and ``--shape`` refused)."""
+    if args.lattice == "chain":
+        if args.shape is not None:
+            raise ParameterError("--shape", args.shape, "needs --lattice square or hex")
+        if n_flagella is None:
+            raise ParameterError("--n-flagella", None, "is required (or --lattice and --shape)")
+        return None
+    if n_flagella is not None:
+        raise ParameterError("--n-flagella", n_flagella,
+                             f"not with --lattice {args.lattice}: give --shape ROWSxCOLS")
+    if args.shape is None:
+        raise ParameterError("--shape", None, f"is required with --lattice {args.lattice}")
+    lattice = Lattice(args.lattice, parse_shape(args.shape), args.bc)
+    if lattice.n_sites < 2:
+        raise ParameterError("--shape", args.shape, "needs at least 2 flagella")
+    lattice.check_eps(args.eps)
+    return lattice
 
 
 #: Version of the ``--json`` output of every command (docs/guide/cli.md); a key that changes

@@ -11,7 +11,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from metachron.cli._common import output_file, print_json
+from metachron.cli._common import (
+    add_lattice_arguments,
+    lattice_from_args,
+    output_file,
+    print_json,
+)
 from metachron.cli.phase_model_robust import (
     add_robustness_arguments,
     check_robustness_options,
@@ -27,6 +32,8 @@ from metachron.params import MAX_FLAGELLA
 if TYPE_CHECKING:
     import xarray as xr
 
+    from metachron.phase.coupling_function import CouplingFunction
+
 PER_SAMPLE = ("winding", "state", "converged", "t_final", "chevron_position", "seed")
 
 #: What ``metachron phase-model --help`` says (plain text: the help shows it as written).
@@ -35,8 +42,11 @@ Run SAMPLES random initial conditions of the phase model (Eq. 24) for each --n-f
 and report the final states: winding numbers q on a ring (psi_0 = 2 pi q / N_c; q is the
 paper's n of Eq. 7) or chevrons on a chain. With --out, the per-sample results and the
 statistics per N_c (share of q != 0 with 95 % Wilson bounds, Gaussian fit P(q) ~ exp(-k q^2))
-are written to one netCDF file. Exit status 0, or 1 if some sample did not converge by
---t-max."""
+are written to one netCDF file. With --lattice square|hex --shape RxC[,RxC...]: the carpet
+phase model from the initial phases of `metachron ensemble --lattice` with the same --seed,
+the final state of every sample (in-phase, plane-wave, defects, unsynchronized), the counts of
+its wave vectors [m, n] and the linearly stable ones (docs/guide/carpets.md). Exit status 0,
+or 1 if some sample did not converge by --t-max."""
 
 #: One-line summary in ``metachron --help``.
 HELP = "phase-model ensembles from random initial phases"
@@ -47,8 +57,9 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "phase-model", help=HELP,
         description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--n-flagella", type=int, nargs="+", required=True, metavar="N",
+    p.add_argument("--n-flagella", type=int, nargs="+", metavar="N",
                    help="one or more array sizes N_c >= 2")
+    add_lattice_arguments(p, "the basin statistics of the wave vectors (m, n)")
     p.add_argument("--samples", type=int, default=100, help="samples per N_c (default 100)")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--bc", choices=("periodic", "open"), default="periodic",
@@ -70,6 +81,10 @@ def add_parser(subparsers: Any) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    if args.lattice != "chain":
+        _check_carpet(args)
+        return
+    lattice_from_args(args, args.n_flagella)
     repeated = sorted({n for n in args.n_flagella if args.n_flagella.count(n) > 1})
     if repeated:  # as ensemble refuses 10,10: a silent merge would hide a typo
         raise ParameterError("--n-flagella", repeated[0], "each N_c may be given only once")
@@ -89,6 +104,89 @@ def _check(args: argparse.Namespace) -> None:
     if args.out is not None:
         check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.out)
+
+
+def _check_carpet(args: argparse.Namespace) -> None:
+    """Validate ``--lattice square|hex --shape RxC[,RxC...]`` and the options a carpet takes."""
+    from metachron.ensemble.parsing import parse_shape_list
+
+    if args.n_flagella is not None:
+        raise ParameterError("--n-flagella", " ".join(map(str, args.n_flagella)),
+                             f"not with --lattice {args.lattice}: give --shape ROWSxCOLS")
+    if args.shape is None:
+        raise ParameterError("--shape", None, f"is required with --lattice {args.lattice}")
+    for flag in ("noise", "freq_spread", "asymmetry"):
+        if getattr(args, flag) != 0:
+            raise ParameterError(f"--{flag.replace('_', '-')}", getattr(args, flag),
+                                 "must be 0 on a carpet (implemented for 1D arrays)")
+    for shape in parse_shape_list(args.shape):  # each carpet, and eps below its limit
+        lattice_from_args(argparse.Namespace(**{**vars(args), "shape": f"{shape[0]}x{shape[1]}"}),
+                          None)
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise ParameterError("--samples", args.samples, f"must be in [1, {MAX_SAMPLES}]")
+    if not 0 <= args.seed < 2**63:
+        raise ParameterError("--seed", args.seed, "must be an integer in [0, 2**63)")
+    if not (math.isfinite(args.t_max) and args.t_max > 0):
+        raise ParameterError("--t-max", args.t_max, "must be a finite number > 0")
+    if not (math.isfinite(args.tol) and args.tol > 0):
+        raise ParameterError("--tol", args.tol, "must be a finite number > 0")
+    check_coupling_options(args)
+    if args.out is not None:
+        check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
+        check_writable(args.out)
+
+
+def _run_carpets(args: argparse.Namespace, gamma: CouplingFunction) -> int:
+    """``phase-model --lattice square|hex``: every shape's basin, from the ensemble's seeds."""
+    import pandas as pd
+
+    from metachron.ensemble.carpet_stats import carpet_statistics
+    from metachron.ensemble.parsing import parse_shape_list
+    from metachron.ensemble.spec import carpet_seed
+    from metachron.lattice import Lattice
+    from metachron.phase.carpet import carpet_basin, carpet_stability
+
+    rows, results = [], []
+    for shape in parse_shape_list(args.shape):
+        lattice = Lattice(args.lattice, shape, args.bc)
+        seeds = [carpet_seed(args.seed, shape, args.bc, k) for k in range(args.samples)]
+        basin = carpet_basin(lattice, gamma, seeds, eps=args.eps, omega=args.omega,
+                             t_max=args.t_max, tol=args.tol)
+        text = f"{shape[0]}x{shape[1]}"
+        for k in range(args.samples):
+            m, n = basin.wave_vectors[k]
+            rows.append({"lattice": args.lattice, "shape": text, "bc": args.bc, "sample": k,
+                         "seed": int(basin.seeds[k]), "status": "done",
+                         "state": basin.states[k], "wave_vector_m": m, "wave_vector_n": n,
+                         "n_defects": int(basin.n_defects[k]),
+                         "converged": bool(basin.converged[k]),
+                         "t_converged": float(basin.t_final[k]) if basin.converged[k]
+                         else math.nan, "t_final": float(basin.t_final[k])})
+        entry: dict[str, Any] = {"shape": text, "max_t_final": float(basin.t_final.max())}
+        if lattice.periodic:
+            stability = carpet_stability(lattice, gamma, args.eps, args.omega)
+            entry["stable_wave_vectors"] = stability.stable_wave_vectors
+        results.append(entry)
+    frame = pd.DataFrame(rows)
+    for entry, stats in zip(results, carpet_statistics(frame), strict=True):
+        entry.update(stats)
+    if args.out is not None:
+        import xarray as xr
+
+        ds = xr.Dataset({name: ("run", frame[name].to_numpy()) for name in frame.columns
+                         if name not in ("lattice", "bc", "status")},
+                        attrs={"lattice": args.lattice, "bc": args.bc, "eps": args.eps,
+                               "omega": args.omega, "seed": args.seed, "gamma": gamma.name,
+                               "seed_rule": "derive_seed(seed, R C, bc, R, C, k); 1 x C: "
+                               "derive_seed(seed, C, bc, k)"})
+        _write(ds, args.out)
+    if args.json:
+        print_json({"lattice": args.lattice, "bc": args.bc, "samples": args.samples,
+                    "seed": args.seed, "results": results})
+    else:
+        for entry in results:
+            print({k: entry[k] for k in ("shape", "states", "wave_vectors")})
+    return 0 if bool(frame["converged"].all()) else 1
 
 
 #: One size's ensemble as plain arrays: ``phase.phase_model.ensemble_arrays``'s
@@ -149,6 +247,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the ensembles; returns 0 (1 if some sample did not converge)."""
     _check(args)
     gamma = gamma_from_args(args)
+    if args.lattice != "chain":
+        return _run_carpets(args, gamma)
     if is_stochastic(args):
         return run_stochastic(args, gamma, _write)
     from metachron.phase.phase_model import ensemble_arrays

@@ -10,12 +10,19 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from metachron.cli._common import output_file, print_json
+from metachron.cli._common import (
+    add_lattice_arguments,
+    lattice_from_args,
+    output_file,
+    print_json,
+)
 from metachron.errors import ParameterError
 from metachron.io import check_distinct, check_writable
 from metachron.params import MAX_FLAGELLA
 
 if TYPE_CHECKING:
+    from metachron.lattice import Lattice
+    from metachron.phase.carpet import CarpetStability
     from metachron.phase.coupling_function import CouplingFunction
     from metachron.phase.stability import StabilityAnalysis
 
@@ -29,8 +36,12 @@ DESCRIPTION = """\
 Evaluate the growth rates of Eq. 32 for a general Gamma,
   Lambda(q) = eps omega [(g_+ + g_-)(1 - cos q) + i (g_+ - g_-) sin q],
 for every twisted state of a ring, winding number n in (-N_c/2, N_c/2], psi_0 = 2 pi n / N_c
-(Sec. IV B). Exit status: 0 if some twisted state is linearly stable; 1 if none is (the
-analysis is still printed, with "stable_winding_numbers": []); 2 for bad input."""
+(Sec. IV B). With --lattice square|hex --shape RxC: every twisted state (m, n) of the
+periodic carpet (phase advance 2 pi m / R per row, 2 pi n / C per column), its growth rate
+max Re lambda over the Bloch waves (k1, k2) != (0, 0), and "stable_wave_vectors", a list of
+[m, n] (docs/guide/carpets.md). Exit status: 0 if some twisted state is linearly stable; 1 if
+none is (the analysis is still printed, with "stable_winding_numbers": [] or
+"stable_wave_vectors": []); 2 for bad input."""
 #: Image formats --plot writes.
 PLOT_FORMATS = (".png", ".pdf", ".svg")
 
@@ -91,11 +102,13 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "stability", help=HELP,
         description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--n-flagella", type=int, required=True, metavar="N",
+    p.add_argument("--n-flagella", type=int, metavar="N",
                    help="number of flagella N_c >= 2 in the ring")
+    add_lattice_arguments(p, "the growth rate of every twisted state (m, n) and "
+                          "stable_wave_vectors")
     add_gamma_arguments(p)
     p.add_argument("--bc", choices=("periodic",), default="periodic",
-                   help="array boundary (twisted states exist on a periodic ring only)")
+                   help="array boundary (twisted states exist on a periodic ring or torus only)")
     p.add_argument("--eps", type=float, default=0.4, help="coupling strength (default 0.4)")
     p.add_argument("--omega", type=float, default=1.1,
                    help="intrinsic angular frequency, nondimensional (default 1.1, the "
@@ -144,11 +157,49 @@ def _save_plot(res: StabilityAnalysis, path: Path) -> None:
         raise ParameterError("--plot", str(path), f"cannot write: {exc.strerror}") from exc
 
 
+def _carpet_table(res: CarpetStability) -> str:
+    lines = [f"twisted states of a {res.lattice.describe()} carpet (eps = {res.eps:g}, "
+             f"omega = {res.omega:g})", f"{'m':>5} {'n':>5} {'max Re lambda':>15}  status"]
+    for s in res.states:
+        lines.append(f"{s.m:>5d} {s.n:>5d} {s.max_real:>15.6e}  {s.status}")
+    lines.append(f"stable: {res.stable_wave_vectors}  ({len(res.stable_wave_vectors)} states)")
+    return "\n".join(lines)
+
+
+def _run_carpet(args: argparse.Namespace, lattice: Lattice) -> int:
+    """``stability --lattice square|hex``: :func:`metachron.phase.carpet.carpet_stability`."""
+    if args.plot is not None:
+        raise ParameterError("--plot", str(args.plot), "only for a ring (--n-flagella)")
+    gamma = gamma_from_args(args)
+    from metachron.phase.carpet import carpet_stability
+
+    res = carpet_stability(lattice, gamma, args.eps, args.omega)
+    if args.json:
+        A, alpha = gamma.first_harmonic()
+        print_json({**res.to_dict(), "has_stable_state": bool(res.stable_wave_vectors),
+                    "parameters": {"lattice": lattice.kind, "shape": list(lattice.shape),
+                                   "bc": list(lattice.bc), "eps": args.eps,
+                                   "omega": args.omega, "gamma": args.gamma,
+                                   "gamma_cos": list(gamma.cos_coeffs),
+                                   "gamma_sin": list(gamma.sin_coeffs),
+                                   "first_harmonic_A": A, "first_harmonic_alpha": alpha}})
+    else:
+        print(_carpet_table(res))
+    if not res.stable_wave_vectors:
+        print("metachron stability: no twisted state is linearly stable for this Gamma",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the analysis; returns 0, or 1 if no twisted state is stable."""
+    check_coupling_options(args)
+    lattice = lattice_from_args(args, args.n_flagella)
+    if lattice is not None:
+        return _run_carpet(args, lattice)
     if not 2 <= args.n_flagella <= MAX_FLAGELLA:
         raise ParameterError("--n-flagella", args.n_flagella, f"must be in [2, {MAX_FLAGELLA}]")
-    check_coupling_options(args)
     if args.plot is not None:
         if args.plot.suffix.lower() not in PLOT_FORMATS:
             raise ParameterError("--plot", str(args.plot),

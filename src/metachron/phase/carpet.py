@@ -40,7 +40,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
 from metachron.lattice import Lattice
@@ -384,3 +384,52 @@ def random_carpet_phases(lattice: Lattice, seeds: ArrayLike) -> FloatArray:
     (:func:`metachron.seeding.initial_phases`), shape ``(samples, n_sites)``."""
     ss: IntArray = np.asarray(seeds, dtype=np.int64).ravel()
     return np.stack([initial_phases(int(s), lattice.n_sites) for s in ss])
+
+
+@dataclasses.dataclass(frozen=True)
+class CarpetBasin:
+    """Final states of phase-model runs on a carpet from random initial phases.
+
+    Attributes
+    ----------
+    seeds
+        The sample seeds, shape ``(samples,)``.
+    states
+        Each sample's state (:data:`metachron.observables.carpet.CARPET_STATES`).
+    wave_vectors
+        ``(m, n)`` per sample, shape ``(samples, 2)`` (float: NaN where the state has none).
+    n_defects
+        Phase singularities of each final field.
+    converged, t_final
+        Whether each sample locked (:func:`integrate_carpet`'s test) and when (``t_max`` if
+        not).
+    """
+
+    seeds: IntArray
+    states: tuple[str, ...]
+    wave_vectors: FloatArray
+    n_defects: IntArray
+    converged: NDArray[np.bool_]
+    t_final: FloatArray
+
+
+def carpet_basin(lattice: Lattice, gamma: CouplingFunction, seeds: ArrayLike, *,
+                 eps: float = 0.2, omega: float = 1.1, t_max: float = 20000.0,
+                 tol: float = 1e-6) -> CarpetBasin:
+    """Integrate the carpet phase model from the phases of each seed
+    (:func:`random_carpet_phases`) and classify every final field
+    (:func:`metachron.observables.carpet.classify_carpet`, with its convergence)."""
+    from metachron.observables.carpet import classify_carpet
+
+    ss: IntArray = np.asarray(seeds, dtype=np.int64).ravel()
+    run, _ = integrate_carpet(random_carpet_phases(lattice, ss), lattice, gamma, eps=eps,
+                              omega=omega, t_max=t_max, tol=tol)
+    states, waves, defects = [], np.full((ss.size, 2), np.nan), np.zeros(ss.size, np.int64)
+    for k in range(ss.size):
+        cls = classify_carpet(run.phi[k], lattice, converged=bool(run.converged[k]))
+        states.append(cls.state)
+        if cls.wave_vector is not None:
+            waves[k] = cls.wave_vector
+        defects[k] = cls.n_defects
+    return CarpetBasin(ss, tuple(states), waves, defects, np.asarray(run.converged, dtype=bool),
+                       np.asarray(run.t, dtype=float))
