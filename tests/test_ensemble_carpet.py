@@ -309,3 +309,15 @@ def test_cli_carpet_ensemble_json(tmp_path: Path, capsys: pytest.CaptureFixture[
     (stats,) = report["statistics"]
     assert (stats["shape"], stats["bc"], stats["done"]) == ("8x8", "periodic", 2)
     assert stats["states"]["in-phase"]["count"] == 2
+
+
+@pytest.mark.slow  # 27 s on the shared 2-core machine (two worker processes start)
+def test_carpet_results_do_not_depend_on_worker_count(tmp_path: Path) -> None:
+    spec = EnsembleSpec(lattice="square", shapes=((4, 4), (3, 5)), bcs=("periodic", "open"),
+                        samples=1, master_seed=2, t_max=8.0, model=ModelParams(eps=0.2))
+    one = run_ensemble(spec, tmp_path / "one", workers=1, progress=False)
+    two = run_ensemble(spec, tmp_path / "two", workers=2, progress=False)
+    assert one.computed == two.computed == 4
+    a, b = (read_summary(tmp_path / d).drop(columns=["wall_seconds"]) for d in ("one", "two"))
+    assert list(a["shape"]) == ["3x5", "4x4", "3x5", "4x4"]  # bc, then N_c, then shape
+    assert a.equals(b)
