@@ -6,12 +6,15 @@ Where each concept lives:
 * :mod:`~metachron.ensemble.manifest`: the folder's ``ensemble.json``, resuming;
 * :mod:`~metachron.ensemble.parsing`: the command line's lists;
 * :mod:`~metachron.ensemble.online`: the online analysis that stops a converged sample;
+* :mod:`~metachron.ensemble.online_carpet`: the same for a carpet (square or hex lattice);
 * :mod:`~metachron.ensemble.sample`: one sample, simulated and analyzed;
 * :mod:`~metachron.ensemble.samplefile`: the checksummed sample file;
+* :mod:`~metachron.ensemble.sample_carpet`: a carpet sample's file and results;
 * :mod:`~metachron.ensemble.executors`: local process pool or Dask cluster;
 * :mod:`~metachron.ensemble.run`: :func:`run_ensemble` and the summary of a folder;
 * :mod:`~metachron.ensemble.summary`: ``summary.csv`` and its Dataset;
-* :mod:`~metachron.ensemble.statistics`: shares and their intervals.
+* :mod:`~metachron.ensemble.statistics`: shares and their intervals;
+* :mod:`~metachron.ensemble.carpet_stats`: a carpet ensemble's state shares and wave vectors.
 
 The names below are imported on first use (PEP 562), so that ``metachron ensemble --help``
 and a refused command do not load the numerical stack.
@@ -24,6 +27,7 @@ from typing import TYPE_CHECKING
 from metachron._lazy import lazy_face
 
 if TYPE_CHECKING:
+    from metachron.ensemble.carpet_stats import carpet_statistics
     from metachron.ensemble.executors import (
         DEFAULT_CONNECT_TIMEOUT,
         check_workers,
@@ -50,6 +54,7 @@ if TYPE_CHECKING:
     from metachron.ensemble.samplefile import SAMPLE_FORMAT, read_sample, write_sample
     from metachron.ensemble.spec import AnalysisSettings, EnsembleSpec, SampleSpec
     from metachron.ensemble.summary import (
+        CARPET_COLUMNS,
         COLUMNS,
         SUMMARY_NAME,
         read_summary,
@@ -61,6 +66,8 @@ if TYPE_CHECKING:
 
 #: Where each public name lives.
 _HOMES = {
+    "carpet_statistics": "metachron.ensemble.carpet_stats",
+    "CARPET_COLUMNS": "metachron.ensemble.summary",
     "DEFAULT_CONNECT_TIMEOUT": "metachron.ensemble.executors",
     "check_workers": "metachron.ensemble.executors",
     "connect": "metachron.ensemble.executors",
@@ -97,6 +104,7 @@ _HOMES = {
 }
 
 __all__ = [
+    "CARPET_COLUMNS",
     "COLUMNS",
     "DEFAULT_CONNECT_TIMEOUT",
     "MANIFEST_NAME",
@@ -108,6 +116,7 @@ __all__ = [
     "OnlineAnalysis",
     "SampleOutcome",
     "SampleSpec",
+    "carpet_statistics",
     "check_start",
     "check_workers",
     "collect_summary",
