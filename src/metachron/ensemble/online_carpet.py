@@ -140,7 +140,9 @@ class CarpetOnlineAnalysis(Observer):
         """Extend the ``psi`` history to the newest window; check convergence."""
         ri = self.settings.record_every
         omega = self.current_omega()
-        if omega is None:
+        if omega is None:  # no beating yet: keep only the frames the frequency fit needs
+            self.next_start = max(self.next_start, self.frames_seen - self.capacity)
+            self._trim()
             return
         self.omega_times.append((self.frames_seen - 1) * ri)
         self.omegas.append(omega)
