@@ -309,6 +309,12 @@ def test_cli_carpet_ensemble_json(tmp_path: Path, capsys: pytest.CaptureFixture[
     (stats,) = report["statistics"]
     assert (stats["shape"], stats["bc"], stats["done"]) == ("8x8", "periodic", 2)
     assert stats["states"]["in-phase"]["count"] == 2
+    rows = report["samples"]  # the summary's rows, as in summary.csv
+    assert [sorted(r) for r in rows] == [sorted(CARPET_COLUMNS)] * 2
+    summary = read_summary(carpet)
+    assert [r["seed"] for r in rows] == list(summary["seed"])
+    assert [r["t_converged"] for r in rows] == list(summary["t_converged"])
+    assert rows[0]["tau_s_diag"] is None
 
 
 @pytest.mark.slow  # 27 s on the shared 2-core machine (two worker processes start)

@@ -150,9 +150,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         extra = {}
         if spec.carpet:
-            from metachron.ensemble.carpet_stats import carpet_statistics
+            from metachron.ensemble.carpet_stats import carpet_statistics, summary_records
 
-            extra = {"lattice": spec.lattice, "statistics": carpet_statistics(result.summary)}
+            extra = {"lattice": spec.lattice, "statistics": carpet_statistics(result.summary),
+                     "samples": summary_records(result.summary)}
         print_json({"out": str(result.out_dir), "computed": result.computed,
                     "skipped": result.skipped, "failed": result.failed,
                     "recomputed": result.recomputed, "states": counts,

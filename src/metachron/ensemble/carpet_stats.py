@@ -5,7 +5,8 @@ CARPET_COLUMNS`), over its finished (``status == "done"``) samples: the count an
 carpet state (:data:`metachron.observables.carpet.CARPET_STATES`) with its 95 % Wilson interval
 (:func:`metachron.statistics.wilson_interval`), the number converged, the median
 ``t_converged`` of the converged ones, and the counts of the wave vectors ``[m, n]`` (plane
-waves and the in-phase ``[0, 0]``), most frequent first.
+waves and the in-phase ``[0, 0]``), most frequent first. :func:`summary_records` gives the
+summary's rows for ``ensemble --json``.
 """
 
 from __future__ import annotations
@@ -55,4 +56,13 @@ def carpet_statistics(summary: pd.DataFrame) -> list[dict[str, Any]]:
         rows = summary[(summary["lattice"] == lattice) & (summary["shape"] == shape)
                        & (summary["bc"] == bc)]
         out.append({"lattice": lattice, "shape": shape, "bc": bc, **_group(rows)})
+    return out
+
+
+def summary_records(summary: pd.DataFrame) -> list[dict[str, Any]]:
+    """The rows of a summary as plain JSON-ready dicts (missing values as None)."""
+    out = []
+    for row in summary.to_dict("records"):
+        out.append({k: None if pd.isna(v) else (v.item() if isinstance(v, np.generic) else v)
+                    for k, v in row.items()})
     return out
