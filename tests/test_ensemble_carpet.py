@@ -143,23 +143,37 @@ def _compare_with_analyze(attrs: dict[str, Any], report: dict[str, Any]) -> None
     assert bool(attrs["converged"]) == report["converged"]
     # omega: the 1D fit on the last buffer vs the slope of the mean phase (measured 2e-6)
     assert abs(attrs["omega"] - report["omega"]) < 1e-5 * report["omega"]
-    for d in ("row", "col"):
+    for d in ("row", "col", "diag"):
         if f"tau_s_{d}" in report:
             assert abs(attrs[f"tau_s_{d}"] - report[f"tau_s_{d}"]) < 1e-5
+    for d in ("row", "col", "diag"):
+        assert (f"tau_s_{d}" in report) == math.isfinite(attrs[f"tau_s_{d}"])
     # online, each stretch is demodulated at the omega measured by then (analyze: the final
-    # one), which moves the early phases and the entry into the band (measured 0.033 on 8x8)
-    assert abs(attrs["t_converged"] - report["t_converged"]) < 0.1
+    # one), which moves the early phases and the entry into the band: measured 0.03 T on the
+    # square 8x8, 0.26 T on the hexagonal 6x6 (the 1D ensemble's test allows 2 time units)
+    period = 2 * math.pi / report["omega"]
+    assert abs(attrs["t_converged"] - report["t_converged"]) < 0.5 * period
 
 
+@pytest.mark.parametrize("spec", [
+    CARPET,
+    EnsembleSpec(lattice="hex", shapes=((6, 6),), samples=1, master_seed=3, t_max=12.0,
+                 model=ModelParams(eps=0.15)),
+])
 def test_carpet_summary_equals_analyze_json_on_the_same_sample(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    spec = dataclasses.replace(CARPET, analysis=AnalysisSettings(store_every=0.02))
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], spec: EnsembleSpec) -> None:
+    spec = dataclasses.replace(spec, analysis=AnalysisSettings(store_every=0.02))
     sample = spec.sample_specs()[0]
     outcome = simulate_sample(sample, frame_every=0.02, stop_on_convergence=False)
     assert outcome.result is not None
     report = _analyze_json(outcome.result.to_dataset(), tmp_path, capsys)
     attrs = dict(outcome.dataset.attrs)
     assert attrs["state"] == "in-phase"
+    # the in-phase carpet beats at omega_iso / (1 - z eps), z = 4 (square), 6 (hex); omega_iso
+    # of the isolated flagellum is 1.1179 (phase-reduce), less the step error of dt = 4e-3
+    z = {"square": 4, "hex": 6}[spec.lattice]
+    omega_iso = attrs["omega"] * (1 - z * spec.model.eps)
+    assert abs(omega_iso - 1.1177) < 1e-3
     _compare_with_analyze(attrs, report)
 
 
