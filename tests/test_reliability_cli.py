@@ -90,6 +90,8 @@ STRINGS = {
     ("ensemble", "--bc"): ("", "bogus", "periodic,periodic", "periodic;open"),
     ("simulate", "--bc"): ("", "bogus", "periodic,open", "periodic;open"),  # a chain: one
     ("simulate", "--shape"): ("", "0x4", "4x", "abc", "4x4"),  # without --lattice square|hex
+    **{(command, "--shape"): ("", "0x4", "4x", "abc", "4x4")  # the same, on a 1D base
+       for command in ("ensemble", "stability", "phase-model")},
     ("ensemble", "--scheduler"): ("bogus", "tcp://127.0.0.1:1"),
     ("reproduce", "--scheduler"): ("bogus",),
     ("sweep", "--n-flagella"): ("", "abc", "nan", "1e308", "-1", "0", "1", "4,4", "1.5",

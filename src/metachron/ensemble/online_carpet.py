@@ -50,8 +50,9 @@ from metachron.params import ModelParams
 from metachron.types import FloatArray
 
 #: Frames a carpet analysis needs beyond the demodulation window before it outputs (so that
-#: :func:`free_end_phases` has at least three window positions).
-_EXTRA_FRAMES = 2
+#: :func:`free_end_phases`, whose window may be one frame longer where the frame times round
+#: ``span / step`` the other way, has at least three window positions).
+_EXTRA_FRAMES = 3
 
 
 class CarpetOnlineAnalysis(Observer):
