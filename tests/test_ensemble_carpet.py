@@ -126,6 +126,22 @@ def test_carpet_sample_stopped_mid_run_resumes_bit_identically(
     _same(resumed, whole)
 
 
+def test_carpet_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
+        tmp_path: Path) -> None:
+    # a worker that finished a sample whose file was not written yet leaves the checkpoint of
+    # its end (its convergence); the rerun stops there again and gives the same sample
+    from metachron.io import read_checkpoint
+
+    spec = CARPET.sample_specs()[1]
+    path = tmp_path / "s.checkpoint.npz"
+    first = compute_sample(spec, path)
+    assert first.attrs["stop_reason"] == "converged"
+    assert read_checkpoint(path)[0]["step"] == first.attrs["steps"]
+    again = compute_sample(spec, path)
+    _same(again, first)
+    _same(compute_sample(spec), first)
+
+
 def _analyze_json(ds: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
     run = tmp_path / "run.nc"
     write_run(ds, run)
