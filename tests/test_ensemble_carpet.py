@@ -357,3 +357,51 @@ def test_carpet_results_do_not_depend_on_worker_count(tmp_path: Path) -> None:
     a, b = (read_summary(tmp_path / d).drop(columns=["wall_seconds"]) for d in ("one", "two"))
     assert list(a["shape"]) == ["3x5", "4x4", "3x5", "4x4"]  # bc, then N_c, then shape
     assert a.equals(b)
+
+
+def test_online_carpet_verdict_equals_the_rule_on_the_whole_history() -> None:
+    # a plane wave [0, 1] on a 4x4 torus whose phases relax as exp(-t/3): the online verdict,
+    # decided on the end of the history only, must equal the rule applied to all of it
+    from types import SimpleNamespace
+
+    from metachron.ensemble.online_carpet import CarpetOnlineAnalysis
+    from metachron.observables.states import convergence
+    from metachron.observers import RunContext
+    from metachron.operators import FlagellumGrid
+
+    params = ModelParams.carpet("square", (4, 4), eps=0.2)
+    settings = AnalysisSettings(stop_on_convergence=False)
+    obs = CarpetOnlineAnalysis(params, settings)
+    lattice = params.geometry
+    _, col = lattice.row_col(np.arange(lattice.n_sites))
+    profile = np.linspace(0.0, 1.0, FlagellumGrid(params.length, params.dx).n)
+    offsets = np.random.default_rng(1).uniform(-1.0, 1.0, lattice.n_sites)
+    omega = 5.0
+    stepper = SimpleNamespace(h=np.zeros((lattice.n_sites, profile.size)))
+    run = RunContext(stepper=stepper, dt=0.02, total_steps=2500)  # type: ignore[arg-type]
+    checked = []
+    for frame in range(2500):
+        t = frame * settings.record_every
+        theta = omega * t + 2 * np.pi * col / 4 + 0.5 * np.exp(-t / 3.0) * offsets
+        stepper.h = np.cos(theta)[:, None] * profile
+        obs.observe(run)
+        if obs.frames_seen % obs.analysis_frames or not obs.omegas:
+            continue
+        times, psi = obs.history()
+        if times.size == 0:
+            continue
+        w = obs.omegas[-1]
+        full = convergence(times, psi / w, window=settings.window_periods * 2 * np.pi / w,
+                           tol=settings.tol_period_fraction * 2 * np.pi / w)
+        assert (obs.converged, obs.t_converged) == (full.converged, full.t_converged), t
+        if math.isfinite(full.spread):
+            assert obs.spread == pytest.approx(full.spread, rel=1e-9)
+        checked.append(obs.converged)
+    assert checked.count(False) > 5  # unconverged at first (the band is 0.0126 rad)
+    assert checked[-1]
+    assert obs.verdict_from > 0  # the end of the history only was examined
+    state = obs.classification()
+    assert state is not None
+    assert (state.state, state.wave_vector) == ("plane-wave", (0, 1))
+    assert obs.t_converged is not None
+    assert 12.0 < obs.t_converged < 25.0  # 0.5 * 2 * exp(-t/3) < 0.0126 / 2 from t ~ 15

@@ -16,7 +16,8 @@ what ``metachron analyze`` measures on a carpet's run file
   every lattice direction (:func:`~metachron.observables.carpet.phase_differences`) at the
   window centres whose first frame is a multiple of ``store_every`` (default 0.1);
 * the verdict is the carpet rule of ``analyze``: the delays ``psi / omega`` converge when every
-  one stays in a band ``tol_period_fraction * T`` for ``window_periods * T``
+  one stays in a band ``tol_period_fraction * T`` for ``window_periods * T``, decided on the
+  end of the history that can still change it (:meth:`CarpetOnlineAnalysis.verdict`)
   (:func:`metachron.observables.states.convergence`, no further period average: the
   demodulation already averages over two beats), and the last phase field is classified by
   :func:`~metachron.observables.carpet.classify_carpet` (state, wave vector, defects). Once
@@ -93,6 +94,7 @@ class CarpetOnlineAnalysis(Observer):
         self._times = np.zeros(0)
         self._psi = np.zeros((0, sum(self.pair_counts)))
         self._rows = 0
+        self.verdict_from = 0  # no stationary stretch starts before this history row
         self.omega_times: list[float] = []
         self.omegas: list[float] = []
         self.last_theta: FloatArray | None = None
@@ -199,12 +201,31 @@ class CarpetOnlineAnalysis(Observer):
         return self._times[: self._rows], self._psi[: self._rows]
 
     def verdict(self, omega: float) -> Convergence:
-        """The convergence of the delays ``psi / omega`` (module docstring)."""
+        """The convergence of the delays ``psi / omega`` (module docstring).
+
+        Decided on ``psi`` itself, with the band ``tol_period_fraction * T`` as the phase
+        ``2 pi tol_period_fraction`` (the same test: ``omega`` cancels), so that it does not
+        change as ``omega`` is refined, and only on the end of the history from
+        :attr:`verdict_from` on: rows appended later can only widen a band, so no later
+        stationary stretch starts before the one found (or, unconverged, before the window
+        that failed), and the suffix extrema the rule compares are those of the whole history.
+        ``spread`` is returned in time units.
+        """
         s = self.settings
-        period = 2.0 * math.pi / omega
+        window = s.window_periods * 2.0 * math.pi / omega
         times, psi = self.history()
-        return convergence(times, psi / omega, window=s.window_periods * period,
-                           tol=s.tol_period_fraction * period)
+        if times.size == 0:
+            return Convergence(False, None, math.nan)
+        window_start = int(np.searchsorted(times, times[-1] - window, side="left"))
+        start = max(0, min(self.verdict_from, window_start - 1))
+        conv = convergence(times[start:], psi[start:], window=window,
+                           tol=2.0 * math.pi * s.tol_period_fraction)
+        if conv.converged and conv.t_converged is not None:
+            bound = int(np.searchsorted(times, conv.t_converged, side="left"))
+        else:
+            bound = window_start if math.isfinite(conv.spread) else 0
+        self.verdict_from = max(self.verdict_from, bound)
+        return Convergence(conv.converged, conv.t_converged, conv.spread / omega)
 
     def classification(self) -> CarpetState | None:
         """State, wave vector and defects of the last phase field (None before any)."""
@@ -223,7 +244,7 @@ class CarpetOnlineAnalysis(Observer):
     # -- checkpoints --------------------------------------------------------------------
 
     _ARRAYS = ("ends", "signals", "_times", "_psi")
-    _INTS = ("count", "base", "frames_seen", "next_start", "_rows")
+    _INTS = ("count", "base", "frames_seen", "next_start", "_rows", "verdict_from")
 
     def get_state(self) -> dict[str, NDArray[Any]]:
         state: dict[str, NDArray[Any]] = {name: getattr(self, name) for name in self._ARRAYS}
