@@ -40,7 +40,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[
         "every N_c and boundary, each until its time delays converge or t = T_MAX, and write "
         "DIR/samples/*.nc and DIR/summary.csv. Rerunning the same command resumes: finished "
         "samples are skipped. Sample k's seed derives from the master seed, so results do not "
-        "depend on the number of workers.",
+        "depend on the number of workers. With --lattice square|hex --shape RxC[,RxC...]: "
+        "ensembles over 2D carpets, each sample stopped once its delays along every lattice "
+        "direction converge, with the state (in-phase, plane-wave, defects, unsynchronized), "
+        "wave vector [m, n] and defect count in the summary (docs/guide/carpets.md).",
     )
     p.add_argument("--n-flagella", metavar="LIST",
                    help="comma-separated numbers of flagella N_c >= 2, e.g. 10,30,50,70,100 "
