@@ -20,6 +20,7 @@ comes from this script.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import sys
 import time
@@ -29,11 +30,14 @@ from typing import Any
 import numpy as np
 
 from metachron.finite.chevron import (
+    ChevronOrbit,
     FlowMap,
+    floquet_modes,
     floquet_multipliers,
     interface_guess,
     interface_position,
     leading_nontrivial,
+    mode_profile,
     shoot,
     simulated_start,
 )
@@ -102,6 +106,109 @@ def compute_orbit(n_c: int, dx: float, seed: int) -> dict[str, Any]:
     central = shoot(flow, g, orbit.period, max_newton=20, mirror=True)
     out["central"] = _orbit_record(flow, central, t0)
     return out
+
+
+#: Where the orbits are cached (``.npz``: state, period, Newton history) so that reruns resume.
+CACHE = Path(".cache") / "chevrons"
+
+
+def _cached(flow: FlowMap, name: str, make: Any) -> ChevronOrbit:
+    """The orbit ``CACHE/name.npz`` if it is there (one map evaluation to rebuild its delays),
+    else ``make()``, saved there."""
+    path = CACHE / f"{name}.npz"
+    if path.exists():
+        z = np.load(path)
+        again = shoot(flow, z["h0"], float(z["period"]), max_newton=0)
+        return dataclasses.replace(
+            again, residuals=tuple(float(r) for r in z["residuals"]),
+            gmres_iterations=tuple(int(i) for i in z["gmres"]),
+            evaluations=int(z["evaluations"]), seconds=float(z["seconds"]))
+    orbit: ChevronOrbit = make()
+    CACHE.mkdir(parents=True, exist_ok=True)
+    np.savez(path, h0=orbit.h0, period=orbit.period, residuals=np.asarray(orbit.residuals),
+             gmres=np.asarray(orbit.gmres_iterations, dtype=int),
+             evaluations=orbit.evaluations, seconds=orbit.seconds)
+    return orbit
+
+
+def _base_orbits(n_c: int, dx: float, seed: int) -> tuple[FlowMap, ChevronOrbit, ChevronOrbit]:
+    """The simulated chevron's orbit and the central (mirror-symmetric) one, cached."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    flow = FlowMap(params, steps=STEPS)
+    key = f"{n_c}_{dx:g}_{seed}"
+
+    def simulated() -> ChevronOrbit:
+        h, period = simulated_start(params, t_end=100.0)
+        return shoot(flow, h, period)
+
+    orbit = _cached(flow, f"simulated_{key}", simulated)
+
+    def central() -> ChevronOrbit:
+        g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
+        return shoot(flow, g, orbit.period, max_newton=20, mirror=True)
+
+    return flow, orbit, _cached(flow, f"central_{key}", central)
+
+
+def _profile_record(flow: FlowMap, orbit: ChevronOrbit, parity: int) -> dict[str, Any]:
+    """The leading mode of the given parity as a re-timing of the flagella, and how close its
+    delay change is to a translation of the orbit's delay profile (``-d tau_j / dj``)."""
+    values, modes = floquet_modes(flow, orbit, 4, parity=parity)
+    prof = mode_profile(flow, orbit, np.real(modes[:, 0]), values[0])
+    slope = -np.gradient(orbit.tau)
+    cosine = float(prof.delay @ slope / np.linalg.norm(prof.delay) / np.linalg.norm(slope))
+    return {"parity": parity, "multiplier": [float(values[0].real), float(values[0].imag)],
+            "shift": prof.shift.tolist(), "delay": prof.delay.tolist(),
+            "timing_fraction": prof.timing_fraction, "translation_cosine": cosine}
+
+
+def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) -> None:
+    """Plain Newton from a re-timed guess at each interface pair in ``targets``, the
+    multipliers of every orbit found, and the central chevron's split spectrum and unstable
+    mode; written after every item to ``chevron_positions_N_DX_SEED.json`` (a rerun skips
+    the items already there)."""
+    path = docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    data.update({"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS})
+    flow, orbit, central = _base_orbits(n_c, dx, seed)
+
+    def save() -> None:
+        path.write_text(json.dumps(data, indent=1) + "\n")
+
+    if "simulated" not in data:
+        t0 = time.perf_counter()
+        data["simulated"] = _orbit_record(flow, orbit, t0)
+        data["simulated"]["newton_seconds"] = orbit.seconds
+        save()
+    if "central" not in data:
+        t0 = time.perf_counter()
+        data["central"] = _orbit_record(flow, central, t0)
+        for name, parity in (("symmetric", 1), ("antisymmetric", -1)):
+            mu = floquet_multipliers(flow, central, 4, parity=parity)
+            data["central"][name] = [[float(m.real), float(m.imag)] for m in mu]
+        save()
+    if "central_mode" not in data:
+        data["central_mode"] = _profile_record(flow, central, -1)
+        save()
+    found = data.setdefault("targets", {})
+    for target in targets:
+        if str(target) in found:
+            continue
+        t0 = time.perf_counter()
+        g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
+        new = shoot(flow, g, orbit.period, max_newton=20)
+        record = {"chevron_index": new.chevron_index, "state": new.state,
+                  "omega": new.omega, "residual": new.residual,
+                  "newton_steps": len(new.gmres_iterations), "tau": new.tau.tolist(),
+                  "interface": new.interface}
+        if new.residual < 1e-8:
+            mu = floquet_multipliers(flow, new, 8)
+            lead = leading_nontrivial(mu)
+            record.update({"multipliers": [[float(m.real), float(m.imag)] for m in mu],
+                           "leading_abs": abs(lead), "leading_arg": float(np.angle(lead))})
+        record["seconds"] = time.perf_counter() - t0
+        found[str(target)] = record
+        save()
 
 
 def _orbit_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
@@ -463,4 +570,7 @@ if __name__ == "__main__":
         split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "central":
         central_samples(target, Path(sys.argv[3]))
+    elif mode == "positions":
+        positions(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]),
+                  [int(t) for t in sys.argv[6].split(",")])
     render(target)

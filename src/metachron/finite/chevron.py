@@ -284,16 +284,30 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
     (``v_j = v_(N_c + 1 - j)``) or antisymmetric subspace; on a mirror-symmetric orbit the
     monodromy commutes with the mirror, so the spectrum is the union of the two (the trivial
     multiplier is in the symmetric part)."""
+    return floquet_modes(flow, orbit, count, ncv, parity, vectors=False)[0]
+
+
+def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int | None = None,
+                  parity: int = 0, vectors: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`floquet_multipliers` and their eigenvectors (Floquet modes at the section).
+
+    Returns
+    -------
+    values, modes
+        The multipliers, largest modulus first, and the modes as the columns of a complex
+        ``(N_c n, count)`` array in the same order (unit norm; an empty array without
+        ``vectors``). ``parity`` as in :func:`floquet_multipliers`: with ``+1`` or ``-1``
+        every mode is exactly mirror-symmetric or antisymmetric.
+    """
     from scipy.sparse.linalg import LinearOperator, eigs
 
     shape = flow.shape
     size = shape[0] * shape[1]
     if not 1 <= count <= size - 2:
         raise ParameterError("count", count, f"1 <= count <= {size - 2}")
-    base = flow(orbit.h0, orbit.period)
-
     if parity not in (-1, 0, 1):
         raise ParameterError("parity", parity, "-1, 0 or +1")
+    base = flow(orbit.h0, orbit.period)
 
     def project(v: FloatArray) -> FloatArray:
         return v if parity == 0 else 0.5 * (v + parity * v[::-1])
@@ -305,9 +319,83 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
     op = LinearOperator((size, size), matvec=matvec, dtype=float)
     ncv = ncv if ncv is not None else min(size - 1, max(2 * count + 1, 20))
     rng = np.random.default_rng(np.random.SeedSequence(16))
-    values = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10,
-                  v0=rng.standard_normal(size), return_eigenvectors=False)
-    return np.asarray(values[np.argsort(-np.abs(values))])
+    v0 = rng.standard_normal(size)
+    if not vectors:
+        values = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10, v0=v0,
+                      return_eigenvectors=False)
+        return np.asarray(values[np.argsort(-np.abs(values))]), np.empty((size, 0))
+    values, modes = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10, v0=v0)
+    order = np.argsort(-np.abs(values))
+    modes = modes[:, order]
+    if parity:
+        modes = np.stack([project(m.reshape(shape)).ravel() for m in modes.T], axis=1)
+    modes = modes / np.linalg.norm(modes, axis=0)
+    return np.asarray(values[order]), np.asarray(modes)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeProfile:
+    """A real Floquet mode seen as a re-timing of each flagellum (:func:`mode_profile`).
+
+    Attributes
+    ----------
+    multiplier
+        The mode's multiplier.
+    shift
+        ``s_j``: the time by which the mode advances flagellum ``j`` (``delta h_j = s_j
+        dh_j/dt``, least squares over one period), scaled to ``max |s_j| = 1``.
+    delay
+        ``delta tau_j = s_(j+1) - s_j``: the change of the delays ``tau_j`` (Eq. 5) along the
+        chain, in the same units; its sign is chosen so that its entry of largest modulus is
+        positive.
+    timing_fraction
+        Share of the mode's squared norm (over one period) that the time shifts explain;
+        the rest changes the waveforms' shape.
+    """
+
+    multiplier: complex
+    shift: FloatArray
+    delay: FloatArray
+    timing_fraction: float
+
+
+def mode_profile(flow: FlowMap, orbit: ChevronOrbit, mode: FloatArray,
+                 multiplier: complex) -> ModeProfile:
+    """The time shifts ``s_j`` and delay changes ``delta tau_j`` that a real Floquet mode makes.
+
+    The mode is followed along the orbit for one period by a central difference of the flow,
+    ``v(t_m) = (Phi_t(h0 + d v) - Phi_t(h0 - d v)) / 2d``, divided by ``|mu|^(m / M)`` (its
+    growth), and each flagellum's part is fitted by a time shift of its own beat:
+    ``s_j = sum_m <v_j, f_j> / sum_m <f_j, f_j>`` with ``f_j = dh_j/dt`` and the quadrature
+    weights in ``xi``. If ``h_j(t) -> h_j(t + s_j)`` then the delay of Eq. (5) defined by
+    ``h_(j+1)(t) = h_j(t + tau_j)`` becomes ``tau_j + s_(j+1) - s_j``. On a mirror-symmetric
+    orbit an antisymmetric mode has antisymmetric ``s_j`` and mirror-symmetric
+    ``delta tau_j``: a change of the delays that does not change sign across the interface,
+    as a translation of the antisymmetric ``tau_j`` profile does.
+    """
+    shape = flow.shape
+    v = np.real(np.asarray(mode)).reshape(shape)
+    nv = float(np.linalg.norm(v))
+    if nv == 0.0 or not np.isfinite(nv):
+        raise ParameterError("mode", "zero vector", "a non-zero real mode")
+    delta = 1e-5 * (1.0 + float(np.linalg.norm(orbit.h0))) / nv
+    plus = flow(orbit.h0 + delta * v, orbit.period, record=True)
+    minus = flow(orbit.h0 - delta * v, orbit.period, record=True)
+    frames = flow(orbit.h0, orbit.period, record=True)
+    m = frames.shape[0] - 1
+    growth = abs(complex(multiplier)) ** (-np.arange(m + 1) / m)
+    pert = (plus - minus) / (2.0 * delta) * growth[:, None, None]
+    vel = np.asarray([flow.velocity(f) for f in frames])
+    w = flow.model.grid.quadrature_weights()
+    shift = np.einsum("mjx,mjx,x->j", pert, vel, w) / np.einsum("mjx,mjx,x->j", vel, vel, w)
+    resid = pert - shift[None, :, None] * vel
+    explained = 1.0 - float(np.einsum("mjx,mjx,x->", resid, resid, w)
+                            / np.einsum("mjx,mjx,x->", pert, pert, w))
+    delay = np.diff(shift)
+    scale = float(np.max(np.abs(shift)))
+    sign = 1.0 if delay[int(np.argmax(np.abs(delay)))] >= 0 else -1.0
+    return ModeProfile(complex(multiplier), sign * shift / scale, sign * delay / scale,
+                       explained)
 
 
 def dense_monodromy(flow: FlowMap, orbit: ChevronOrbit) -> FloatArray:

@@ -27,6 +27,10 @@ from metachron.statistics import mean_and_error, sign_balance_p, wilson_interval
 OMEGA_SYNC_PAPER = 5.4
 #: Relative tolerance on "about" frequencies.
 REL_TOL = 0.05
+#: Sections appended to the report, in this order, when a file of that name is in the output
+#: folder: markdown written by another tool (the open N_c = 30 sensitivity table,
+#: ``benchmarks/chevrons.py``), kept verbatim so that a regenerated report keeps it.
+SECTIONS: tuple[str, ...] = ("chevron_sensitivity.md",)
 
 
 @dataclasses.dataclass
@@ -327,7 +331,8 @@ def _cell(text: str) -> str:
 
 def write_report(out: Path, preset: Any, summary: pd.DataFrame, pair: pd.DataFrame,
                  isolated: dict[str, float], runs: dict[str, Any], wall_seconds: float) -> Path:
-    """Write ``DIR/report.md``."""
+    """Write ``DIR/report.md``: the rows, the states per ``N_c``, the figure captions
+    (``DIR/fig*.txt``, ``DIR/movies.txt``) and the :data:`SECTIONS` found in ``DIR``."""
     rows = report_rows(summary, pair, isolated, runs)
     done = summary[summary["status"] == "done"]
     lines = [
@@ -367,6 +372,9 @@ def write_report(out: Path, preset: Any, summary: pd.DataFrame, pair: pd.DataFra
         lines += ["", "## Captions", ""]
         for c in captions:
             lines += [f"**{c.stem}**: {c.read_text().strip()}", ""]
+    for name in SECTIONS:
+        if (out / name).exists():
+            lines += ([""] if lines[-1] else []) + (out / name).read_text().rstrip("\n").split("\n")
     path = out / "report.md"
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
