@@ -7,14 +7,16 @@ Usage::
     python benchmarks/chevrons.py central docs/ DIR       # rerun the central samples longer
     python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
     python benchmarks/chevrons.py scan docs/ 30 0.3 1     # Newton from every interface pair
+    python benchmarks/chevrons.py positions docs/ 50 0.3 1 2,3,4  # Newton from these pairs
     python benchmarks/chevrons.py render docs/            # rewrite the page from the data
 
 ``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
 or the ones named); ``sensitivity`` reads the
 ensemble folders ``DIR/NAME`` made by the commands in :data:`VARIANTS` and writes
-``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and the
-section appended to ``docs/reproduction/report.md`` between markers. Every number in the page
-comes from this script.
+``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and
+``docs/reproduction/chevron_sensitivity.md``, the section that ``metachron reproduce`` appends
+to ``report.md`` (and that ``render`` puts between its markers in the committed one). Every
+number in the page comes from this script.
 """
 
 from __future__ import annotations
@@ -68,8 +70,14 @@ MARK_BEGIN = "<!-- chevron-sensitivity: begin -->"
 MARK_END = "<!-- chevron-sensitivity: end -->"
 
 
-def _orbit_record(flow: FlowMap, orbit: Any, start: float) -> dict[str, Any]:
-    mu = floquet_multipliers(flow, orbit, 8)
+#: Arnoldi settings of the ``positions`` runs: ARPACK's tolerance 1e-6 (the forward-difference
+#: products are good to about 1e-5) and 40 Lanczos vectors need a third of the products of
+#: the defaults (1e-10, 20) for the same moduli to 1e-6 (317 against 1087 at N_c = 30).
+ARNOLDI: dict[str, Any] = {"tol": 1e-6, "ncv": 40}
+
+
+def _orbit_record(flow: FlowMap, orbit: Any, start: float, **arnoldi: Any) -> dict[str, Any]:
+    mu = floquet_multipliers(flow, orbit, 8, **arnoldi)
     lead = leading_nontrivial(mu)
     return {"state": orbit.state, "chevron_index": orbit.chevron_index,
             "interface": orbit.interface, "omega": orbit.omega,
@@ -151,10 +159,15 @@ def _base_orbits(n_c: int, dx: float, seed: int) -> tuple[FlowMap, ChevronOrbit,
 
 
 def _profile_record(flow: FlowMap, orbit: ChevronOrbit, parity: int) -> dict[str, Any]:
-    """The leading mode of the given parity as a re-timing of the flagella, and how close its
-    delay change is to a translation of the orbit's delay profile (``-d tau_j / dj``)."""
-    values, modes = floquet_modes(flow, orbit, 4, parity=parity)
-    prof = mode_profile(flow, orbit, np.real(modes[:, 0]), values[0])
+    """The leading non-trivial mode (of the given parity; 0: any) as a re-timing of the
+    flagella, and how close its delay change is to a translation of the orbit's delay profile
+    (``-d tau_j / dj``)."""
+    values, modes = floquet_modes(flow, orbit, 4, parity=parity, **ARNOLDI)
+    k = 0
+    if parity >= 0:  # the trivial multiplier is in the symmetric part: leave it out
+        k = 1 if int(np.argmin(np.abs(values - 1.0))) == 0 else 0
+    values = values[k:]
+    prof = mode_profile(flow, orbit, np.real(modes[:, k]), values[0])
     slope = -np.gradient(orbit.tau)
     cosine = float(prof.delay @ slope / np.linalg.norm(prof.delay) / np.linalg.norm(slope))
     return {"parity": parity, "multiplier": [float(values[0].real), float(values[0].imag)],
@@ -169,7 +182,8 @@ def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) ->
     the items already there)."""
     path = docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
     data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
-    data.update({"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS})
+    data.update({"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS,
+                 "arnoldi": ARNOLDI})
     flow, orbit, central = _base_orbits(n_c, dx, seed)
 
     def save() -> None:
@@ -177,18 +191,21 @@ def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) ->
 
     if "simulated" not in data:
         t0 = time.perf_counter()
-        data["simulated"] = _orbit_record(flow, orbit, t0)
+        data["simulated"] = _orbit_record(flow, orbit, t0, **ARNOLDI)
         data["simulated"]["newton_seconds"] = orbit.seconds
         save()
     if "central" not in data:
         t0 = time.perf_counter()
-        data["central"] = _orbit_record(flow, central, t0)
+        data["central"] = _orbit_record(flow, central, t0, **ARNOLDI)
         for name, parity in (("symmetric", 1), ("antisymmetric", -1)):
-            mu = floquet_multipliers(flow, central, 4, parity=parity)
+            mu = floquet_multipliers(flow, central, 4, parity=parity, **ARNOLDI)
             data["central"][name] = [[float(m.real), float(m.imag)] for m in mu]
         save()
     if "central_mode" not in data:
         data["central_mode"] = _profile_record(flow, central, -1)
+        save()
+    if "simulated_mode" not in data:
+        data["simulated_mode"] = _profile_record(flow, orbit, 0)
         save()
     found = data.setdefault("targets", {})
     for target in targets:
@@ -202,7 +219,7 @@ def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) ->
                   "newton_steps": len(new.gmres_iterations), "tau": new.tau.tolist(),
                   "interface": new.interface}
         if new.residual < 1e-8:
-            mu = floquet_multipliers(flow, new, 8)
+            mu = floquet_multipliers(flow, new, 8, **ARNOLDI)
             lead = leading_nontrivial(mu)
             record.update({"multipliers": [[float(m.real), float(m.imag)] for m in mu],
                            "leading_abs": abs(lead), "leading_arg": float(np.angle(lead))})
@@ -425,6 +442,151 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
     return out
 
 
+#: The position runs rendered (N_c, dx, seed): ``positions`` mode.
+POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (50, 0.3, 1), (100, 0.3, 1))
+
+
+def _positions_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
+    return docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
+
+
+def _positions_data(docs: Path) -> list[dict[str, Any]]:
+    return [json.loads(_positions_path(docs, *spec).read_text()) for spec in POSITIONS
+            if _positions_path(docs, *spec).exists()]
+
+
+def _stability(rec: dict[str, Any]) -> str:
+    if "leading_abs" not in rec:
+        return "not computed"
+    return "stable" if rec["leading_abs"] < 1 else "**unstable**"
+
+
+def _row_values(values: list[float]) -> str:
+    return " ".join(f"{v:+.3f}" for v in values)
+
+
+def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
+    """The shape of a Floquet mode: the re-timing ``s_j`` of the flagella and the change
+    ``delta tau_j`` of the delays it makes."""
+    if key not in d:
+        return []
+    m = d[key]
+    mu = complex(*m["multiplier"])
+    delay = np.asarray(m["delay"])
+    peak = int(np.argmax(np.abs(delay)))
+    half = np.flatnonzero(np.abs(delay) >= 0.5 * np.abs(delay[peak]))
+    small = np.flatnonzero(np.abs(delay) < 0.05 * np.abs(delay[peak]))
+    tau = np.asarray(d["central" if key == "central_mode" else "simulated"]["tau"])
+    zero = interface_position(tau)
+    kind = ("real" if abs(mu.imag) < 1e-9 else "complex (its real part)")
+    out = [f"**{what}** (multiplier {abs(mu):.4f}, {kind}): {100 * m['timing_fraction']:.1f} % "
+           "of it (squared norm over one period) is a re-timing of the flagella, "
+           "`delta h_j = s_j dh_j/dt`. The delay change `delta tau_j = s_(j+1) - s_j` has "
+           f"its largest entry at pair {peak + 1}, is at least half of that from pair "
+           f"{half[0] + 1} to {half[-1] + 1}, and is below 5 % of it at "
+           f"{len(small)} pairs" + (f" (pairs {', '.join(str(i + 1) for i in small)})"
+                                    if 0 < len(small) <= 12 else "")
+           + "; its cosine with a translation of the orbit's delay profile, "
+           f"`-d tau_j / dj`, is {m['translation_cosine']:.3f}"
+           + (f" (the orbit's tau_j changes sign {zero:.2f} pairs from the nearer end)"
+              if zero is not None else "") + ".", "",
+           f"| pair / flagellum | {' | '.join(str(i + 1) for i in range(len(m['shift'])))} |",
+           "| --- " * (len(m["shift"]) + 1) + "|",
+           "| s_j | " + " | ".join(f"{v:+.3f}" for v in m["shift"]) + " |",
+           "| delta tau_j | " + " | ".join(f"{v:+.3f}" for v in m["delay"]) + " | |",
+           "| tau_j (orbit) | " + " | ".join(f"{v:+.3f}" for v in tau) + " | |", ""]
+    return out
+
+
+def _positions_section(docs: Path) -> list[str]:
+    """Every interface guess of the ``positions`` runs: where Newton went, and stability."""
+    data = _positions_data(docs)
+    if not data:
+        return []
+    out = ["## Interface positions, their stability and the unstable mode", "",
+           "From `python benchmarks/chevrons.py positions docs/ N_C DX SEED PAIRS` (orbits "
+           "cached in `.cache/chevrons/`, so a rerun resumes): the simulated chevron, the "
+           "central one (mirror subspace), and plain Newton from a guess re-timed to each "
+           "listed interface (the guess's first domain has `PAIR - 1` pairs). A guess "
+           "converges to some periodic orbit near it, stable or not; the multipliers then "
+           "say which.", ""]
+    for d in data:
+        n_c, s, c = d["n_flagella"], d["simulated"], d["central"]
+        out.append(f"### N_c = {n_c}, dx = {d['dx']:g} (seed {d['seed']})\n")
+        out.append(
+            f"- Simulated chevron: interface at pair {s['chevron_index']} "
+            f"({interface_position(s['tau']):.2f} pairs from the nearer end), omega = "
+            f"{s['omega']:.6f}, closure {s['residuals'][-1]:.1e} after "
+            f"{len(s['residuals']) - 1} Newton steps ({s.get('newton_seconds', 0):.0f} s); "
+            f"leading non-trivial |mu| = {s['leading_abs']:.4f} (argument "
+            f"{s['leading_arg']:+.3f}): {'stable' if s['leading_abs'] < 1 else '**unstable**'}"
+            f"; trivial multiplier 1 to {s['trivial_offset']:.1e}; multipliers "
+            + ", ".join(f"{abs(complex(*m)):.4f}" for m in s["multipliers"]) + " (moduli).")
+        out.append(
+            f"- Central chevron (mirror subspace): interface {interface_position(c['tau']):.2f} "
+            f"pairs from the end, omega = {c['omega']:.6f}, closure {c['residuals'][-1]:.1e}; "
+            f"leading |mu| = {c['leading_abs']:.4f}: "
+            f"{'stable' if c['leading_abs'] < 1 else '**unstable**'}; leading moduli in the "
+            "symmetric subspace " + ", ".join(f"{abs(complex(*m)):.4f}" for m in c["symmetric"])
+            + ", antisymmetric " + ", ".join(f"{abs(complex(*m)):.4f}"
+                                              for m in c["antisymmetric"]) + ".")
+        targets = d.get("targets", {})
+        if targets:
+            out += ["", "| guess: pair (pairs before it) | converged to pair | interface from "
+                    "the nearer end | omega | closure | Newton steps | leading \\|mu\\| | "
+                    "stability |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+            for k in sorted(targets, key=int):
+                r = targets[k]
+                conv = r["residual"] < 1e-8
+                pos = r.get("interface")
+                out.append(
+                    f"| {k} ({int(k) - 1}) | {r['chevron_index'] if conv else '-'} | "
+                    + (f"{pos:.2f}" if conv and pos is not None else "-")
+                    + f" | {r['omega']:.6f} | {r['residual']:.1e} | {r['newton_steps']} | "
+                    + (f"{r['leading_abs']:.4f}" if "leading_abs" in r else "-")
+                    + f" | {_stability(r) if conv else 'no convergence'} |")
+            found: dict[tuple[float, float], list[str]] = {}
+            for k, r in targets.items():
+                if r["residual"] < 1e-8 and r.get("interface") is not None:
+                    key = (round(r["interface"], 1), round(r["omega"], 4))
+                    found.setdefault(key, []).append(k)
+            out += ["", "Distinct orbits found (interface from the nearer end, omega): "
+                    + "; ".join(
+                        f"{pos:.1f} pairs, {om:.4f} ("
+                        + _stability(targets[v[0]]).replace("**", "")
+                        + f", from {len(v)} guess{'es' if len(v) > 1 else ''})"
+                        for (pos, om), v in sorted(found.items())) + ".", ""]
+        out += _mode_lines(d, "central_mode", "The central chevron's unstable (antisymmetric) "
+                           "mode" if c["leading_abs"] > 1 else "The central chevron's leading "
+                           "antisymmetric mode")
+        out += _mode_lines(d, "simulated_mode", "The simulated chevron's leading non-trivial "
+                           "mode")
+    return out
+
+
+def _end_positions(docs: Path) -> list[str]:
+    """Interface distances from the nearer end in the committed reproduction (open chains)."""
+    import collections
+
+    path = docs / "reproduction" / "summary.csv"
+    if not path.exists():
+        return []
+    rows = [r for r in csv.DictReader(path.open()) if r["bc"] == "open"
+            and r["state"] == "chevron" and r["chevron_index"] not in ("", "nan")]
+    out = ["| N_c | chevrons | pairs before the interface, counted from the nearer end: "
+           "samples |", "| --- | --- | --- |"]
+    for n in sorted({int(r["n_flagella"]) for r in rows}):
+        idx = [int(float(r["chevron_index"])) for r in rows if int(r["n_flagella"]) == n]
+        counts = collections.Counter(min(i - 1, n - i) for i in idx)
+        out.append(f"| {n} | {len(idx)} | "
+                   + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())) + " |")
+    return out
+
+
+def _preferred(docs: Path) -> list[str]:
+    return []
+
+
 def render(docs: Path) -> None:
     data = [json.loads(_orbit_path(docs, *spec).read_text()) for spec in ORBITS
             if _orbit_path(docs, *spec).exists()]
@@ -524,11 +686,14 @@ def render(docs: Path) -> None:
     late_path = docs / "finite_data" / "chevron_central_sample.json"
     late = json.loads(late_path.read_text())["text"] if late_path.exists() else None
     missing = [f"N_c = {n}, dx = {dx:g}" for n, dx, seed in ORBITS
-               if not _orbit_path(docs, n, dx, seed).exists()]
+               if not _orbit_path(docs, n, dx, seed).exists()
+               and not _positions_path(docs, n, dx, seed).exists()]
     if missing:
         L += ["Not computed (the run did not finish in the time it had): "
               + "; ".join(missing) + ".", ""]
+    L += _positions_section(docs)
     L += _explanation(data, _rows(docs), late)
+    L += _preferred(docs)
     L += ["## Sensitivity of open N_c = 30 (the Fig. 5b question)", "",
           "Ensembles of 20 samples each (seed 16, one worker, defaults of `metachron ensemble` "
           "but the option shown): `" + ENSEMBLE + "` with `{extra}` from the table; the "
@@ -542,10 +707,6 @@ def render(docs: Path) -> None:
           "it is not varied; dx and the scheme are.", "",
           *table, ""]
     (docs / "chevrons.md").write_text("\n".join(L) + "\n")
-    report = docs / "reproduction" / "report.md"
-    text = report.read_text()
-    if MARK_BEGIN in text:
-        text = text[: text.index(MARK_BEGIN)].rstrip("\n") + "\n"
     section = [MARK_BEGIN, "", "## Open N_c = 30: sensitivity of the chevron positions", "",
                "Why metachron disagrees with Fig. 5b (no central peak): see "
                "[chevrons](../chevrons.md), which also gives the commands. Ensembles of 20 "
@@ -553,7 +714,15 @@ def render(docs: Path) -> None:
                "no variant has a central peak (the one sample with |tau_s| < 0.01 had been "
                "stopped on the unstable central orbit and leaves it when run on, see the "
                "chevrons page):", "", *table, "", MARK_END]
-    report.write_text(text + "\n" + "\n".join(section) + "\n")
+    # the reproduction report appends this file (metachron.reproduce.report.SECTIONS), so a
+    # regenerated report keeps it; the committed report.md gets the same block in place
+    block = "\n".join(section) + "\n"
+    (docs / "reproduction" / "chevron_sensitivity.md").write_text(block)
+    report = docs / "reproduction" / "report.md"
+    text = report.read_text()
+    if MARK_BEGIN in text:
+        text = text[: text.index(MARK_BEGIN)].rstrip("\n") + "\n"
+    report.write_text(text + "\n" + block)
 
 
 if __name__ == "__main__":

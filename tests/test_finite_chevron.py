@@ -12,8 +12,10 @@ from metachron.finite.chevron import (
     ChevronOrbit,
     FlowMap,
     dense_monodromy,
+    floquet_modes,
     floquet_multipliers,
     interface_guess,
+    mode_profile,
     shoot,
     simulated_start,
 )
@@ -183,3 +185,72 @@ def test_parity_split_spectrum_is_the_whole_spectrum(flow: FlowMap,
         assert np.min(np.abs(union - mu)) < 1e-5
     assert abs(even[0] - 1.0) < 2e-4
     assert np.min(np.abs(odd - 1.0)) > 0.05
+
+
+@pytest.fixture(scope="module")
+def symmetric(flow: FlowMap, start: tuple[FloatArray, float]) -> ChevronOrbit:
+    return shoot(flow, *start, mirror=True)
+
+
+def test_floquet_modes_are_eigenvectors_of_the_monodromy(flow: FlowMap,
+                                                         symmetric: ChevronOrbit) -> None:
+    """Each antisymmetric mode v satisfies (d_h Phi) v = mu v to the forward difference's
+    accuracy (1e-5 of |v| = 1), is exactly antisymmetric, and its multiplier is the one
+    :func:`floquet_multipliers` gives (a conjugate pair may come in either order)."""
+    values, modes = floquet_modes(flow, symmetric, 4, parity=-1)
+    plain = floquet_multipliers(flow, symmetric, 4, parity=-1)
+    assert max(np.min(np.abs(plain - mu)) for mu in values) < 1e-10
+    base = flow(symmetric.h0, symmetric.period)
+    for mu, v in zip(values, modes.T, strict=True):
+        vv = v.reshape(flow.shape)
+        assert np.array_equal(vv, -vv[::-1])
+        image = (flow.jvp(symmetric.h0, symmetric.period, base, vv.real)
+                 + 1j * flow.jvp(symmetric.h0, symmetric.period, base, vv.imag))
+        assert np.linalg.norm(image - mu * vv) < 1e-5
+
+
+def test_mode_profile_of_an_antisymmetric_mode(flow: FlowMap, symmetric: ChevronOrbit) -> None:
+    """On the mirror-symmetric N_c = 6 chevron the leading antisymmetric mode (a complex pair,
+    |mu| = 0.866; its real part) re-times the flagella antisymmetrically, s_j = -s_(7-j), to
+    1e-8 (measured 4e-10), so its delay change is mirror-symmetric, delta tau_j =
+    delta tau_(6-j), to 1e-8: it does not change sign across the interface."""
+    values, modes = floquet_modes(flow, symmetric, 2, parity=-1)
+    assert abs(abs(values[0]) - 0.866) < 1e-3
+    prof = mode_profile(flow, symmetric, modes[:, 0].real, values[0])
+    assert np.max(np.abs(prof.shift)) == pytest.approx(1.0)
+    np.testing.assert_allclose(prof.shift, -prof.shift[::-1], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(prof.delay, prof.delay[::-1], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(prof.delay, np.diff(prof.shift) * np.sign(prof.delay[0]
+                                                                         / np.diff(prof.shift)[0]))
+    assert 0.0 < prof.timing_fraction < 0.2  # mostly a change of shape (measured 0.072)
+
+
+def test_mode_profile_of_the_trivial_mode_is_a_uniform_time_shift(
+        flow: FlowMap, symmetric: ChevronOrbit) -> None:
+    """The trivial multiplier's mode is the orbit's velocity: every flagellum shifted by the
+    same time (s_j = 1 to 1e-4), no delay changes, and the shifts explain it all (to 1e-5)."""
+    values, modes = floquet_modes(flow, symmetric, 1, parity=1)
+    assert abs(values[0] - 1.0) < 2e-4
+    prof = mode_profile(flow, symmetric, modes[:, 0].real, values[0])
+    np.testing.assert_allclose(np.abs(prof.shift), 1.0, atol=1e-4)
+    assert np.max(np.abs(np.diff(prof.shift))) < 1e-4
+    assert prof.timing_fraction > 1 - 1e-5
+
+
+def test_looser_arnoldi_gives_the_same_multipliers(flow: FlowMap, orbit: ChevronOrbit) -> None:
+    """ARPACK tolerance 1e-6 with 40 vectors (the benchmark's positions runs): the 8 leading
+    moduli equal those of the default (1e-10, 20 vectors) to 1e-6."""
+    tight = floquet_multipliers(flow, orbit, 8)
+    loose = floquet_multipliers(flow, orbit, 8, ncv=40, tol=1e-6)
+    np.testing.assert_allclose(np.abs(loose), np.abs(tight), rtol=0, atol=1e-6)
+
+
+def test_mode_inputs_are_refused(flow: FlowMap, symmetric: ChevronOrbit) -> None:
+    with pytest.raises(ParameterError, match="tol"):
+        floquet_modes(flow, symmetric, 2, tol=0.5)
+    with pytest.raises(ParameterError, match="parity"):
+        floquet_modes(flow, symmetric, 2, parity=2)
+    with pytest.raises(ParameterError, match="count"):
+        floquet_modes(flow, symmetric, 0)
+    with pytest.raises(ParameterError, match="mode"):
+        mode_profile(flow, symmetric, np.zeros(flow.shape), 1.0)

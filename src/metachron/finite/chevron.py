@@ -275,7 +275,8 @@ def shoot(
 
 
 def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
-                        ncv: int | None = None, parity: int = 0) -> np.ndarray:
+                        ncv: int | None = None, parity: int = 0,
+                        tol: float = 1e-10) -> np.ndarray:
     """The ``count`` Floquet multipliers of largest modulus, by Arnoldi (ARPACK ``eigs``)
     on forward-difference products with the monodromy ``d_h Phi(h0, T)``; sorted by modulus,
     largest first (complex array). One of them is the trivial multiplier ``1``.
@@ -283,12 +284,15 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
     ``parity = +1`` or ``-1`` restricts the perturbations to the mirror-symmetric
     (``v_j = v_(N_c + 1 - j)``) or antisymmetric subspace; on a mirror-symmetric orbit the
     monodromy commutes with the mirror, so the spectrum is the union of the two (the trivial
-    multiplier is in the symmetric part)."""
-    return floquet_modes(flow, orbit, count, ncv, parity, vectors=False)[0]
+    multiplier is in the symmetric part). ``tol`` is ARPACK's relative accuracy of the
+    multipliers (the forward difference itself is good to about 1e-5, so 1e-6 loses nothing
+    that the products resolve, with fewer products where multipliers crowd near 1)."""
+    return floquet_modes(flow, orbit, count, ncv, parity, vectors=False, tol=tol)[0]
 
 
 def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int | None = None,
-                  parity: int = 0, vectors: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                  parity: int = 0, vectors: bool = True,
+                  tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
     """:func:`floquet_multipliers` and their eigenvectors (Floquet modes at the section).
 
     Returns
@@ -297,7 +301,7 @@ def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int |
         The multipliers, largest modulus first, and the modes as the columns of a complex
         ``(N_c n, count)`` array in the same order (unit norm; an empty array without
         ``vectors``). ``parity`` as in :func:`floquet_multipliers`: with ``+1`` or ``-1``
-        every mode is exactly mirror-symmetric or antisymmetric.
+        every mode is exactly mirror-symmetric or antisymmetric. ``tol`` as there.
     """
     from scipy.sparse.linalg import LinearOperator, eigs
 
@@ -307,6 +311,8 @@ def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int |
         raise ParameterError("count", count, f"1 <= count <= {size - 2}")
     if parity not in (-1, 0, 1):
         raise ParameterError("parity", parity, "-1, 0 or +1")
+    if not 0.0 <= tol < 1e-2:
+        raise ParameterError("tol", tol, "0 <= tol < 1e-2")
     base = flow(orbit.h0, orbit.period)
 
     def project(v: FloatArray) -> FloatArray:
@@ -321,10 +327,10 @@ def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int |
     rng = np.random.default_rng(np.random.SeedSequence(16))
     v0 = rng.standard_normal(size)
     if not vectors:
-        values = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10, v0=v0,
+        values = eigs(op, k=count, which="LM", ncv=ncv, tol=tol, v0=v0,
                       return_eigenvectors=False)
         return np.asarray(values[np.argsort(-np.abs(values))]), np.empty((size, 0))
-    values, modes = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10, v0=v0)
+    values, modes = eigs(op, k=count, which="LM", ncv=ncv, tol=tol, v0=v0)
     order = np.argsort(-np.abs(values))
     modes = modes[:, order]
     if parity:
