@@ -478,8 +478,13 @@ def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
     small = np.flatnonzero(np.abs(delay) < 0.05 * np.abs(delay[peak]))
     tau = np.asarray(d["central" if key == "central_mode" else "simulated"]["tau"])
     zero = interface_position(tau)
-    kind = ("real" if abs(mu.imag) < 1e-9 else "complex (its real part)")
-    out = [f"**{what}** (multiplier {abs(mu):.4f}, {kind}): {100 * m['timing_fraction']:.1f} % "
+    if abs(mu.imag) > 1e-9:
+        return [f"**{what}** (multiplier {abs(mu):.4f}, complex, argument "
+                f"{np.angle(mu):+.3f}): only {100 * m['timing_fraction']:.1f} % of its real part "
+                "(squared norm over one period) is a re-timing of the flagella; it changes the "
+                "waveforms' shape, most at flagellum "
+                f"{int(np.argmax(np.abs(m['shift']))) + 1}, rather than the delays.", ""]
+    out = [f"**{what}** (multiplier {abs(mu):.4f}, real): {100 * m['timing_fraction']:.1f} % "
            "of it (squared norm over one period) is a re-timing of the flagella, "
            "`delta h_j = s_j dh_j/dt`. The delay change `delta tau_j = s_(j+1) - s_j` has "
            f"its largest entry at pair {peak + 1}, is at least half of that from pair "
@@ -517,7 +522,7 @@ def _positions_section(docs: Path) -> list[str]:
             f"- Simulated chevron: interface at pair {s['chevron_index']} "
             f"({interface_position(s['tau']):.2f} pairs from the nearer end), omega = "
             f"{s['omega']:.6f}, closure {s['residuals'][-1]:.1e} after "
-            f"{len(s['residuals']) - 1} Newton steps ({s.get('newton_seconds', 0):.0f} s); "
+            f"{len(s['residuals']) - 1} Newton steps ({s.get('newton_seconds', 0):.1f} s); "
             f"leading non-trivial |mu| = {s['leading_abs']:.4f} (argument "
             f"{s['leading_arg']:+.3f}): {'stable' if s['leading_abs'] < 1 else '**unstable**'}"
             f"; trivial multiplier 1 to {s['trivial_offset']:.1e}; multipliers "
@@ -583,8 +588,99 @@ def _end_positions(docs: Path) -> list[str]:
     return out
 
 
+def _end_layer(tau: Any) -> tuple[float, int, float, float]:
+    """The delays at an open end (``tau`` from that end, either sign): the e-folding length
+    in pairs of the rise of ``|tau_j|`` over the first four pairs (successive differences
+    shrink by a factor ``exp(-1 / l)``), the pair of the first maximum of ``|tau_j|``, and
+    ``|tau_1|`` and that maximum."""
+    a = np.abs(np.asarray(tau, dtype=float))
+    d = np.diff(a[:4])
+    length = float(-1.0 / np.log(np.mean(d[1:] / d[:-1])))
+    first = next((j for j in range(1, a.size - 1) if a[j + 1] < a[j]), a.size - 1)
+    return length, first + 1, float(a[0]), float(a[first])
+
+
+def _lobes(tau: Any) -> tuple[float, float, float]:
+    """Where ``tau_j`` changes sign (1-based pair, interpolated) and how far from there the
+    largest ``|tau_j|`` of each domain is (pairs)."""
+    tau = np.asarray(tau, dtype=float)
+    j = int(np.flatnonzero(np.diff(np.sign(tau)) != 0)[0])
+    x = j + 1 + float(tau[j] / (tau[j] - tau[j + 1]))
+    left = int(np.argmax(np.abs(tau[: j + 1]))) + 1
+    right = j + 2 + int(np.argmax(np.abs(tau[j + 1:])))
+    return x, x - left, right - x
+
+
 def _preferred(docs: Path) -> list[str]:
-    return []
+    """Item by item what the orbits measure about the preferred positions, then the
+    conjecture that would explain them."""
+    data = _positions_data(docs)
+    if not data:
+        return []
+    out = ["## The preferred positions (8, 21, 34 pairs from an end): measured, and a "
+           "conjecture", "",
+           "**Measured in the committed reproduction** (docs/reproduction/summary.csv, open "
+           "chains, 100 samples per N_c): the interface of every chevron, as the number of "
+           "pairs before it counted from the nearer end.", "", *_end_positions(docs), "",
+           "**Measured on the orbits** (dx = 0.3):", ""]
+    for d in data:
+        s, c = d["simulated"], d["central"]
+        sim = np.asarray(s["tau"])
+        x = _lobes(sim)[0]
+        far = sim[::-1] if x < sim.size / 2 else sim  # the end away from the interface
+        length, first, end, top = _end_layer(far)
+        cx, cl, _ = _lobes(c["tau"])
+        out.append(
+            f"- N_c = {d['n_flagella']}: at the open end away from the interface of the "
+            f"simulated chevron, |tau_j| rises from {end:.4f} at the end pair with an "
+            f"e-folding length of {length:.1f} pairs, to a first maximum {top:.4f} at pair "
+            f"{first} from the end. The central chevron's delays change sign at pair "
+            f"{cx:.2f} and have their largest |tau_j| {cl:.1f} pairs from there on each side; "
+            f"the central chevron is {'stable' if c['leading_abs'] < 1 else 'unstable'} "
+            f"(|mu| = {c['leading_abs']:.4f}).")
+        targets = d.get("targets", {})
+        stable = sorted({round(r["interface"], 1) for r in targets.values()
+                         if r["residual"] < 1e-8 and r.get("interface") is not None
+                         and r.get("leading_abs", 2.0) < 1})
+        unstable = sorted({round(r["interface"], 1) for r in targets.values()
+                           if r["residual"] < 1e-8 and r.get("interface") is not None
+                           and r.get("leading_abs", 0.0) >= 1})
+        if targets:
+            out[-1] += (f" From {len(targets)} interface guesses Newton found stable chevrons "
+                        "with the interface " + (", ".join(f"{v:.1f}" for v in stable) or
+                                                 "nowhere")
+                        + " pairs from the nearer end, and unstable ones at "
+                        + (", ".join(f"{v:.1f}" for v in unstable) or "none") + ".")
+    cm = next((d for d in data if d["n_flagella"] == 30 and "central_mode" in d), None)
+    if cm is not None:
+        m = cm["central_mode"]
+        out.append(
+            f"- The unstable mode of the central N_c = 30 chevron (multiplier "
+            f"{abs(complex(*m['multiplier'])):.4f}) is {100 * m['timing_fraction']:.1f} % a "
+            "re-timing of the flagella: the left half retarded and the right half advanced "
+            "(s_j antisymmetric, table above), so every delay near the centre grows by one "
+            "sign (delta tau_j > 0, peaked at the interface, near 0 within five pairs of "
+            "either end). Since tau_j falls through 0 at the interface, this moves the sign "
+            "change toward one end: the mode is a translation of the interface (cosine "
+            f"{m['translation_cosine']:.2f} with `-d tau_j / dj`; the rest is a broadening). "
+            "Its mirror image moves it to the other end.")
+    out += ["",
+            "**Conjecture** (not derived here; what the numbers above suggest): an interface "
+            "is a localised structure of the delay profile, with lobes of |tau_j| about 9 "
+            "pairs to either side of its sign change, and an open end is a boundary layer in "
+            "which |tau_j| relaxes to the domain's value over a few pairs with an overshoot. "
+            "The interface feels the end through the overlap of its lobe with that layer. At "
+            "about 8 pairs from the end its lobe sits on the end's overshoot, and that "
+            "position is stable (N_c = 30 and 50); at the centre of a 30-chain both lobes "
+            "lie only 6 pairs from an end, on the falling side of the layers, and the orbit "
+            "is a saddle whose unstable direction is the translation measured above. Longer "
+            "chains have room for a second and a third locking distance, so that the "
+            "interface finds further stable positions (21 pairs, and 34 in N_c = 70, the "
+            "centre there), as a kink with an oscillating tail is pinned at several "
+            "distances from a wall. The spacing of these distances (13 pairs) has not been "
+            "computed from the orbits' tails, and the mechanism is not derived from Eq. (1).",
+            ""]
+    return out
 
 
 def render(docs: Path) -> None:
