@@ -8,6 +8,7 @@ Usage::
     python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
     python benchmarks/chevrons.py scan docs/ 30 0.3 1     # Newton from every interface pair
     python benchmarks/chevrons.py positions docs/ 50 0.3 1 2,3,4  # Newton from these pairs
+    python benchmarks/chevrons.py profile docs/ 30,50,100 # where an orbit's time goes
     python benchmarks/chevrons.py render docs/            # rewrite the page from the data
 
 ``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
@@ -267,6 +268,37 @@ def scan(docs: Path, n_c: int, dx: float, seed: int) -> None:
         path.write_text(json.dumps(rows, indent=1) + "\n")
 
 
+def profile(docs: Path, sizes: list[int]) -> None:
+    """Where the time of an orbit goes, for each N_c in ``sizes`` (dx = 0.3, seed 1, the
+    cached orbits): one map evaluation (the unit of every Newton and Arnoldi product, best
+    of 3), Newton's evaluations and GMRES iterations (from the cache), and the products
+    that Arnoldi needs for the 8 leading multipliers with ARPACK's defaults here (tolerance
+    1e-10, 20 vectors) and with :data:`ARNOLDI`. Writes ``chevron_profile.json``."""
+    path = docs / "finite_data" / "chevron_profile.json"
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    for n_c in sizes:
+        if str(n_c) in data:
+            continue
+        flow, orbit, _ = _base_orbits(n_c, 0.3, 1)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            flow(orbit.h0, orbit.period)
+            times.append(time.perf_counter() - t0)
+        rec: dict[str, Any] = {"unknowns": int(np.prod(flow.shape)), "map_seconds": min(times),
+                               "newton_evaluations": orbit.evaluations,
+                               "newton_seconds": orbit.seconds,
+                               "gmres_iterations": list(orbit.gmres_iterations)}
+        for name, kw in (("default", {"tol": 1e-10, "ncv": 20}), ("positions", ARNOLDI)):
+            e0, t0 = flow.evaluations, time.perf_counter()
+            mu = floquet_multipliers(flow, orbit, 8, **kw)
+            rec[name] = {**kw, "evaluations": flow.evaluations - e0,
+                         "seconds": time.perf_counter() - t0,
+                         "moduli": [float(abs(m)) for m in mu]}
+        data[str(n_c)] = rec
+        path.write_text(json.dumps(data, indent=1) + "\n")
+
+
 def orbits(docs: Path, specs: tuple[tuple[int, float, int], ...] = ORBITS) -> None:
     for spec in specs:
         _orbit_path(docs, *spec).write_text(json.dumps(compute_orbit(*spec), indent=1) + "\n")
@@ -451,8 +483,10 @@ def _positions_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
 
 
 def _positions_data(docs: Path) -> list[dict[str, Any]]:
-    return [json.loads(_positions_path(docs, *spec).read_text()) for spec in POSITIONS
+    """The position runs that have got as far as the central chevron."""
+    data = [json.loads(_positions_path(docs, *spec).read_text()) for spec in POSITIONS
             if _positions_path(docs, *spec).exists()]
+    return [d for d in data if "central" in d]
 
 
 def _stability(rec: dict[str, Any]) -> str:
@@ -611,6 +645,36 @@ def _lobes(tau: Any) -> tuple[float, float, float]:
     return x, x - left, right - x
 
 
+def _profile_lines(docs: Path) -> list[str]:
+    path = docs / "finite_data" / "chevron_profile.json"
+    if not path.exists():
+        return []
+    data = json.loads(path.read_text())
+    out = ["**Cost** (`python benchmarks/chevrons.py profile docs/ 30,50,100`; the 2-core VM, "
+           "shared with other jobs, so the seconds are upper bounds and the counts are what "
+           "carries over): every Newton and Arnoldi product is one evaluation of the map "
+           f"(`{STEPS}` sbdf2 steps of the whole chain).", "",
+           "| N_c | unknowns | one map evaluation (s) | Newton: evaluations, GMRES iterations "
+           "per step | Arnoldi, tol 1e-10 and 20 vectors: products, s | tol 1e-6 and 40 "
+           "vectors: products, s | largest change of the 8 moduli |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for n, r in sorted(data.items(), key=lambda kv: int(kv[0])):
+        a, b = r["default"], r["positions"]
+        diff = max(abs(x - y) for x, y in zip(a["moduli"], b["moduli"], strict=True))
+        out.append(f"| {n} | {r['unknowns']} | {r['map_seconds']:.4f} | "
+                   f"{r['newton_evaluations']}, {' '.join(map(str, r['gmres_iterations']))} | "
+                   f"{a['evaluations']}, {a['seconds']:.0f} | {b['evaluations']}, "
+                   f"{b['seconds']:.0f} | {diff:.1e} |")
+    out += ["", "Arnoldi is the larger cost: with several multipliers within a few 1e-2 of "
+            "the unit circle (a long chain's slow modes) ARPACK's default restarts often, "
+            "and a larger basis with a tolerance at the products' own accuracy (1e-5) cuts "
+            "the products without changing the moduli beyond 1e-6. The `positions` runs use "
+            "it. Newton's late steps need many GMRES iterations for the same reason "
+            "(`J - I` is nearly singular along the slow modes); no preconditioner is used.",
+            ""]
+    return out
+
+
 def _preferred(docs: Path) -> list[str]:
     """Item by item what the orbits measure about the preferred positions, then the
     conjecture that would explain them."""
@@ -707,7 +771,12 @@ def render(docs: Path) -> None:
          "4.6e-11); the trivial multiplier is 1 to 1.1e-4 at 200 steps per period and 2.7e-5 "
          "at 400 (a factor 4.0, the scheme's order); the 7 leading Arnoldi multipliers "
          "equal the eigenvalues of the whole 240 x 240 monodromy, built column by column, "
-         "to 1e-5.", "",
+         "to 1e-5. The modes (eigenvectors, `floquet_modes`) are read as a re-timing of the "
+         "flagella, `delta h_j = s_j dh_j/dt` fitted over one period, and the change "
+         "`delta tau_j = s_(j+1) - s_j` of the delays that it makes (`mode_profile`; on the "
+         "N_c = 6 chevron an antisymmetric mode gives antisymmetric s_j to 1e-8 and the "
+         "trivial mode a uniform shift to 1e-4, tests/test_finite_chevron.py).", "",
+         *_profile_lines(docs),
          "## The chevron orbits", ""]
     for d in data:
         s, c = d["simulated"], d["central"]
@@ -835,6 +904,8 @@ if __name__ == "__main__":
         split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "central":
         central_samples(target, Path(sys.argv[3]))
+    elif mode == "profile":
+        profile(target, [int(n) for n in sys.argv[3].split(",")])
     elif mode == "positions":
         positions(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]),
                   [int(t) for t in sys.argv[6].split(",")])

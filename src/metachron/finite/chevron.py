@@ -15,7 +15,9 @@ GMRES on matrix-free products: ``d_h Phi v`` by a forward difference of ``Phi`` 
 ``d_T Phi`` by one more (:func:`shoot`). The Floquet multipliers are the eigenvalues of the
 monodromy ``d_h Phi``; the leading ones come from Arnoldi (ARPACK ``eigs``) on the same
 matrix-free products (:func:`floquet_multipliers`), and one of them is the trivial ``1``
-(time shift along the orbit).
+(time shift along the orbit). Their eigenvectors (:func:`floquet_modes`) are read as a
+re-timing of each flagellum and the change of the delays ``tau_j`` of Eq. (5) that it makes
+(:func:`mode_profile`): the unstable mode of a central chevron is how its interface moves.
 
 Start from a simulated chevron (:func:`simulated_start`), or from a constructed guess with the
 interface at a chosen pair (:func:`interface_guess`), which re-times each flagellum of a known
