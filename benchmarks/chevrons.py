@@ -15,7 +15,7 @@ Usage::
 or the ones named); ``sensitivity`` reads the
 ensemble folders ``DIR/NAME`` made by the commands in :data:`VARIANTS` and writes
 ``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and
-``docs/reproduction/chevron_sensitivity.md``, the section that ``metachron reproduce`` appends
+``docs/reproduction/chevron_sensitivity.txt``, the section that ``metachron reproduce`` appends
 to ``report.md`` (and that ``render`` puts between its markers in the committed one). Every
 number in the page comes from this script.
 """
@@ -882,7 +882,7 @@ def render(docs: Path) -> None:
     # the reproduction report appends this file (metachron.reproduce.report.SECTIONS), so a
     # regenerated report keeps it; the committed report.md gets the same block in place
     block = "\n".join(section) + "\n"
-    (docs / "reproduction" / "chevron_sensitivity.md").write_text(block)
+    (docs / "reproduction" / "chevron_sensitivity.txt").write_text(block)
     report = docs / "reproduction" / "report.md"
     text = report.read_text()
     if MARK_BEGIN in text:

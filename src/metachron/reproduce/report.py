@@ -29,8 +29,9 @@ OMEGA_SYNC_PAPER = 5.4
 REL_TOL = 0.05
 #: Sections appended to the report, in this order, when a file of that name is in the output
 #: folder: markdown written by another tool (the open N_c = 30 sensitivity table,
-#: ``benchmarks/chevrons.py``), kept verbatim so that a regenerated report keeps it.
-SECTIONS: tuple[str, ...] = ("chevron_sensitivity.md",)
+#: ``benchmarks/chevrons.py``), kept verbatim so that a regenerated report keeps it (``.txt``
+#: like the captions, so that a docs build does not take it for a page).
+SECTIONS: tuple[str, ...] = ("chevron_sensitivity.txt",)
 
 
 @dataclasses.dataclass
