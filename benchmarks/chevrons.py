@@ -178,9 +178,10 @@ def _profile_record(flow: FlowMap, orbit: ChevronOrbit, parity: int) -> dict[str
 
 def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) -> None:
     """Plain Newton from a re-timed guess at each interface pair in ``targets``, the
-    multipliers of every orbit found, and the central chevron's split spectrum and unstable
-    mode; written after every item to ``chevron_positions_N_DX_SEED.json`` (a rerun skips
-    the items already there)."""
+    multipliers of every orbit found (copied, with ``same_as``, when Newton lands on an orbit
+    found before: the same interface pair, omega within 1e-4 and delays within 1e-3), and the
+    central chevron's split spectrum and unstable mode; written after every item to
+    ``chevron_positions_N_DX_SEED.json`` (a rerun skips the items already there)."""
     path = docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
     data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
     data.update({"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS,
@@ -219,7 +220,14 @@ def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) ->
                   "omega": new.omega, "residual": new.residual,
                   "newton_steps": len(new.gmres_iterations), "tau": new.tau.tolist(),
                   "interface": new.interface}
-        if new.residual < 1e-8:
+        same = next((k for k, r in found.items() if "multipliers" in r
+                     and r["chevron_index"] == new.chevron_index
+                     and abs(r["omega"] - new.omega) < 1e-4
+                     and np.max(np.abs(np.asarray(r["tau"]) - new.tau)) < 1e-3), None)
+        if new.residual < 1e-8 and same is not None:  # an orbit found before: its multipliers
+            record.update({k: found[same][k] for k in ("multipliers", "leading_abs",
+                                                       "leading_arg")}, same_as=same)
+        elif new.residual < 1e-8:
             mu = floquet_multipliers(flow, new, 8, **ARNOLDI)
             lead = leading_nontrivial(mu)
             record.update({"multipliers": [[float(m.real), float(m.imag)] for m in mu],
