@@ -498,8 +498,15 @@ def _positions_data(docs: Path) -> list[dict[str, Any]]:
 
 
 def _stability(rec: dict[str, Any]) -> str:
+    """``stable``, ``unstable`` or ``neutral``: the leading non-trivial ``|mu|`` against 1,
+    where ``neutral`` means within three times the trivial multiplier's own offset from 1
+    (the discrete map's error, about 1e-4 at 300 steps; 1e-4 at least)."""
     if "leading_abs" not in rec:
         return "not computed"
+    mu = np.array([complex(*m) for m in rec["multipliers"]])
+    band = max(3.0 * float(np.min(np.abs(mu - 1.0))), 1e-4)
+    if abs(rec["leading_abs"] - 1.0) < band:
+        return f"neutral (within {band:.0e} of 1)"
     return "stable" if rec["leading_abs"] < 1 else "**unstable**"
 
 
@@ -566,14 +573,14 @@ def _positions_section(docs: Path) -> list[str]:
             f"{s['omega']:.6f}, closure {s['residuals'][-1]:.1e} after "
             f"{len(s['residuals']) - 1} Newton steps ({s.get('newton_seconds', 0):.1f} s); "
             f"leading non-trivial |mu| = {s['leading_abs']:.4f} (argument "
-            f"{s['leading_arg']:+.3f}): {'stable' if s['leading_abs'] < 1 else '**unstable**'}"
+            f"{s['leading_arg']:+.3f}): {_stability(s)}"
             f"; trivial multiplier 1 to {s['trivial_offset']:.1e}; multipliers "
             + ", ".join(f"{abs(complex(*m)):.4f}" for m in s["multipliers"]) + " (moduli).")
         out.append(
             f"- Central chevron (mirror subspace): interface {interface_position(c['tau']):.2f} "
             f"pairs from the end, omega = {c['omega']:.6f}, closure {c['residuals'][-1]:.1e}; "
             f"leading |mu| = {c['leading_abs']:.4f}: "
-            f"{'stable' if c['leading_abs'] < 1 else '**unstable**'}; leading moduli in the "
+            f"{_stability(c)}; leading moduli in the "
             "symmetric subspace " + ", ".join(f"{abs(complex(*m)):.4f}" for m in c["symmetric"])
             + ", antisymmetric " + ", ".join(f"{abs(complex(*m)):.4f}"
                                               for m in c["antisymmetric"]) + ".")
@@ -591,7 +598,9 @@ def _positions_section(docs: Path) -> list[str]:
                     + (f"{pos:.2f}" if conv and pos is not None else "-")
                     + f" | {r['omega']:.6f} | {r['residual']:.1e} | {r['newton_steps']} | "
                     + (f"{r['leading_abs']:.4f}" if "leading_abs" in r else "-")
-                    + f" | {_stability(r) if conv else 'no convergence'} |")
+                    + f" | {_stability(r) if conv else 'no convergence'}"
+                    + (f" (the orbit of guess {r['same_as']})" if "same_as" in r else "")
+                    + " |")
             found: dict[tuple[float, float], list[str]] = {}
             for k, r in targets.items():
                 if r["residual"] < 1e-8 and r.get("interface") is not None:
@@ -708,21 +717,29 @@ def _preferred(docs: Path) -> list[str]:
             f"e-folding length of {length:.1f} pairs, to a first maximum {top:.4f} at pair "
             f"{first} from the end. The central chevron's delays change sign at pair "
             f"{cx:.2f} and have their largest |tau_j| {cl:.1f} pairs from there on each side; "
-            f"the central chevron is {'stable' if c['leading_abs'] < 1 else 'unstable'} "
+            f"the central chevron is {_stability(c).replace('**', '')} "
             f"(|mu| = {c['leading_abs']:.4f}).")
         targets = d.get("targets", {})
         stable = sorted({round(r["interface"], 1) for r in targets.values()
                          if r["residual"] < 1e-8 and r.get("interface") is not None
-                         and r.get("leading_abs", 2.0) < 1})
+                         and _stability(r) == "stable"})
         unstable = sorted({round(r["interface"], 1) for r in targets.values()
                            if r["residual"] < 1e-8 and r.get("interface") is not None
-                           and r.get("leading_abs", 0.0) >= 1})
+                           and _stability(r) == "**unstable**"})
+        neutral = sorted({round(r["interface"], 1) for r in targets.values()
+                          if r["residual"] < 1e-8 and r.get("interface") is not None
+                          and _stability(r).startswith("neutral")})
+        out[-1] += (f" The simulated chevron (interface {_lobes(sim)[0]:.2f} from the left "
+                    f"end) is {_stability(s).replace('**', '')} (|mu| = "
+                    f"{s['leading_abs']:.4f}).")
         if targets:
             out[-1] += (f" From {len(targets)} interface guesses Newton found stable chevrons "
                         "with the interface " + (", ".join(f"{v:.1f}" for v in stable) or
                                                  "nowhere")
-                        + " pairs from the nearer end, and unstable ones at "
-                        + (", ".join(f"{v:.1f}" for v in unstable) or "none") + ".")
+                        + " pairs from the nearer end, unstable ones at "
+                        + (", ".join(f"{v:.1f}" for v in unstable) or "none")
+                        + ", neutral ones at " + (", ".join(f"{v:.1f}" for v in neutral)
+                                                  or "none") + ".")
     cm = next((d for d in data if d["n_flagella"] == 30 and "central_mode" in d), None)
     if cm is not None:
         m = cm["central_mode"]
