@@ -254,3 +254,21 @@ def test_mode_inputs_are_refused(flow: FlowMap, symmetric: ChevronOrbit) -> None
         floquet_modes(flow, symmetric, 0)
     with pytest.raises(ParameterError, match="mode"):
         mode_profile(flow, symmetric, np.zeros(flow.shape), 1.0)
+
+
+def test_a_diverged_newton_step_returns_the_last_iterate(
+        flow: FlowMap, start: tuple[FloatArray, float], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A linear solve that returns NaN (as a far guess once did at N_c = 50) ends Newton with
+    the residual inf and the last finite iterate, instead of a NaN period downstream."""
+    import scipy.sparse.linalg
+
+    def bad(op: object, rhs: FloatArray, **_: object) -> tuple[FloatArray, int]:
+        return np.full(rhs.shape, np.nan), 0
+
+    monkeypatch.setattr(scipy.sparse.linalg, "gmres", bad)
+    out = shoot(flow, *start)
+    assert out.residuals[-1] == np.inf
+    assert len(out.residuals) == 2
+    assert out.residuals[0] > 1e-3
+    assert np.array_equal(out.h0, start[0])
+    assert out.period == start[1]

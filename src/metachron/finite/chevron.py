@@ -216,7 +216,9 @@ def shoot(
     -------
     ChevronOrbit
         ``residuals`` shows the convergence; a run that did not reach ``tol`` is returned as
-        it stands (check :attr:`ChevronOrbit.residual`).
+        it stands (check :attr:`ChevronOrbit.residual`). A Newton step that is not finite,
+        gives a period <= 0, or makes the map blow up ends the iteration: the last finite
+        iterate is returned with the residual ``inf``.
     """
     from scipy.sparse.linalg import LinearOperator, gmres
 
@@ -233,11 +235,14 @@ def shoot(
     period = float(period0)
     residuals: list[float] = []
     iterations: list[int] = []
+    last = (h, period)
     for _ in range(max_newton + 1):
         base = flow(h, period)
         res = (base - h).ravel()
         scale = float(np.max(np.abs(h)))
         residuals.append(float(np.max(np.abs(res))) / scale)
+        if not math.isfinite(residuals[-1]):
+            break
         if residuals[-1] < tol or len(iterations) == max_newton:
             break
         f = flow.velocity(h).ravel()
@@ -264,10 +269,18 @@ def shoot(
                             restart=gmres_restart, maxiter=gmres_maxiter,
                             callback=callback, callback_type="pr_norm")
         iterations.append(count[0])
+        if not (np.all(np.isfinite(step)) and period + float(step[size]) > 0):
+            last = (h, period)  # a diverged step: keep this iterate, not converged
+            residuals.append(math.inf)
+            break
+        last = (h, period)
         h = h + step[:size].reshape(shape)
         if mirror:
             h = 0.5 * (h + h[::-1])
         period = period + float(step[size])
+    if not math.isfinite(residuals[-1]):  # the map blew up from the last step: undo it
+        h, period = last
+        residuals[-1] = math.inf
     frames = flow(h, period, record=True)
     tau = orbit_delays(flow, frames, period)
     omega = 2.0 * math.pi / period
