@@ -740,6 +740,27 @@ def _preferred(docs: Path) -> list[str]:
                         + (", ".join(f"{v:.1f}" for v in unstable) or "none")
                         + ", neutral ones at " + (", ".join(f"{v:.1f}" for v in neutral)
                                                   or "none") + ".")
+    out += ["", "The interface's own mode: for each orbit, its leading mode among those that "
+            "move the interface (for the central chevrons the leading antisymmetric mode; for "
+            "the simulated ones the leading non-trivial mode, where that is real), with the "
+            "share of it that is a re-timing of the flagella and its cosine with a translation "
+            "of the delay profile:", "",
+            "| N_c | orbit | interface: pairs from the two ends | multiplier | growth per "
+            "unit time | re-timing share | cosine with a translation |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for d in data:
+        for key, orbit_key, name in (("central_mode", "central", "central"),
+                                     ("simulated_mode", "simulated", "simulated")):
+            m = d.get(key)
+            if m is None or abs(m["multiplier"][1]) > 1e-9:
+                continue
+            x = _lobes(d[orbit_key]["tau"])[0]
+            mu = abs(complex(*m["multiplier"]))
+            rate = np.log(mu) * d[orbit_key]["omega"] / (2 * np.pi)
+            out.append(f"| {d['n_flagella']} | {name} | {min(x, d['n_flagella'] - x):.1f}, "
+                       f"{max(x, d['n_flagella'] - x):.1f} | {mu:.5f} | {rate:+.1e} | "
+                       f"{100 * m['timing_fraction']:.1f} % | "
+                       f"{m['translation_cosine']:.2f} |")
     cm = next((d for d in data if d["n_flagella"] == 30 and "central_mode" in d), None)
     if cm is not None:
         m = cm["central_mode"]
@@ -754,20 +775,36 @@ def _preferred(docs: Path) -> list[str]:
             f"{m['translation_cosine']:.2f} with `-d tau_j / dj`; the rest is a broadening). "
             "Its mirror image moves it to the other end.")
     out += ["",
-            "**Conjecture** (not derived here; what the numbers above suggest): an interface "
-            "is a localised structure of the delay profile, with lobes of |tau_j| about 9 "
-            "pairs to either side of its sign change, and an open end is a boundary layer in "
-            "which |tau_j| relaxes to the domain's value over a few pairs with an overshoot. "
-            "The interface feels the end through the overlap of its lobe with that layer. At "
-            "about 8 pairs from the end its lobe sits on the end's overshoot, and that "
-            "position is stable (N_c = 30 and 50); at the centre of a 30-chain both lobes "
-            "lie only 6 pairs from an end, on the falling side of the layers, and the orbit "
-            "is a saddle whose unstable direction is the translation measured above. Longer "
-            "chains have room for a second and a third locking distance, so that the "
-            "interface finds further stable positions (21 pairs, and 34 in N_c = 70, the "
-            "centre there), as a kink with an oscillating tail is pinned at several "
-            "distances from a wall. The spacing of these distances (13 pairs) has not been "
-            "computed from the orbits' tails, and the mechanism is not derived from Eq. (1).",
+            "**What this says.** The interface is a localised structure of the delay profile "
+            "(lobes of |tau_j| about 8-9 pairs either side of its sign change) and an open "
+            "end is a boundary layer of about 2 pairs (e-folding) with an overshoot at pair "
+            "5-6. The interface's translation mode is almost a pure re-timing (97-99.5 %), so "
+            "its multiplier measures how strongly the ends hold the interface where it is: "
+            "a multiplier above 1 pushes it away, below 1 holds it. Measured: held at about 8 "
+            "pairs from an end (N_c = 30 and 50), pushed away at 15-16 pairs (the centre of a "
+            "30-chain, and the unstable orbit of a 50-chain, which sits between its two "
+            "stable positions), held at 25 (the centre of a 50-chain, with both ends at that "
+            "distance), and only weakly pushed (growth rate about 1e-3 per unit time, an "
+            "e-folding time of several hundred periods) at 32 pairs in a 100-chain, "
+            "neutral within the discrete map's error at 50. So the ends' hold on the "
+            "interface alternates in sign with the distance and decays with it, by a factor "
+            "of about 70 between 15 and 32 pairs.",
+            "",
+            "**Conjecture** (not derived from Eq. 1; consistent with the numbers above): the "
+            "interface interacts with each end through the tail of the end's boundary layer, "
+            "which decays while oscillating along the chain, so that an interface has a "
+            "stable position about every 13 pairs (8, 21, 34 pairs from an end) with an "
+            "unstable one in between (15-16 measured), and each stable position holds less "
+            "strongly than the one before. This explains the ensembles: a 30-chain has room "
+            "only for the position at 8 (its centre, 15, is an unstable one); a 50-chain has "
+            "8 and the positions near its centre (20-24 in the ensemble; 25, stable, on the "
+            "orbits); a 70-chain adds 21 and its centre 34; in a 100-chain the positions "
+            "past about 30 pairs hold so weakly that the ensemble's interfaces stop wherever "
+            "the convergence test finds the delays stationary (the broad distribution of "
+            "21-49 pairs above): there the central peak of Fig. 5c,d is a slow drift, not a "
+            "stable orbit. The 13-pair spacing is read off the ensembles, not computed from "
+            "the tails, and the tails' oscillation was not measured beyond the first "
+            "overshoot.",
             ""]
     return out
 
