@@ -543,8 +543,14 @@ def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
            + "; its cosine with a translation of the orbit's delay profile, "
            f"`-d tau_j / dj`, is {m['translation_cosine']:.3f}"
            + (f" (the orbit's tau_j changes sign {zero:.2f} pairs from the nearer end)"
-              if zero is not None else "") + ".", "",
-           f"| pair / flagellum | {' | '.join(str(i + 1) for i in range(len(m['shift'])))} |",
+              if zero is not None else "") + ".", ""]
+    if len(m["shift"]) > 30:  # tables only for short chains: here the part that is not 0
+        big = np.flatnonzero(np.abs(delay) >= 0.05 * np.abs(delay[peak]))
+        lo, hi = int(big[0]), int(big[-1])
+        window = " ".join(f"{v:+.3f}" for v in delay[lo:hi + 1])
+        return [*out[:-1], f"delta tau_j from pair {lo + 1} to {hi + 1} (0 to 5 % of its "
+                f"largest entry outside): {window}.", ""]
+    out += [f"| pair / flagellum | {' | '.join(str(i + 1) for i in range(len(m['shift'])))} |",
            "| --- " * (len(m["shift"]) + 1) + "|",
            "| s_j | " + " | ".join(f"{v:+.3f}" for v in m["shift"]) + " |",
            "| delta tau_j | " + " | ".join(f"{v:+.3f}" for v in m["delay"]) + " | |",
@@ -601,22 +607,33 @@ def _positions_section(docs: Path) -> list[str]:
                     + f" | {_stability(r) if conv else 'no convergence'}"
                     + (f" (the orbit of guess {r['same_as']})" if "same_as" in r else "")
                     + " |")
-            found: dict[tuple[float, float], list[str]] = {}
+            found: dict[float, list[str]] = {}
             for k, r in targets.items():
                 if r["residual"] < 1e-8 and r.get("interface") is not None:
-                    key = (round(r["interface"], 1), round(r["omega"], 4))
-                    found.setdefault(key, []).append(k)
-            out += ["", "Distinct orbits found (interface from the nearer end, omega): "
-                    + "; ".join(
-                        f"{pos:.1f} pairs, {om:.4f} ("
+                    found.setdefault(round(r["interface"], 1), []).append(k)
+            failed = [k for k, r in targets.items() if r["residual"] >= 1e-8]
+            out += ["", "Distinct orbits found (interface from the nearer end; omega over the "
+                    "guesses that reached it, which differs by the discrete map's dependence "
+                    "on the section, up to 1e-4): " + "; ".join(
+                        f"{pos:.1f} pairs, omega "
+                        f"{min(targets[k]['omega'] for k in v):.5f} .. "
+                        f"{max(targets[k]['omega'] for k in v):.5f} ("
                         + _stability(targets[v[0]]).replace("**", "")
                         + f", from {len(v)} guess{'es' if len(v) > 1 else ''})"
-                        for (pos, om), v in sorted(found.items())) + ".", ""]
+                        for pos, v in sorted(found.items()))
+                    + (f"; no convergence from {len(failed)} guesses ("
+                       + ", ".join(sorted(failed, key=int)) + "; Newton's step diverged)"
+                       if failed else "") + ".", ""]
         out += _mode_lines(d, "central_mode", "The central chevron's unstable (antisymmetric) "
                            "mode" if c["leading_abs"] > 1 else "The central chevron's leading "
                            "antisymmetric mode")
-        out += _mode_lines(d, "simulated_mode", "The simulated chevron's leading non-trivial "
-                           "mode")
+        if (abs(s["omega"] - c["omega"]) > 1e-4
+                or abs(interface_position(s["tau"]) - interface_position(c["tau"])) > 0.01):
+            out += _mode_lines(d, "simulated_mode", "The simulated chevron's leading "
+                               "non-trivial mode")
+        else:
+            out += ["The simulated chevron is the central one (the same interface and "
+                    "omega).", ""]
     return out
 
 
