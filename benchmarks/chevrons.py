@@ -71,6 +71,8 @@ MARK_BEGIN = "<!-- chevron-sensitivity: begin -->"
 MARK_END = "<!-- chevron-sensitivity: end -->"
 
 
+#: Periods of the flow by which a guess is relaxed when plain Newton from it fails.
+RELAX = 3.0
 #: Arnoldi settings of the ``positions`` runs: ARPACK's tolerance 1e-6 (the forward-difference
 #: products are good to about 1e-5) and 40 Lanczos vectors need a third of the products of
 #: the defaults (1e-10, 20) for the same moduli to 1e-6 (317 against 1087 at N_c = 30).
@@ -211,12 +213,19 @@ def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) ->
         save()
     found = data.setdefault("targets", {})
     for target in targets:
-        if str(target) in found:
+        old = found.get(str(target))
+        if old is not None and (old["residual"] < 1e-8 or "relax_periods" in old):
             continue
         t0 = time.perf_counter()
         g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
         new = shoot(flow, g, orbit.period, max_newton=20)
-        record = {"chevron_index": new.chevron_index, "state": new.state,
+        relax = 0.0
+        if not new.residual < 1e-8:  # the plain guess failed: relax it by the flow first
+            relax = RELAX
+            g, _ = interface_guess(flow, orbit, target, relax_periods=relax)
+            new = shoot(flow, g, orbit.period, max_newton=20)
+        record = {"relax_periods": relax, "chevron_index": new.chevron_index,
+                  "state": new.state,
                   "omega": new.omega, "residual": new.residual,
                   "newton_steps": len(new.gmres_iterations), "tau": new.tau.tolist(),
                   "interface": new.interface}
@@ -483,7 +492,8 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
 
 
 #: The position runs rendered (N_c, dx, seed): ``positions`` mode.
-POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (50, 0.3, 1), (100, 0.3, 1))
+POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (50, 0.3, 1), (50, 0.15, 1),
+                                                 (100, 0.3, 1))
 
 
 def _positions_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
@@ -567,9 +577,10 @@ def _positions_section(docs: Path) -> list[str]:
            "From `python benchmarks/chevrons.py positions docs/ N_C DX SEED PAIRS` (orbits "
            "cached in `.cache/chevrons/`, so a rerun resumes): the simulated chevron, the "
            "central one (mirror subspace), and plain Newton from a guess re-timed to each "
-           "listed interface (the guess's first domain has `PAIR - 1` pairs). A guess "
-           "converges to some periodic orbit near it, stable or not; the multipliers then "
-           "say which.", ""]
+           "listed interface (the guess's first domain has `PAIR - 1` pairs); where that "
+           f"fails, Newton again from the guess relaxed by {RELAX:g} periods of the flow. A "
+           "guess converges to some periodic orbit near it, stable or not; the multipliers "
+           "then say which.", ""]
     for d in data:
         n_c, s, c = d["n_flagella"], d["simulated"], d["central"]
         out.append(f"### N_c = {n_c}, dx = {d['dx']:g} (seed {d['seed']})\n")
@@ -605,6 +616,8 @@ def _positions_section(docs: Path) -> list[str]:
                     + f" | {r['omega']:.6f} | {r['residual']:.1e} | {r['newton_steps']} | "
                     + (f"{r['leading_abs']:.4f}" if "leading_abs" in r else "-")
                     + f" | {_stability(r) if conv else 'no convergence'}"
+                    + (f"; guess relaxed by {r['relax_periods']:g} periods"
+                       if r.get("relax_periods") else "")
                     + (f" (the orbit of guess {r['same_as']})" if "same_as" in r else "")
                     + " |")
             found: dict[float, list[str]] = {}
