@@ -804,37 +804,52 @@ def _preferred(docs: Path) -> list[str]:
             "change toward one end: the mode is a translation of the interface (cosine "
             f"{m['translation_cosine']:.2f} with `-d tau_j / dj`; the rest is a broadening). "
             "Its mirror image moves it to the other end.")
+    out += ["", "Every distinct chevron orbit found (the simulated, the central and those "
+            "from the guesses; interface as pairs from the nearer end):", "",
+            "| N_c | dx | interface | omega | leading non-trivial \\|mu\\| | stability |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for d in data:
+        recs = [d["simulated"], d["central"], *[r for r in d.get("targets", {}).values()
+                                                if r["residual"] < 1e-8 and "leading_abs" in r]]
+        seen: dict[float, dict[str, Any]] = {}
+        for r in recs:
+            pos = interface_position(r["tau"])
+            if pos is not None:
+                seen.setdefault(round(pos, 1), r)
+        for pos, r in sorted(seen.items()):
+            out.append(f"| {d['n_flagella']} | {d['dx']:g} | {pos:.1f} | {r['omega']:.5f} | "
+                       f"{r['leading_abs']:.5f} | {_stability(r).replace('**', '')} |")
     out += ["",
-            "**What this says.** The interface is a localised structure of the delay profile "
-            "(lobes of |tau_j| about 8-9 pairs either side of its sign change) and an open "
-            "end is a boundary layer of about 2 pairs (e-folding) with an overshoot at pair "
-            "5-6. The interface's translation mode is almost a pure re-timing (97-99.5 %), so "
-            "its multiplier measures how strongly the ends hold the interface where it is: "
-            "a multiplier above 1 pushes it away, below 1 holds it. Measured: held at about 8 "
-            "pairs from an end (N_c = 30 and 50), pushed away at 15-16 pairs (the centre of a "
-            "30-chain, and the unstable orbit of a 50-chain, which sits between its two "
-            "stable positions), held at 25 (the centre of a 50-chain, with both ends at that "
-            "distance), and only weakly pushed (growth rate about 1e-3 per unit time, an "
-            "e-folding time of several hundred periods) at 32 pairs in a 100-chain, "
-            "neutral within the discrete map's error at 50. So the ends' hold on the "
-            "interface alternates in sign with the distance and decays with it, by a factor "
-            "of about 70 between 15 and 32 pairs.",
+            "**What this says** (measured, dx = 0.3 unless stated). The interface is a "
+            "localised structure of the delay profile (lobes of |tau_j| about 8-9 pairs either "
+            "side of its sign change), and an open end is a boundary layer of about 2 pairs "
+            "(e-folding) with an overshoot at pair 5-6. The interface's translation mode is "
+            "almost a pure re-timing (97-99.5 %), so its multiplier measures how the ends "
+            "hold the interface where it is. Along the chain the orbits alternate: in a "
+            "50-chain stable at 8.6 pairs from an end, unstable at 16.3, stable at the centre "
+            "(25); in a 30-chain stable at 8.4 with the centre (15) unstable; in a 100-chain "
+            "unstable at 32.2, stable at 40.4 and neutral at the centre (50), with multipliers "
+            "within 2e-3 of 1 (growth or decay rates of 1e-3 per unit time or less, e-folding "
+            "times of several hundred periods). So the ends' hold on the interface alternates "
+            "between holding and pushing about every 8 pairs of distance and fades with it: "
+            "|mu - 1| of the translation is 0.12 at 15 pairs (both ends), 0.014 at 25, 0.0017 "
+            "at 32 and 1e-4 at 50.",
             "",
-            "**Conjecture** (not derived from Eq. 1; consistent with the numbers above): the "
-            "interface interacts with each end through the tail of the end's boundary layer, "
-            "which decays while oscillating along the chain, so that an interface has a "
-            "stable position about every 13 pairs (8, 21, 34 pairs from an end) with an "
-            "unstable one in between (15-16 measured), and each stable position holds less "
-            "strongly than the one before. This explains the ensembles: a 30-chain has room "
-            "only for the position at 8 (its centre, 15, is an unstable one); a 50-chain has "
-            "8 and the positions near its centre (20-24 in the ensemble; 25, stable, on the "
-            "orbits); a 70-chain adds 21 and its centre 34; in a 100-chain the positions "
-            "past about 30 pairs hold so weakly that the ensemble's interfaces stop wherever "
-            "the convergence test finds the delays stationary (the broad distribution of "
-            "21-49 pairs above): there the central peak of Fig. 5c,d is a slow drift, not a "
-            "stable orbit. The 13-pair spacing is read off the ensembles, not computed from "
-            "the tails, and the tails' oscillation was not measured beyond the first "
-            "overshoot.",
+            "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
+            "through a tail of the end's boundary layer that decays while oscillating along "
+            "the chain, with a wavelength of about 16 pairs, so that stable positions recur "
+            "about every 16 pairs (8.5, 25, 40 at dx = 0.3) with unstable ones between "
+            "(16, 32), each holding more weakly than the one before. This accounts for the "
+            "ensembles: a 30-chain has room only for the position at 8 (its centre, 15, is an "
+            "unstable one, the missing central peak of Fig. 5b); a 50-chain has 8 and its "
+            "centre (the ensemble's 20-24; at dx = 0.15 see the table); a 70-chain adds "
+            "positions about 21 and its centre, 34; in a 100-chain every position past about "
+            "30 pairs holds so weakly (e-folding times of hundreds of periods) that the "
+            "ensemble's interfaces stop wherever the convergence test first finds the delays "
+            "stationary, hence its broad spread of 21-49 pairs. The exact distances 21 and "
+            "34 of the ensembles (dx = 0.15) are not reproduced by the dx = 0.3 orbits "
+            "(8.5, 25, 40); the tail's wavelength was read off the orbits found, not "
+            "computed from the end layer.",
             ""]
     return out
 
