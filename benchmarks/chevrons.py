@@ -507,6 +507,13 @@ def _positions_data(docs: Path) -> list[dict[str, Any]]:
     return [d for d in data if "central" in d]
 
 
+def _same_place(known: dict[float, Any], pos: float) -> float:
+    """The key of ``known`` within 0.3 pairs of ``pos`` (one orbit reached from several
+    guesses: its interface and omega move with where the section cuts it, by up to 0.1
+    pairs and 3e-4), else ``pos`` rounded to 0.1."""
+    return next((k for k in known if abs(k - pos) <= 0.3), round(pos, 1))
+
+
 def _stability(rec: dict[str, Any]) -> str:
     """``stable``, ``unstable`` or ``neutral``: the leading non-trivial ``|mu|`` against 1,
     where ``neutral`` means within three times the trivial multiplier's own offset from 1
@@ -623,11 +630,11 @@ def _positions_section(docs: Path) -> list[str]:
             found: dict[float, list[str]] = {}
             for k, r in targets.items():
                 if r["residual"] < 1e-8 and r.get("interface") is not None:
-                    found.setdefault(round(r["interface"], 1), []).append(k)
+                    found.setdefault(_same_place(found, r["interface"]), []).append(k)
             failed = [k for k, r in targets.items() if r["residual"] >= 1e-8]
             out += ["", "Distinct orbits found (interface from the nearer end; omega over the "
                     "guesses that reached it, which differs by the discrete map's dependence "
-                    "on the section, up to 1e-4): " + "; ".join(
+                    "on the section, up to 3e-4): " + "; ".join(
                         f"{pos:.1f} pairs, omega "
                         f"{min(targets[k]['omega'] for k in v):.5f} .. "
                         f"{max(targets[k]['omega'] for k in v):.5f} ("
@@ -815,41 +822,42 @@ def _preferred(docs: Path) -> list[str]:
         for r in recs:
             pos = interface_position(r["tau"])
             if pos is not None:
-                seen.setdefault(round(pos, 1), r)
+                seen.setdefault(_same_place(seen, pos), r)
         for pos, r in sorted(seen.items()):
             out.append(f"| {d['n_flagella']} | {d['dx']:g} | {pos:.1f} | {r['omega']:.5f} | "
                        f"{r['leading_abs']:.5f} | {_stability(r).replace('**', '')} |")
     out += ["",
-            "**What this says** (measured, dx = 0.3 unless stated). The interface is a "
-            "localised structure of the delay profile (lobes of |tau_j| about 8-9 pairs either "
-            "side of its sign change), and an open end is a boundary layer of about 2 pairs "
-            "(e-folding) with an overshoot at pair 5-6. The interface's translation mode is "
-            "almost a pure re-timing (97-99.5 %), so its multiplier measures how the ends "
-            "hold the interface where it is. Along the chain the orbits alternate: in a "
-            "50-chain stable at 8.6 pairs from an end, unstable at 16.3, stable at the centre "
-            "(25); in a 30-chain stable at 8.4 with the centre (15) unstable; in a 100-chain "
-            "unstable at 32.2, stable at 40.4 and neutral at the centre (50), with multipliers "
-            "within 2e-3 of 1 (growth or decay rates of 1e-3 per unit time or less, e-folding "
-            "times of several hundred periods). So the ends' hold on the interface alternates "
-            "between holding and pushing about every 8 pairs of distance and fades with it: "
-            "|mu - 1| of the translation is 0.12 at 15 pairs (both ends), 0.014 at 25, 0.0017 "
-            "at 32 and 1e-4 at 50.",
+            "**What this says** (measured). The interface is a localised structure of the "
+            "delay profile (lobes of |tau_j| about 8-9 pairs either side of its sign change), "
+            "and an open end is a boundary layer of about 2 pairs (e-folding) with an "
+            "overshoot at pair 5-6. The interface's translation mode is almost a pure "
+            "re-timing (97-99.9 %), so its multiplier measures how the ends hold the "
+            "interface where it is. Along the chain the orbits alternate between held and "
+            "pushed away. At dx = 0.3: in a 30-chain held at 8.4 pairs from an end, pushed at "
+            "the centre (15); in a 50-chain held at 8.6, pushed at 16.3, held at the centre "
+            "(25); in a 100-chain pushed at 32.2, held at 40.4, neutral at the centre (50), "
+            "all three within 2e-3 of 1. At the reproduction's dx = 0.15 the 50-chain is held "
+            "at 7.8 and at 22.9 pairs, and its centre (25) is pushed away (|mu| = 1.0018): "
+            "these are the two positions of the committed N_c = 50 ensemble (7-8 and 20-24 "
+            "pairs in the count of the table above, which puts the pair at the sign change "
+            "in the shorter domain). The hold fades with distance: |mu - 1| of the "
+            "translation is 0.12 at 15 pairs (both ends), 0.014 at 25, 0.0017 at 32, 3e-4 at "
+            "40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one halving of dx "
+            "turns the 50-chain's centre from held (0.986) to pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
             "through a tail of the end's boundary layer that decays while oscillating along "
-            "the chain, with a wavelength of about 16 pairs, so that stable positions recur "
-            "about every 16 pairs (8.5, 25, 40 at dx = 0.3) with unstable ones between "
-            "(16, 32), each holding more weakly than the one before. This accounts for the "
-            "ensembles: a 30-chain has room only for the position at 8 (its centre, 15, is an "
-            "unstable one, the missing central peak of Fig. 5b); a 50-chain has 8 and its "
-            "centre (the ensemble's 20-24; at dx = 0.15 see the table); a 70-chain adds "
-            "positions about 21 and its centre, 34; in a 100-chain every position past about "
-            "30 pairs holds so weakly (e-folding times of hundreds of periods) that the "
-            "ensemble's interfaces stop wherever the convergence test first finds the delays "
-            "stationary, hence its broad spread of 21-49 pairs. The exact distances 21 and "
-            "34 of the ensembles (dx = 0.15) are not reproduced by the dx = 0.3 orbits "
-            "(8.5, 25, 40); the tail's wavelength was read off the orbits found, not "
-            "computed from the end layer.",
+            "the chain, with a wavelength of about 15-16 pairs, so that held positions recur "
+            "(7.8 and 22.9 at dx = 0.15; 8.5, 25 and 40 at dx = 0.3) with pushed ones "
+            "between, each holding more weakly than the one before. This accounts for the "
+            "ensembles: a 30-chain has room only for the position at 8 (its centre, 15, is "
+            "pushed, hence no central peak in Fig. 5b); a 50-chain has 8 and about 21-23; a "
+            "70-chain adds a third one near its centre (34); in a 100-chain every position "
+            "past about 30 pairs holds so weakly (e-folding times of hundreds of periods) "
+            "that the ensemble's interfaces stop wherever the convergence test first finds "
+            "the delays stationary, hence its broad spread of 21-49 pairs. Not measured: the "
+            "tail's oscillation itself (only its first overshoot), the orbits of a 70-chain, "
+            "and the 100-chain at dx = 0.15.",
             ""]
     return out
 
