@@ -839,8 +839,8 @@ def _preferred(docs: Path) -> list[str]:
             "all three within 2e-3 of 1. At the reproduction's dx = 0.15 the 50-chain is held "
             "at 7.8 and at 22.9 pairs, and its centre (25) is pushed away (|mu| = 1.0018): "
             "these are the two positions of the committed N_c = 50 ensemble (7-8 and 20-24 "
-            "pairs in the count of the table above, which puts the pair at the sign change "
-            "in the shorter domain). The hold fades with distance: |mu - 1| of the "
+            "pairs in the table above, which counts whole pairs before the interface). The "
+            "hold fades with distance: |mu - 1| of the "
             "translation is 0.12 at 15 pairs (both ends), 0.014 at 25, 0.0017 at 32, 3e-4 at "
             "40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one halving of dx "
             "turns the 50-chain's centre from held (0.986) to pushed (1.0018).",
