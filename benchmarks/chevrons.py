@@ -842,9 +842,9 @@ def _preferred(docs: Path) -> list[str]:
             "two positions of the committed N_c = 50 ensemble (7-8 and 20-24 pairs in the table "
             "above, which counts whole pairs before the interface). The hold fades with "
             "distance: |mu - 1| of the translation is 0.12 at 15 pairs (both ends), 0.014 at 25 "
-            "(both ends), 0.009 at 24 (one end), 0.0017 at 32, 3e-4 at 40 and 1e-4 at 50 (dx = "
-            "0.3), and it is finer-grid sensitive: one halving of dx turns the 50-chain's centre"
-            " from held (0.986) to pushed (1.0018).",
+            "(both ends), 0.009 at 24 (one end, the leading one), 0.0017 at 32, 3e-4 at 40 and "
+            "1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one halving of dx turns the "
+            "50-chain's centre from held (0.986) to pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
             "through a tail of the end's boundary layer that decays while oscillating along "
