@@ -710,21 +710,26 @@ def _profile_lines(docs: Path) -> list[str]:
            f"(`{STEPS}` sbdf2 steps of the whole chain).", "",
            "| N_c | unknowns | one map evaluation (s) | Newton: evaluations, GMRES iterations "
            "per step | Arnoldi, tol 1e-10 and 20 vectors: products, s | tol 1e-6 and 40 "
-           "vectors: products, s | largest change of the 8 moduli |",
+           "vectors: products, s | largest change of the 6 leading moduli, of all 8 |",
            "| --- | --- | --- | --- | --- | --- | --- |"]
     for n, r in sorted(data.items(), key=lambda kv: int(kv[0])):
         a, b = r["default"], r["positions"]
-        diff = max(abs(x - y) for x, y in zip(a["moduli"], b["moduli"], strict=True))
+        change = [abs(x - y) for x, y in zip(a["moduli"], b["moduli"], strict=True)]
         out.append(f"| {n} | {r['unknowns']} | {r['map_seconds']:.4f} | "
                    f"{r['newton_evaluations']}, {' '.join(map(str, r['gmres_iterations']))} | "
                    f"{a['evaluations']}, {a['seconds']:.0f} | {b['evaluations']}, "
-                   f"{b['seconds']:.0f} | {diff:.1e} |")
+                   f"{b['seconds']:.0f} | {max(change[:6]):.1e}, {max(change):.1e} |")
     out += ["", "Arnoldi is the larger cost: with several multipliers within a few 1e-2 of "
             "the unit circle (a long chain's slow modes) ARPACK's default restarts often, "
             "and a larger basis with a tolerance at the products' own accuracy (1e-5) cuts "
-            "the products without changing the moduli beyond 1e-6. The `positions` runs use "
-            "it. Newton's late steps need many GMRES iterations for the same reason "
-            "(`J - I` is nearly singular along the slow modes); no preconditioner is used.",
+            "the products by a factor 1.3-3.4 without changing the leading moduli beyond "
+            "1e-6 (the last, least converged pair moves by up to 4e-5 at N_c = 100, far "
+            "inside the 2e-4 band within which a multiplier counts as neutral). The "
+            "`positions` runs use it. Before, the N_c = 100 run of `orbits` needed four "
+            "Arnoldi runs of about 4500 products each (the simulated, two guessed and the "
+            "central chevron), and it did not finish in the time it had. Newton's late steps "
+            "need many GMRES iterations for the same reason (`J - I` is nearly singular "
+            "along the slow modes); no preconditioner is used.",
             ""]
     return out
 
