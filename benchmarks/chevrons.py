@@ -492,8 +492,8 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
 
 
 #: The position runs rendered (N_c, dx, seed): ``positions`` mode.
-POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (50, 0.3, 1), (50, 0.15, 1),
-                                                 (100, 0.3, 1))
+POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (30, 0.15, 1), (50, 0.3, 1),
+                                                 (50, 0.15, 1), (100, 0.3, 1))
 
 
 def _positions_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
