@@ -565,7 +565,7 @@ def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
         big = np.flatnonzero(np.abs(delay) >= 0.05 * np.abs(delay[peak]))
         lo, hi = int(big[0]), int(big[-1])
         window = " ".join(f"{v:+.3f}" for v in delay[lo:hi + 1])
-        return [*out[:-1], f"delta tau_j from pair {lo + 1} to {hi + 1} (0 to 5 % of its "
+        return [*out, f"delta tau_j from pair {lo + 1} to {hi + 1} (0 to 5 % of its "
                 f"largest entry outside): {window}.", ""]
     out += [f"| pair / flagellum | {' | '.join(str(i + 1) for i in range(len(m['shift'])))} |",
            "| --- " * (len(m["shift"]) + 1) + "|",
@@ -645,8 +645,8 @@ def _positions_section(docs: Path) -> list[str]:
                        + ", ".join(sorted(failed, key=int)) + "; Newton's step diverged)"
                        if failed else "") + ".", ""]
         out += _mode_lines(d, "central_mode", "The central chevron's unstable (antisymmetric) "
-                           "mode" if c["leading_abs"] > 1 else "The central chevron's leading "
-                           "antisymmetric mode")
+                           "mode" if _stability(c) == "**unstable**" else "The central "
+                           "chevron's leading antisymmetric mode")
         if (abs(s["omega"] - c["omega"]) > 1e-4
                 or abs(interface_position(s["tau"]) - interface_position(c["tau"])) > 0.01):
             out += _mode_lines(d, "simulated_mode", "The simulated chevron's leading "
@@ -841,16 +841,17 @@ def _preferred(docs: Path) -> list[str]:
             " held at 8.4 pairs from an end, pushed at the centre (15; at dx = 0.15 likewise: "
             "held at 7.8, the centre's multiplier 1.1147); in a 50-chain held at 8.6, pushed at "
             "16.3, held at the centre (25); in a 100-chain held at 8.6 (the 50-chain's "
-            "multiplier 0.9683 again: the rest of the chain does not matter there) and 24.3, "
-            "pushed at 32.2, held at 40.4, neutral at the centre (50), the last three within "
-            "2e-3 of 1. At the reproduction's dx = 0.15 the 50-chain is held at 7.8 and at 22.9 "
-            "pairs, and its centre (25) is pushed away (|mu| = 1.0018): these are the two "
-            "positions of the committed N_c = 50 ensemble (7-8 and 20-24 pairs in the table "
-            "above, which counts whole pairs before the interface). The hold fades with "
-            "distance: |mu - 1| of the translation is 0.12 at 15 pairs (both ends), 0.014 at 25 "
-            "(both ends), 0.009 at 24 (one end, the leading one), 0.0017 at 32, 3e-4 at 40 and "
-            "1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one halving of dx turns the "
-            "50-chain's centre from held (0.986) to pushed (1.0018).",
+            "multiplier 0.9683 again: the rest of the chain does not matter there), pushed at "
+            "16.3 (1.0627, the 50-chain's 1.0623 again), held at 24.3, pushed at 32.2, held at "
+            "40.4, neutral at the centre (50), the last three within 2e-3 of 1: held and pushed "
+            "positions alternate about every 8 pairs. At the reproduction's dx = 0.15 the "
+            "50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is pushed away (|mu|"
+            " = 1.0018): these are the two positions of the committed N_c = 50 ensemble (7-8 and"
+            " 20-24 pairs in the table above, which counts whole pairs before the interface). "
+            "The hold fades with distance: |mu - 1| of the translation is 0.12 at 15 pairs (both"
+            " ends), 0.014 at 25 (both ends), 0.009 at 24 (one end, the leading one), 0.0017 at "
+            "32, 3e-4 at 40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one "
+            "halving of dx turns the 50-chain's centre from held (0.986) to pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
             "through a tail of the end's boundary layer that decays while oscillating along "
