@@ -854,18 +854,21 @@ def _preferred(docs: Path) -> list[str]:
             "halving of dx turns the 50-chain's centre from held (0.986) to pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
-            "through a tail of the end's boundary layer that decays while oscillating along "
-            "the chain, with a wavelength of about 15-16 pairs, so that held positions recur "
-            "(7.8 and 22.9 at dx = 0.15; 8.6, 24.3 and 40.4 at dx = 0.3) with pushed ones "
-            "between, each holding more weakly than the one before. This accounts for the "
-            "ensembles: a 30-chain has room only for the position at 8 (its centre, 15, is "
-            "pushed, hence no central peak in Fig. 5b); a 50-chain has 8 and about 21-23; a "
-            "70-chain adds a third one near its centre (34); in a 100-chain every position "
-            "past about 30 pairs holds so weakly (e-folding times of hundreds of periods) "
-            "that the ensemble's interfaces stop wherever the convergence test first finds "
-            "the delays stationary, hence its broad spread of 21-49 pairs. Not measured: the "
-            "tail's oscillation itself (only its first overshoot), the orbits of a 70-chain, "
-            "and the 100-chain at dx = 0.15.",
+            "through a tail of the end's boundary layer that decays while oscillating along the "
+            "chain with a wavelength of about 16 pairs, so that held positions recur every 16 "
+            "pairs (7.8 and 22.9 at dx = 0.15; 8.6, 24.3 and 40.4 at dx = 0.3) with pushed ones "
+            "half-way between (16.3 and 32.2), each holding more weakly than the one before. "
+            "This accounts for the ensembles' 8 and 21: a 30-chain has room only for the first "
+            "held position (its centre, 15, is a pushed one, hence no central peak in Fig. 5b); "
+            "a 50-chain has the first and the second (22.9 at dx = 0.15, which the ensemble "
+            "counts as 20-24 whole pairs); in a 100-chain every position past about 30 pairs "
+            "holds so weakly (e-folding times of hundreds of periods) that the ensemble's "
+            "interfaces stop wherever the convergence test first finds the delays stationary, "
+            "hence its broad spread of 21-49 pairs. The ensembles' 34 (the centre of a 70-chain,"
+            " where both ends act at once) is not explained by these orbits: the third held "
+            "position of a long chain is at 40.4 (dx = 0.3). Not measured: the oscillation of "
+            "the end's tail itself (only its first overshoot), the orbits of a 70-chain, and the"
+            " 100-chain at dx = 0.15.",
             ""]
     return out
 
