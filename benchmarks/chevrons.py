@@ -517,11 +517,11 @@ def _same_place(known: dict[float, Any], pos: float) -> float:
 def _stability(rec: dict[str, Any]) -> str:
     """``stable``, ``unstable`` or ``neutral``: the leading non-trivial ``|mu|`` against 1,
     where ``neutral`` means within three times the trivial multiplier's own offset from 1
-    (the discrete map's error, about 1e-4 at 300 steps; 1e-4 at least)."""
+    (the discrete map's error, up to 8e-5 at 300 steps), and 2e-4 at least."""
     if "leading_abs" not in rec:
         return "not computed"
     mu = np.array([complex(*m) for m in rec["multipliers"]])
-    band = max(3.0 * float(np.min(np.abs(mu - 1.0))), 1e-4)
+    band = max(3.0 * float(np.min(np.abs(mu - 1.0))), 2e-4)
     if abs(rec["leading_abs"] - 1.0) < band:
         return f"neutral (within {band:.0e} of 1)"
     return "stable" if rec["leading_abs"] < 1 else "**unstable**"
@@ -843,15 +843,17 @@ def _preferred(docs: Path) -> list[str]:
             "16.3, held at the centre (25); in a 100-chain held at 8.6 (the 50-chain's "
             "multiplier 0.9683 again: the rest of the chain does not matter there), pushed at "
             "16.3 (1.0627, the 50-chain's 1.0623 again), held at 24.3, pushed at 32.2, held at "
-            "40.4, neutral at the centre (50), the last three within 2e-3 of 1: held and pushed "
-            "positions alternate about every 8 pairs. At the reproduction's dx = 0.15 the "
-            "50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is pushed away (|mu|"
-            " = 1.0018): these are the two positions of the committed N_c = 50 ensemble (7-8 and"
-            " 20-24 pairs in the table above, which counts whole pairs before the interface). "
-            "The hold fades with distance: |mu - 1| of the translation is 0.12 at 15 pairs (both"
-            " ends), 0.014 at 25 (both ends), 0.009 at 24 (one end, the leading one), 0.0017 at "
-            "32, 3e-4 at 40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid sensitive: one "
-            "halving of dx turns the 50-chain's centre from held (0.986) to pushed (1.0018).",
+            "40.4, and neutral (within 2e-4 of 1, the discrete map's error) at 45.4 and at the "
+            "centre (50), the last four within 2e-3 of 1: held and pushed positions alternate "
+            "about every 8 pairs, until they can no longer be told apart. At the reproduction's "
+            "dx = 0.15 the 50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is "
+            "pushed away (|mu| = 1.0018): these are the two positions of the committed N_c = 50 "
+            "ensemble (7-8 and 20-24 pairs in the table above, which counts whole pairs before "
+            "the interface). The hold fades with distance: |mu - 1| of the translation is 0.12 "
+            "at 15 pairs (both ends), 0.014 at 25 (both ends), 0.009 at 24 (one end, the leading"
+            " one), 0.0017 at 32, 3e-4 at 40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid "
+            "sensitive: one halving of dx turns the 50-chain's centre from held (0.986) to "
+            "pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
             "through a tail of the end's boundary layer that decays while oscillating along the "
