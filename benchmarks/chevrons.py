@@ -7,19 +7,23 @@ Usage::
     python benchmarks/chevrons.py central docs/ DIR       # rerun the central samples longer
     python benchmarks/chevrons.py split docs/ 30 0.3 1    # central chevron: split spectrum
     python benchmarks/chevrons.py scan docs/ 30 0.3 1     # Newton from every interface pair
+    python benchmarks/chevrons.py positions docs/ 50 0.3 1 2,3,4  # Newton from these pairs
+    python benchmarks/chevrons.py profile docs/ 30,50,100 # where an orbit's time goes
     python benchmarks/chevrons.py render docs/            # rewrite the page from the data
 
 ``orbits`` writes ``docs/finite_data/chevron_orbit_N_DX_SEED.json`` (all of :data:`ORBITS`
 or the ones named); ``sensitivity`` reads the
 ensemble folders ``DIR/NAME`` made by the commands in :data:`VARIANTS` and writes
-``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and the
-section appended to ``docs/reproduction/report.md`` between markers. Every number in the page
-comes from this script.
+``docs/finite_data/chevron_sensitivity.csv``; ``render`` writes ``docs/chevrons.md`` and
+``docs/reproduction/chevron_sensitivity.txt``, the section that ``metachron reproduce`` appends
+to ``report.md`` (and that ``render`` puts between its markers in the committed one). Every
+number in the page comes from this script.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import sys
 import time
@@ -29,11 +33,14 @@ from typing import Any
 import numpy as np
 
 from metachron.finite.chevron import (
+    ChevronOrbit,
     FlowMap,
+    floquet_modes,
     floquet_multipliers,
     interface_guess,
     interface_position,
     leading_nontrivial,
+    mode_profile,
     shoot,
     simulated_start,
 )
@@ -64,8 +71,16 @@ MARK_BEGIN = "<!-- chevron-sensitivity: begin -->"
 MARK_END = "<!-- chevron-sensitivity: end -->"
 
 
-def _orbit_record(flow: FlowMap, orbit: Any, start: float) -> dict[str, Any]:
-    mu = floquet_multipliers(flow, orbit, 8)
+#: Periods of the flow by which a guess is relaxed when plain Newton from it fails.
+RELAX = 3.0
+#: Arnoldi settings of the ``positions`` runs: ARPACK's tolerance 1e-6 (the forward-difference
+#: products are good to about 1e-5) and 40 Lanczos vectors need a third of the products of
+#: the defaults (1e-10, 20) for the same moduli to 1e-6 (317 against 1087 at N_c = 30).
+ARNOLDI: dict[str, Any] = {"tol": 1e-6, "ncv": 40}
+
+
+def _orbit_record(flow: FlowMap, orbit: Any, start: float, **arnoldi: Any) -> dict[str, Any]:
+    mu = floquet_multipliers(flow, orbit, 8, **arnoldi)
     lead = leading_nontrivial(mu)
     return {"state": orbit.state, "chevron_index": orbit.chevron_index,
             "interface": orbit.interface, "omega": orbit.omega,
@@ -102,6 +117,133 @@ def compute_orbit(n_c: int, dx: float, seed: int) -> dict[str, Any]:
     central = shoot(flow, g, orbit.period, max_newton=20, mirror=True)
     out["central"] = _orbit_record(flow, central, t0)
     return out
+
+
+#: Where the orbits are cached (``.npz``: state, period, Newton history) so that reruns resume.
+CACHE = Path(".cache") / "chevrons"
+
+
+def _cached(flow: FlowMap, name: str, make: Any) -> ChevronOrbit:
+    """The orbit ``CACHE/name.npz`` if it is there (one map evaluation to rebuild its delays),
+    else ``make()``, saved there."""
+    path = CACHE / f"{name}.npz"
+    if path.exists():
+        z = np.load(path)
+        again = shoot(flow, z["h0"], float(z["period"]), max_newton=0)
+        return dataclasses.replace(
+            again, residuals=tuple(float(r) for r in z["residuals"]),
+            gmres_iterations=tuple(int(i) for i in z["gmres"]),
+            evaluations=int(z["evaluations"]), seconds=float(z["seconds"]))
+    orbit: ChevronOrbit = make()
+    CACHE.mkdir(parents=True, exist_ok=True)
+    np.savez(path, h0=orbit.h0, period=orbit.period, residuals=np.asarray(orbit.residuals),
+             gmres=np.asarray(orbit.gmres_iterations, dtype=int),
+             evaluations=orbit.evaluations, seconds=orbit.seconds)
+    return orbit
+
+
+def _base_orbits(n_c: int, dx: float, seed: int) -> tuple[FlowMap, ChevronOrbit, ChevronOrbit]:
+    """The simulated chevron's orbit and the central (mirror-symmetric) one, cached."""
+    params = ModelParams(n_flagella=n_c, bc="open", dx=dx, seed=seed)
+    flow = FlowMap(params, steps=STEPS)
+    key = f"{n_c}_{dx:g}_{seed}"
+
+    def simulated() -> ChevronOrbit:
+        h, period = simulated_start(params, t_end=100.0)
+        return shoot(flow, h, period)
+
+    orbit = _cached(flow, f"simulated_{key}", simulated)
+
+    def central() -> ChevronOrbit:
+        g, _ = interface_guess(flow, orbit, n_c // 2 + 1, relax_periods=0.0)
+        return shoot(flow, g, orbit.period, max_newton=20, mirror=True)
+
+    return flow, orbit, _cached(flow, f"central_{key}", central)
+
+
+def _profile_record(flow: FlowMap, orbit: ChevronOrbit, parity: int) -> dict[str, Any]:
+    """The leading non-trivial mode (of the given parity; 0: any) as a re-timing of the
+    flagella, and how close its delay change is to a translation of the orbit's delay profile
+    (``-d tau_j / dj``)."""
+    values, modes = floquet_modes(flow, orbit, 4, parity=parity, **ARNOLDI)
+    k = 0
+    if parity >= 0:  # the trivial multiplier is in the symmetric part: leave it out
+        k = 1 if int(np.argmin(np.abs(values - 1.0))) == 0 else 0
+    values = values[k:]
+    prof = mode_profile(flow, orbit, np.real(modes[:, k]), values[0])
+    slope = -np.gradient(orbit.tau)
+    cosine = float(prof.delay @ slope / np.linalg.norm(prof.delay) / np.linalg.norm(slope))
+    return {"parity": parity, "multiplier": [float(values[0].real), float(values[0].imag)],
+            "shift": prof.shift.tolist(), "delay": prof.delay.tolist(),
+            "timing_fraction": prof.timing_fraction, "translation_cosine": cosine}
+
+
+def positions(docs: Path, n_c: int, dx: float, seed: int, targets: list[int]) -> None:
+    """Plain Newton from a re-timed guess at each interface pair in ``targets``, the
+    multipliers of every orbit found (copied, with ``same_as``, when Newton lands on an orbit
+    found before: the same interface pair, omega within 1e-4 and delays within 1e-3), and the
+    central chevron's split spectrum and unstable mode; written after every item to
+    ``chevron_positions_N_DX_SEED.json`` (a rerun skips the items already there)."""
+    path = docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    data.update({"n_flagella": n_c, "dx": dx, "seed": seed, "steps": STEPS,
+                 "arnoldi": ARNOLDI})
+    flow, orbit, central = _base_orbits(n_c, dx, seed)
+
+    def save() -> None:
+        path.write_text(json.dumps(data, indent=1) + "\n")
+
+    if "simulated" not in data:
+        t0 = time.perf_counter()
+        data["simulated"] = _orbit_record(flow, orbit, t0, **ARNOLDI)
+        data["simulated"]["newton_seconds"] = orbit.seconds
+        save()
+    if "central" not in data:
+        t0 = time.perf_counter()
+        data["central"] = _orbit_record(flow, central, t0, **ARNOLDI)
+        for name, parity in (("symmetric", 1), ("antisymmetric", -1)):
+            mu = floquet_multipliers(flow, central, 4, parity=parity, **ARNOLDI)
+            data["central"][name] = [[float(m.real), float(m.imag)] for m in mu]
+        save()
+    if "central_mode" not in data:
+        data["central_mode"] = _profile_record(flow, central, -1)
+        save()
+    if "simulated_mode" not in data:
+        data["simulated_mode"] = _profile_record(flow, orbit, 0)
+        save()
+    found = data.setdefault("targets", {})
+    for target in targets:
+        old = found.get(str(target))
+        if old is not None and (old["residual"] < 1e-8 or "relax_periods" in old):
+            continue
+        t0 = time.perf_counter()
+        g, _ = interface_guess(flow, orbit, target, relax_periods=0.0)
+        new = shoot(flow, g, orbit.period, max_newton=20)
+        relax = 0.0
+        if not new.residual < 1e-8:  # the plain guess failed: relax it by the flow first
+            relax = RELAX
+            g, _ = interface_guess(flow, orbit, target, relax_periods=relax)
+            new = shoot(flow, g, orbit.period, max_newton=20)
+        record = {"relax_periods": relax, "chevron_index": new.chevron_index,
+                  "state": new.state,
+                  "omega": new.omega, "residual": new.residual,
+                  "newton_steps": len(new.gmres_iterations), "tau": new.tau.tolist(),
+                  "interface": new.interface}
+        same = next((k for k, r in found.items() if "multipliers" in r
+                     and r["chevron_index"] == new.chevron_index
+                     and abs(r["omega"] - new.omega) < 1e-4
+                     and np.max(np.abs(np.asarray(r["tau"]) - new.tau)) < 1e-3), None)
+        if new.residual < 1e-8 and same is not None:  # an orbit found before: its multipliers
+            record.update({k: found[same][k] for k in ("multipliers", "leading_abs",
+                                                       "leading_arg")}, same_as=same)
+        elif new.residual < 1e-8:
+            mu = floquet_multipliers(flow, new, 8, **ARNOLDI)
+            lead = leading_nontrivial(mu)
+            record.update({"multipliers": [[float(m.real), float(m.imag)] for m in mu],
+                           "leading_abs": abs(lead), "leading_arg": float(np.angle(lead))})
+        record["seconds"] = time.perf_counter() - t0
+        found[str(target)] = record
+        save()
 
 
 def _orbit_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
@@ -141,6 +283,37 @@ def scan(docs: Path, n_c: int, dx: float, seed: int) -> None:
                      "residual": found.residual})
         path = docs / "finite_data" / f"chevron_scan_{n_c}_{dx:g}_{seed}.json"
         path.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+def profile(docs: Path, sizes: list[int]) -> None:
+    """Where the time of an orbit goes, for each N_c in ``sizes`` (dx = 0.3, seed 1, the
+    cached orbits): one map evaluation (the unit of every Newton and Arnoldi product, best
+    of 3), Newton's evaluations and GMRES iterations (from the cache), and the products
+    that Arnoldi needs for the 8 leading multipliers with ARPACK's defaults here (tolerance
+    1e-10, 20 vectors) and with :data:`ARNOLDI`. Writes ``chevron_profile.json``."""
+    path = docs / "finite_data" / "chevron_profile.json"
+    data: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {}
+    for n_c in sizes:
+        if str(n_c) in data:
+            continue
+        flow, orbit, _ = _base_orbits(n_c, 0.3, 1)
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            flow(orbit.h0, orbit.period)
+            times.append(time.perf_counter() - t0)
+        rec: dict[str, Any] = {"unknowns": int(np.prod(flow.shape)), "map_seconds": min(times),
+                               "newton_evaluations": orbit.evaluations,
+                               "newton_seconds": orbit.seconds,
+                               "gmres_iterations": list(orbit.gmres_iterations)}
+        for name, kw in (("default", {"tol": 1e-10, "ncv": 20}), ("positions", ARNOLDI)):
+            e0, t0 = flow.evaluations, time.perf_counter()
+            mu = floquet_multipliers(flow, orbit, 8, **kw)
+            rec[name] = {**kw, "evaluations": flow.evaluations - e0,
+                         "seconds": time.perf_counter() - t0,
+                         "moduli": [float(abs(m)) for m in mu]}
+        data[str(n_c)] = rec
+        path.write_text(json.dumps(data, indent=1) + "\n")
 
 
 def orbits(docs: Path, specs: tuple[tuple[int, float, int], ...] = ORBITS) -> None:
@@ -318,15 +491,402 @@ def _explanation(data: list[dict[str, Any]], rows: list[dict[str, str]],
     return out
 
 
+#: The position runs rendered (N_c, dx, seed): ``positions`` mode.
+POSITIONS: tuple[tuple[int, float, int], ...] = ((30, 0.3, 1), (30, 0.15, 1), (50, 0.3, 1),
+                                                 (50, 0.15, 1), (100, 0.3, 1))
+
+
+def _positions_path(docs: Path, n_c: int, dx: float, seed: int) -> Path:
+    return docs / "finite_data" / f"chevron_positions_{n_c}_{dx:g}_{seed}.json"
+
+
+def _positions_data(docs: Path) -> list[dict[str, Any]]:
+    """The position runs that have got as far as the central chevron."""
+    data = [json.loads(_positions_path(docs, *spec).read_text()) for spec in POSITIONS
+            if _positions_path(docs, *spec).exists()]
+    return [d for d in data if "central" in d]
+
+
+def _same_place(known: dict[float, Any], pos: float) -> float:
+    """The key of ``known`` within 0.3 pairs of ``pos`` (one orbit reached from several
+    guesses: its interface and omega move with where the section cuts it, by up to 0.1
+    pairs and 3e-4), else ``pos`` rounded to 0.1."""
+    return next((k for k in known if abs(k - pos) <= 0.3), round(pos, 1))
+
+
+def _stability(rec: dict[str, Any]) -> str:
+    """``stable``, ``unstable`` or ``neutral``: the leading non-trivial ``|mu|`` against 1,
+    where ``neutral`` means within three times the trivial multiplier's own offset from 1
+    (the discrete map's error, up to 8e-5 at 300 steps), and 2e-4 at least."""
+    if "leading_abs" not in rec:
+        return "not computed"
+    mu = np.array([complex(*m) for m in rec["multipliers"]])
+    band = max(3.0 * float(np.min(np.abs(mu - 1.0))), 2e-4)
+    if abs(rec["leading_abs"] - 1.0) < band:
+        return f"neutral (within {band:.0e} of 1)"
+    return "stable" if rec["leading_abs"] < 1 else "**unstable**"
+
+
+def _row_values(values: list[float]) -> str:
+    return " ".join(f"{v:+.3f}" for v in values)
+
+
+def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
+    """The shape of a Floquet mode: the re-timing ``s_j`` of the flagella and the change
+    ``delta tau_j`` of the delays it makes."""
+    if key not in d:
+        return []
+    m = d[key]
+    mu = complex(*m["multiplier"])
+    delay = np.asarray(m["delay"])
+    peak = int(np.argmax(np.abs(delay)))
+    half = np.flatnonzero(np.abs(delay) >= 0.5 * np.abs(delay[peak]))
+    small = np.flatnonzero(np.abs(delay) < 0.05 * np.abs(delay[peak]))
+    tau = np.asarray(d["central" if key == "central_mode" else "simulated"]["tau"])
+    zero = interface_position(tau)
+    if abs(mu.imag) > 1e-9:
+        return [f"**{what}** (multiplier {abs(mu):.4f}, complex, argument "
+                f"{np.angle(mu):+.3f}): only {100 * m['timing_fraction']:.1f} % of its real part "
+                "(squared norm over one period) is a re-timing of the flagella; it changes the "
+                "waveforms' shape, most at flagellum "
+                f"{int(np.argmax(np.abs(m['shift']))) + 1}, rather than the delays.", ""]
+    out = [f"**{what}** (multiplier {abs(mu):.4f}, real): {100 * m['timing_fraction']:.1f} % "
+           "of it (squared norm over one period) is a re-timing of the flagella, "
+           "`delta h_j = s_j dh_j/dt`. The delay change `delta tau_j = s_(j+1) - s_j` has "
+           f"its largest entry at pair {peak + 1}, is at least half of that from pair "
+           f"{half[0] + 1} to {half[-1] + 1}, and is below 5 % of it at "
+           f"{len(small)} pairs" + (f" (pairs {', '.join(str(i + 1) for i in small)})"
+                                    if 0 < len(small) <= 12 else "")
+           + "; its cosine with a translation of the orbit's delay profile, "
+           f"`-d tau_j / dj`, is {m['translation_cosine']:.3f}"
+           + (f" (the orbit's tau_j changes sign {zero:.2f} pairs from the nearer end)"
+              if zero is not None else "") + ".", ""]
+    if len(m["shift"]) > 30:  # tables only for short chains: here the part that is not 0
+        big = np.flatnonzero(np.abs(delay) >= 0.05 * np.abs(delay[peak]))
+        lo, hi = int(big[0]), int(big[-1])
+        window = " ".join(f"{v:+.3f}" for v in delay[lo:hi + 1])
+        return [*out, f"delta tau_j from pair {lo + 1} to {hi + 1} (0 to 5 % of its "
+                f"largest entry outside): {window}.", ""]
+    out += [f"| pair / flagellum | {' | '.join(str(i + 1) for i in range(len(m['shift'])))} |",
+           "| --- " * (len(m["shift"]) + 1) + "|",
+           "| s_j | " + " | ".join(f"{v:+.3f}" for v in m["shift"]) + " |",
+           "| delta tau_j | " + " | ".join(f"{v:+.3f}" for v in m["delay"]) + " | |",
+           "| tau_j (orbit) | " + " | ".join(f"{v:+.3f}" for v in tau) + " | |", ""]
+    return out
+
+
+def _positions_section(docs: Path) -> list[str]:
+    """Every interface guess of the ``positions`` runs: where Newton went, and stability."""
+    data = _positions_data(docs)
+    if not data:
+        return []
+    out = ["## Interface positions, their stability and the unstable mode", "",
+           "From `python benchmarks/chevrons.py positions docs/ N_C DX SEED PAIRS` (orbits "
+           "cached in `.cache/chevrons/`, so a rerun resumes): the simulated chevron, the "
+           "central one (mirror subspace), and plain Newton from a guess re-timed to each "
+           "listed interface (the guess's first domain has `PAIR - 1` pairs); where that "
+           f"fails, Newton again from the guess relaxed by {RELAX:g} periods of the flow. A "
+           "guess converges to some periodic orbit near it, stable or not; the multipliers "
+           "then say which.", ""]
+    for d in data:
+        n_c, s, c = d["n_flagella"], d["simulated"], d["central"]
+        out.append(f"### N_c = {n_c}, dx = {d['dx']:g} (seed {d['seed']})\n")
+        out.append(
+            f"- Simulated chevron: interface at pair {s['chevron_index']} "
+            f"({interface_position(s['tau']):.2f} pairs from the nearer end), omega = "
+            f"{s['omega']:.6f}, closure {s['residuals'][-1]:.1e} after "
+            f"{len(s['residuals']) - 1} Newton steps ({s.get('newton_seconds', 0):.1f} s); "
+            f"leading non-trivial |mu| = {s['leading_abs']:.4f} (argument "
+            f"{s['leading_arg']:+.3f}): {_stability(s)}"
+            f"; trivial multiplier 1 to {s['trivial_offset']:.1e}; multipliers "
+            + ", ".join(f"{abs(complex(*m)):.4f}" for m in s["multipliers"]) + " (moduli).")
+        out.append(
+            f"- Central chevron (mirror subspace): interface {interface_position(c['tau']):.2f} "
+            f"pairs from the end, omega = {c['omega']:.6f}, closure {c['residuals'][-1]:.1e}; "
+            f"leading |mu| = {c['leading_abs']:.4f}: "
+            f"{_stability(c)}; leading moduli in the "
+            "symmetric subspace " + ", ".join(f"{abs(complex(*m)):.4f}" for m in c["symmetric"])
+            + ", antisymmetric " + ", ".join(f"{abs(complex(*m)):.4f}"
+                                              for m in c["antisymmetric"]) + ".")
+        targets = d.get("targets", {})
+        if targets:
+            out += ["", "| guess: pair (pairs before it) | converged to pair | interface from "
+                    "the nearer end | omega | closure | Newton steps | leading \\|mu\\| | "
+                    "stability |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+            for k in sorted(targets, key=int):
+                r = targets[k]
+                conv = r["residual"] < 1e-8
+                pos = r.get("interface")
+                out.append(
+                    f"| {k} ({int(k) - 1}) | {r['chevron_index'] if conv else '-'} | "
+                    + (f"{pos:.2f}" if conv and pos is not None else "-")
+                    + f" | {r['omega']:.6f} | {r['residual']:.1e} | {r['newton_steps']} | "
+                    + (f"{r['leading_abs']:.4f}" if "leading_abs" in r else "-")
+                    + f" | {_stability(r) if conv else 'no convergence'}"
+                    + (f"; guess relaxed by {r['relax_periods']:g} periods"
+                       if r.get("relax_periods") else "")
+                    + (f" (the orbit of guess {r['same_as']})" if "same_as" in r else "")
+                    + " |")
+            found: dict[float, list[str]] = {}
+            for k, r in targets.items():
+                if r["residual"] < 1e-8 and r.get("interface") is not None:
+                    found.setdefault(_same_place(found, r["interface"]), []).append(k)
+            failed = [k for k, r in targets.items() if r["residual"] >= 1e-8]
+            out += ["", "Distinct orbits found (interface from the nearer end; omega over the "
+                    "guesses that reached it, which differs by the discrete map's dependence "
+                    "on the section, up to 3e-4): " + "; ".join(
+                        f"{pos:.1f} pairs, omega "
+                        f"{min(targets[k]['omega'] for k in v):.5f} .. "
+                        f"{max(targets[k]['omega'] for k in v):.5f} ("
+                        + _stability(targets[v[0]]).replace("**", "")
+                        + f", from {len(v)} guess{'es' if len(v) > 1 else ''})"
+                        for pos, v in sorted(found.items()))
+                    + (f"; no convergence from {len(failed)} guesses ("
+                       + ", ".join(sorted(failed, key=int)) + "; Newton's step diverged)"
+                       if failed else "") + ".", ""]
+        out += _mode_lines(d, "central_mode", "The central chevron's unstable (antisymmetric) "
+                           "mode" if _stability(c) == "**unstable**" else "The central "
+                           "chevron's leading antisymmetric mode")
+        if (abs(s["omega"] - c["omega"]) > 1e-4
+                or abs(interface_position(s["tau"]) - interface_position(c["tau"])) > 0.01):
+            out += _mode_lines(d, "simulated_mode", "The simulated chevron's leading "
+                               "non-trivial mode")
+        else:
+            out += ["The simulated chevron is the central one (the same interface and "
+                    "omega).", ""]
+    return out
+
+
+def _end_positions(docs: Path) -> list[str]:
+    """Interface distances from the nearer end in the committed reproduction (open chains)."""
+    import collections
+
+    path = docs / "reproduction" / "summary.csv"
+    if not path.exists():
+        return []
+    rows = [r for r in csv.DictReader(path.open()) if r["bc"] == "open"
+            and r["state"] == "chevron" and r["chevron_index"] not in ("", "nan")]
+    out = ["| N_c | chevrons | pairs before the interface, counted from the nearer end: "
+           "samples |", "| --- | --- | --- |"]
+    for n in sorted({int(r["n_flagella"]) for r in rows}):
+        idx = [int(float(r["chevron_index"])) for r in rows if int(r["n_flagella"]) == n]
+        counts = collections.Counter(min(i - 1, n - i) for i in idx)
+        out.append(f"| {n} | {len(idx)} | "
+                   + ", ".join(f"{k}: {v}" for k, v in sorted(counts.items())) + " |")
+    return out
+
+
+def _end_layer(tau: Any) -> tuple[float, int, float, float]:
+    """The delays at an open end (``tau`` from that end, either sign): the e-folding length
+    in pairs of the rise of ``|tau_j|`` over the first four pairs (successive differences
+    shrink by a factor ``exp(-1 / l)``), the pair of the first maximum of ``|tau_j|``, and
+    ``|tau_1|`` and that maximum."""
+    a = np.abs(np.asarray(tau, dtype=float))
+    d = np.diff(a[:4])
+    length = float(-1.0 / np.log(np.mean(d[1:] / d[:-1])))
+    first = next((j for j in range(1, a.size - 1) if a[j + 1] < a[j]), a.size - 1)
+    return length, first + 1, float(a[0]), float(a[first])
+
+
+def _lobes(tau: Any) -> tuple[float, float, float]:
+    """Where ``tau_j`` changes sign (1-based pair, interpolated) and how far from there the
+    largest ``|tau_j|`` of each domain is (pairs)."""
+    tau = np.asarray(tau, dtype=float)
+    j = int(np.flatnonzero(np.diff(np.sign(tau)) != 0)[0])
+    x = j + 1 + float(tau[j] / (tau[j] - tau[j + 1]))
+    left = int(np.argmax(np.abs(tau[: j + 1]))) + 1
+    right = j + 2 + int(np.argmax(np.abs(tau[j + 1:])))
+    return x, x - left, right - x
+
+
+def _profile_lines(docs: Path) -> list[str]:
+    path = docs / "finite_data" / "chevron_profile.json"
+    if not path.exists():
+        return []
+    data = json.loads(path.read_text())
+    out = ["**Cost** (`python benchmarks/chevrons.py profile docs/ 30,50,100`; the 2-core VM, "
+           "shared with other jobs, so the seconds are upper bounds and the counts are what "
+           "carries over): every Newton and Arnoldi product is one evaluation of the map "
+           f"(`{STEPS}` sbdf2 steps of the whole chain).", "",
+           "| N_c | unknowns | one map evaluation (s) | Newton: evaluations, GMRES iterations "
+           "per step | Arnoldi, tol 1e-10 and 20 vectors: products, s | tol 1e-6 and 40 "
+           "vectors: products, s | largest change of the 6 leading moduli, of all 8 |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for n, r in sorted(data.items(), key=lambda kv: int(kv[0])):
+        a, b = r["default"], r["positions"]
+        change = [abs(x - y) for x, y in zip(a["moduli"], b["moduli"], strict=True)]
+        out.append(f"| {n} | {r['unknowns']} | {r['map_seconds']:.4f} | "
+                   f"{r['newton_evaluations']}, {' '.join(map(str, r['gmres_iterations']))} | "
+                   f"{a['evaluations']}, {a['seconds']:.0f} | {b['evaluations']}, "
+                   f"{b['seconds']:.0f} | {max(change[:6]):.1e}, {max(change):.1e} |")
+    out += ["", "Arnoldi is the larger cost: with several multipliers within a few 1e-2 of "
+            "the unit circle (a long chain's slow modes) ARPACK's default restarts often, "
+            "and a larger basis with a tolerance at the products' own accuracy (1e-5) cuts "
+            "the products by a factor 1.3-3.4 without changing the leading moduli beyond "
+            "1e-6 (the last, least converged pair moves by up to 4e-5 at N_c = 100, far "
+            "inside the 2e-4 band within which a multiplier counts as neutral). The "
+            "`positions` runs use it. Before, the N_c = 100 run of `orbits` needed four "
+            "Arnoldi runs of about 4500 products each (the simulated, two guessed and the "
+            "central chevron), and it did not finish in the time it had. Newton's late steps "
+            "need many GMRES iterations for the same reason (`J - I` is nearly singular "
+            "along the slow modes); no preconditioner is used.",
+            ""]
+    return out
+
+
+def _preferred(docs: Path) -> list[str]:
+    """Item by item what the orbits measure about the preferred positions, then the
+    conjecture that would explain them."""
+    data = _positions_data(docs)
+    if not data:
+        return []
+    out = ["## The preferred positions (8, 21, 34 pairs from an end): measured, and a "
+           "conjecture", "",
+           "**Measured in the committed reproduction** (docs/reproduction/summary.csv, open "
+           "chains, 100 samples per N_c): the interface of every chevron, as the number of "
+           "pairs before it counted from the nearer end.", "", *_end_positions(docs), "",
+           "**Measured on the orbits** (dx = 0.3):", ""]
+    for d in data:
+        s, c = d["simulated"], d["central"]
+        sim = np.asarray(s["tau"])
+        x = _lobes(sim)[0]
+        far = sim[::-1] if x < sim.size / 2 else sim  # the end away from the interface
+        length, first, end, top = _end_layer(far)
+        cx, cl, _ = _lobes(c["tau"])
+        out.append(
+            f"- N_c = {d['n_flagella']}: at the open end away from the interface of the "
+            f"simulated chevron, |tau_j| rises from {end:.4f} at the end pair with an "
+            f"e-folding length of {length:.1f} pairs, to a first maximum {top:.4f} at pair "
+            f"{first} from the end. The central chevron's delays change sign at pair "
+            f"{cx:.2f} and have their largest |tau_j| {cl:.1f} pairs from there on each side; "
+            f"the central chevron is {_stability(c).replace('**', '')} "
+            f"(|mu| = {c['leading_abs']:.4f}).")
+        targets = d.get("targets", {})
+        stable = sorted({round(r["interface"], 1) for r in targets.values()
+                         if r["residual"] < 1e-8 and r.get("interface") is not None
+                         and _stability(r) == "stable"})
+        unstable = sorted({round(r["interface"], 1) for r in targets.values()
+                           if r["residual"] < 1e-8 and r.get("interface") is not None
+                           and _stability(r) == "**unstable**"})
+        neutral = sorted({round(r["interface"], 1) for r in targets.values()
+                          if r["residual"] < 1e-8 and r.get("interface") is not None
+                          and _stability(r).startswith("neutral")})
+        out[-1] += (f" The simulated chevron (interface {_lobes(sim)[0]:.2f} from the left "
+                    f"end) is {_stability(s).replace('**', '')} (|mu| = "
+                    f"{s['leading_abs']:.4f}).")
+        if targets:
+            out[-1] += (f" From {len(targets)} interface guesses Newton found stable chevrons "
+                        "with the interface " + (", ".join(f"{v:.1f}" for v in stable) or
+                                                 "nowhere")
+                        + " pairs from the nearer end, unstable ones at "
+                        + (", ".join(f"{v:.1f}" for v in unstable) or "none")
+                        + ", neutral ones at " + (", ".join(f"{v:.1f}" for v in neutral)
+                                                  or "none") + ".")
+    out += ["", "The interface's own mode: for each orbit, its leading mode among those that "
+            "move the interface (for the central chevrons the leading antisymmetric mode; for "
+            "the simulated ones the leading non-trivial mode, where that is real), with the "
+            "share of it that is a re-timing of the flagella and its cosine with a translation "
+            "of the delay profile:", "",
+            "| N_c | orbit | interface: pairs from the two ends | multiplier | growth per "
+            "unit time | re-timing share | cosine with a translation |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for d in data:
+        for key, orbit_key, name in (("central_mode", "central", "central"),
+                                     ("simulated_mode", "simulated", "simulated")):
+            m = d.get(key)
+            if m is None or abs(m["multiplier"][1]) > 1e-9:
+                continue
+            x = _lobes(d[orbit_key]["tau"])[0]
+            mu = abs(complex(*m["multiplier"]))
+            rate = np.log(mu) * d[orbit_key]["omega"] / (2 * np.pi)
+            out.append(f"| {d['n_flagella']} | {name} | {min(x, d['n_flagella'] - x):.1f}, "
+                       f"{max(x, d['n_flagella'] - x):.1f} | {mu:.5f} | {rate:+.1e} | "
+                       f"{100 * m['timing_fraction']:.1f} % | "
+                       f"{m['translation_cosine']:.2f} |")
+    cm = next((d for d in data if d["n_flagella"] == 30 and "central_mode" in d), None)
+    if cm is not None:
+        m = cm["central_mode"]
+        out.append(
+            f"- The unstable mode of the central N_c = 30 chevron (multiplier "
+            f"{abs(complex(*m['multiplier'])):.4f}) is {100 * m['timing_fraction']:.1f} % a "
+            "re-timing of the flagella: the left half retarded and the right half advanced "
+            "(s_j antisymmetric, table above), so every delay near the centre grows by one "
+            "sign (delta tau_j > 0, peaked at the interface, near 0 within five pairs of "
+            "either end). Since tau_j falls through 0 at the interface, this moves the sign "
+            "change toward one end: the mode is a translation of the interface (cosine "
+            f"{m['translation_cosine']:.2f} with `-d tau_j / dj`; the rest is a broadening). "
+            "Its mirror image moves it to the other end.")
+    out += ["", "Every distinct chevron orbit found (the simulated, the central and those "
+            "from the guesses; interface as pairs from the nearer end):", "",
+            "| N_c | dx | interface | omega | leading non-trivial \\|mu\\| | stability |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for d in data:
+        recs = [d["simulated"], d["central"], *[r for r in d.get("targets", {}).values()
+                                                if r["residual"] < 1e-8 and "leading_abs" in r]]
+        seen: dict[float, dict[str, Any]] = {}
+        for r in recs:
+            pos = interface_position(r["tau"])
+            if pos is not None:
+                seen.setdefault(_same_place(seen, pos), r)
+        for pos, r in sorted(seen.items()):
+            out.append(f"| {d['n_flagella']} | {d['dx']:g} | {pos:.1f} | {r['omega']:.5f} | "
+                       f"{r['leading_abs']:.5f} | {_stability(r).replace('**', '')} |")
+    out += ["",
+            "**What this says** (measured). The interface is a localised structure of the delay "
+            "profile (lobes of |tau_j| about 8-9 pairs either side of its sign change), and an "
+            "open end is a boundary layer of about 2 pairs (e-folding) with an overshoot at pair"
+            " 5-6. The interface's translation mode is almost a pure re-timing (97-99.9 %), so "
+            "its multiplier measures how the ends hold the interface where it is. Along the "
+            "chain the orbits alternate between held and pushed away. At dx = 0.3: in a 30-chain"
+            " held at 8.4 pairs from an end, pushed at the centre (15; at dx = 0.15 likewise: "
+            "held at 7.8, the centre's multiplier 1.1147); in a 50-chain held at 8.6, pushed at "
+            "16.3, held at the centre (25); in a 100-chain held at 8.6 (the 50-chain's "
+            "multiplier 0.9683 again: the rest of the chain does not matter there), pushed at "
+            "16.3 (1.0627, the 50-chain's 1.0623 again), held at 24.3, pushed at 32.2, held at "
+            "40.4, and neutral (within 2e-4 of 1, the discrete map's error) at 45.4 and at the "
+            "centre (50), the last four within 2e-3 of 1: held and pushed positions alternate "
+            "about every 8 pairs, until they can no longer be told apart. At the reproduction's "
+            "dx = 0.15 the 50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is "
+            "pushed away (|mu| = 1.0018): these are the two positions of the committed N_c = 50 "
+            "ensemble (7-8 and 20-24 pairs in the table above, which counts whole pairs before "
+            "the interface). The hold fades with distance: |mu - 1| of the translation is 0.12 "
+            "at 15 pairs (both ends), 0.014 at 25 (both ends), 0.009 at 24 (one end, the leading"
+            " one), 0.0017 at 32, 3e-4 at 40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid "
+            "sensitive: one halving of dx turns the 50-chain's centre from held (0.986) to "
+            "pushed (1.0018).",
+            "",
+            "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
+            "through a tail of the end's boundary layer that decays while oscillating along the "
+            "chain with a wavelength of about 16 pairs, so that held positions recur every 16 "
+            "pairs (7.8 and 22.9 at dx = 0.15; 8.6, 24.3 and 40.4 at dx = 0.3) with pushed ones "
+            "half-way between (16.3 and 32.2), each holding more weakly than the one before. "
+            "This accounts for the ensembles' 8 and 21: a 30-chain has room only for the first "
+            "held position (its centre, 15, is a pushed one, hence no central peak in Fig. 5b); "
+            "a 50-chain has the first and the second (22.9 at dx = 0.15, which the ensemble "
+            "counts as 20-24 whole pairs); in a 100-chain every position past about 30 pairs "
+            "holds so weakly (e-folding times of hundreds of periods) that the ensemble's "
+            "interfaces stop wherever the convergence test first finds the delays stationary, "
+            "hence its broad spread of 21-49 pairs. The ensembles' 34 (the centre of a 70-chain,"
+            " where both ends act at once) is not explained by these orbits: the third held "
+            "position of a long chain is at 40.4 (dx = 0.3). Not measured: the oscillation of "
+            "the end's tail itself (only its first overshoot), the orbits of a 70-chain, and the"
+            " 100-chain at dx = 0.15.",
+            ""]
+    return out
+
+
 def render(docs: Path) -> None:
     data = [json.loads(_orbit_path(docs, *spec).read_text()) for spec in ORBITS
             if _orbit_path(docs, *spec).exists()]
     table = _table(docs)
     L = ["# Chevrons of open chains as periodic orbits, and Fig. 5b", "",
          "Generated by `python benchmarks/chevrons.py render docs/` from "
-         "`docs/finite_data/chevron_orbit_*.json` and `chevron_sensitivity.csv` (the commands "
-         "that make them are below). The method is in `metachron.finite.chevron`; the CLI is "
-         "`metachron chevron` ([CLI](guide/cli.md#chevron)).", "",
+         "`docs/finite_data/chevron_orbit_*.json`, `chevron_positions_*.json`, "
+         "`chevron_profile.json` and `chevron_sensitivity.csv` (the commands that make them "
+         "are below and in the script's docstring; computed on a 2-core VM shared with other "
+         "jobs, so wall times are upper bounds). The method is in "
+         "`metachron.finite.chevron`; the CLI is `metachron chevron` "
+         "([CLI](guide/cli.md#chevron)).", "",
          "## Method", "",
          "A converged chevron is a periodic orbit of the whole open chain (every flagellum at "
          "one frequency). It is found by Newton's method on the shooting equations "
@@ -342,7 +902,12 @@ def render(docs: Path) -> None:
          "4.6e-11); the trivial multiplier is 1 to 1.1e-4 at 200 steps per period and 2.7e-5 "
          "at 400 (a factor 4.0, the scheme's order); the 7 leading Arnoldi multipliers "
          "equal the eigenvalues of the whole 240 x 240 monodromy, built column by column, "
-         "to 1e-5.", "",
+         "to 1e-5. The modes (eigenvectors, `floquet_modes`) are read as a re-timing of the "
+         "flagella, `delta h_j = s_j dh_j/dt` fitted over one period, and the change "
+         "`delta tau_j = s_(j+1) - s_j` of the delays that it makes (`mode_profile`; on the "
+         "N_c = 6 chevron an antisymmetric mode gives antisymmetric s_j to 1e-8 and the "
+         "trivial mode a uniform shift to 1e-4, tests/test_finite_chevron.py).", "",
+         *_profile_lines(docs),
          "## The chevron orbits", ""]
     for d in data:
         s, c = d["simulated"], d["central"]
@@ -417,11 +982,14 @@ def render(docs: Path) -> None:
     late_path = docs / "finite_data" / "chevron_central_sample.json"
     late = json.loads(late_path.read_text())["text"] if late_path.exists() else None
     missing = [f"N_c = {n}, dx = {dx:g}" for n, dx, seed in ORBITS
-               if not _orbit_path(docs, n, dx, seed).exists()]
+               if not _orbit_path(docs, n, dx, seed).exists()
+               and not _positions_path(docs, n, dx, seed).exists()]
     if missing:
         L += ["Not computed (the run did not finish in the time it had): "
               + "; ".join(missing) + ".", ""]
+    L += _positions_section(docs)
     L += _explanation(data, _rows(docs), late)
+    L += _preferred(docs)
     L += ["## Sensitivity of open N_c = 30 (the Fig. 5b question)", "",
           "Ensembles of 20 samples each (seed 16, one worker, defaults of `metachron ensemble` "
           "but the option shown): `" + ENSEMBLE + "` with `{extra}` from the table; the "
@@ -435,10 +1003,6 @@ def render(docs: Path) -> None:
           "it is not varied; dx and the scheme are.", "",
           *table, ""]
     (docs / "chevrons.md").write_text("\n".join(L) + "\n")
-    report = docs / "reproduction" / "report.md"
-    text = report.read_text()
-    if MARK_BEGIN in text:
-        text = text[: text.index(MARK_BEGIN)].rstrip("\n") + "\n"
     section = [MARK_BEGIN, "", "## Open N_c = 30: sensitivity of the chevron positions", "",
                "Why metachron disagrees with Fig. 5b (no central peak): see "
                "[chevrons](../chevrons.md), which also gives the commands. Ensembles of 20 "
@@ -446,7 +1010,15 @@ def render(docs: Path) -> None:
                "no variant has a central peak (the one sample with |tau_s| < 0.01 had been "
                "stopped on the unstable central orbit and leaves it when run on, see the "
                "chevrons page):", "", *table, "", MARK_END]
-    report.write_text(text + "\n" + "\n".join(section) + "\n")
+    # the reproduction report appends this file (metachron.reproduce.report.SECTIONS), so a
+    # regenerated report keeps it; the committed report.md gets the same block in place
+    block = "\n".join(section) + "\n"
+    (docs / "reproduction" / "chevron_sensitivity.txt").write_text(block)
+    report = docs / "reproduction" / "report.md"
+    text = report.read_text()
+    if MARK_BEGIN in text:
+        text = text[: text.index(MARK_BEGIN)].rstrip("\n") + "\n"
+    report.write_text(text + "\n" + block)
 
 
 if __name__ == "__main__":
@@ -463,4 +1035,9 @@ if __name__ == "__main__":
         split_spectrum(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]))
     elif mode == "central":
         central_samples(target, Path(sys.argv[3]))
+    elif mode == "profile":
+        profile(target, [int(n) for n in sys.argv[3].split(",")])
+    elif mode == "positions":
+        positions(target, int(sys.argv[3]), float(sys.argv[4]), int(sys.argv[5]),
+                  [int(t) for t in sys.argv[6].split(",")])
     render(target)

@@ -15,7 +15,9 @@ GMRES on matrix-free products: ``d_h Phi v`` by a forward difference of ``Phi`` 
 ``d_T Phi`` by one more (:func:`shoot`). The Floquet multipliers are the eigenvalues of the
 monodromy ``d_h Phi``; the leading ones come from Arnoldi (ARPACK ``eigs``) on the same
 matrix-free products (:func:`floquet_multipliers`), and one of them is the trivial ``1``
-(time shift along the orbit).
+(time shift along the orbit). Their eigenvectors (:func:`floquet_modes`) are read as a
+re-timing of each flagellum and the change of the delays ``tau_j`` of Eq. (5) that it makes
+(:func:`mode_profile`): the unstable mode of a central chevron is how its interface moves.
 
 Start from a simulated chevron (:func:`simulated_start`), or from a constructed guess with the
 interface at a chosen pair (:func:`interface_guess`), which re-times each flagellum of a known
@@ -214,7 +216,9 @@ def shoot(
     -------
     ChevronOrbit
         ``residuals`` shows the convergence; a run that did not reach ``tol`` is returned as
-        it stands (check :attr:`ChevronOrbit.residual`).
+        it stands (check :attr:`ChevronOrbit.residual`). A Newton step that is not finite,
+        gives a period <= 0, or makes the map blow up ends the iteration: the last finite
+        iterate is returned with the residual ``inf``.
     """
     from scipy.sparse.linalg import LinearOperator, gmres
 
@@ -231,11 +235,14 @@ def shoot(
     period = float(period0)
     residuals: list[float] = []
     iterations: list[int] = []
+    last = (h, period)
     for _ in range(max_newton + 1):
         base = flow(h, period)
         res = (base - h).ravel()
         scale = float(np.max(np.abs(h)))
         residuals.append(float(np.max(np.abs(res))) / scale)
+        if not math.isfinite(residuals[-1]):
+            break
         if residuals[-1] < tol or len(iterations) == max_newton:
             break
         f = flow.velocity(h).ravel()
@@ -262,10 +269,18 @@ def shoot(
                             restart=gmres_restart, maxiter=gmres_maxiter,
                             callback=callback, callback_type="pr_norm")
         iterations.append(count[0])
+        if not (np.all(np.isfinite(step)) and period + float(step[size]) > 0):
+            last = (h, period)  # a diverged step: keep this iterate, not converged
+            residuals.append(math.inf)
+            break
+        last = (h, period)
         h = h + step[:size].reshape(shape)
         if mirror:
             h = 0.5 * (h + h[::-1])
         period = period + float(step[size])
+    if not math.isfinite(residuals[-1]):  # the map blew up from the last step: undo it
+        h, period = last
+        residuals[-1] = math.inf
     frames = flow(h, period, record=True)
     tau = orbit_delays(flow, frames, period)
     omega = 2.0 * math.pi / period
@@ -275,7 +290,8 @@ def shoot(
 
 
 def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
-                        ncv: int | None = None, parity: int = 0) -> np.ndarray:
+                        ncv: int | None = None, parity: int = 0,
+                        tol: float = 1e-10) -> np.ndarray:
     """The ``count`` Floquet multipliers of largest modulus, by Arnoldi (ARPACK ``eigs``)
     on forward-difference products with the monodromy ``d_h Phi(h0, T)``; sorted by modulus,
     largest first (complex array). One of them is the trivial multiplier ``1``.
@@ -283,17 +299,36 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
     ``parity = +1`` or ``-1`` restricts the perturbations to the mirror-symmetric
     (``v_j = v_(N_c + 1 - j)``) or antisymmetric subspace; on a mirror-symmetric orbit the
     monodromy commutes with the mirror, so the spectrum is the union of the two (the trivial
-    multiplier is in the symmetric part)."""
+    multiplier is in the symmetric part). ``tol`` is ARPACK's relative accuracy of the
+    multipliers (the forward difference itself is good to about 1e-5, so 1e-6 loses nothing
+    that the products resolve, with fewer products where multipliers crowd near 1)."""
+    return floquet_modes(flow, orbit, count, ncv, parity, vectors=False, tol=tol)[0]
+
+
+def floquet_modes(flow: FlowMap, orbit: ChevronOrbit, count: int = 8, ncv: int | None = None,
+                  parity: int = 0, vectors: bool = True,
+                  tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`floquet_multipliers` and their eigenvectors (Floquet modes at the section).
+
+    Returns
+    -------
+    values, modes
+        The multipliers, largest modulus first, and the modes as the columns of a complex
+        ``(N_c n, count)`` array in the same order (unit norm; an empty array without
+        ``vectors``). ``parity`` as in :func:`floquet_multipliers`: with ``+1`` or ``-1``
+        every mode is exactly mirror-symmetric or antisymmetric. ``tol`` as there.
+    """
     from scipy.sparse.linalg import LinearOperator, eigs
 
     shape = flow.shape
     size = shape[0] * shape[1]
     if not 1 <= count <= size - 2:
         raise ParameterError("count", count, f"1 <= count <= {size - 2}")
-    base = flow(orbit.h0, orbit.period)
-
     if parity not in (-1, 0, 1):
         raise ParameterError("parity", parity, "-1, 0 or +1")
+    if not 0.0 <= tol < 1e-2:
+        raise ParameterError("tol", tol, "0 <= tol < 1e-2")
+    base = flow(orbit.h0, orbit.period)
 
     def project(v: FloatArray) -> FloatArray:
         return v if parity == 0 else 0.5 * (v + parity * v[::-1])
@@ -305,9 +340,83 @@ def floquet_multipliers(flow: FlowMap, orbit: ChevronOrbit, count: int = 8,
     op = LinearOperator((size, size), matvec=matvec, dtype=float)
     ncv = ncv if ncv is not None else min(size - 1, max(2 * count + 1, 20))
     rng = np.random.default_rng(np.random.SeedSequence(16))
-    values = eigs(op, k=count, which="LM", ncv=ncv, tol=1e-10,
-                  v0=rng.standard_normal(size), return_eigenvectors=False)
-    return np.asarray(values[np.argsort(-np.abs(values))])
+    v0 = rng.standard_normal(size)
+    if not vectors:
+        values = eigs(op, k=count, which="LM", ncv=ncv, tol=tol, v0=v0,
+                      return_eigenvectors=False)
+        return np.asarray(values[np.argsort(-np.abs(values))]), np.empty((size, 0))
+    values, modes = eigs(op, k=count, which="LM", ncv=ncv, tol=tol, v0=v0)
+    order = np.argsort(-np.abs(values))
+    modes = modes[:, order]
+    if parity:
+        modes = np.stack([project(m.reshape(shape)).ravel() for m in modes.T], axis=1)
+    modes = modes / np.linalg.norm(modes, axis=0)
+    return np.asarray(values[order]), np.asarray(modes)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeProfile:
+    """A real Floquet mode seen as a re-timing of each flagellum (:func:`mode_profile`).
+
+    Attributes
+    ----------
+    multiplier
+        The mode's multiplier.
+    shift
+        ``s_j``: the time by which the mode advances flagellum ``j`` (``delta h_j = s_j
+        dh_j/dt``, least squares over one period), scaled to ``max |s_j| = 1``.
+    delay
+        ``delta tau_j = s_(j+1) - s_j``: the change of the delays ``tau_j`` (Eq. 5) along the
+        chain, in the same units; its sign is chosen so that its entry of largest modulus is
+        positive.
+    timing_fraction
+        Share of the mode's squared norm (over one period) that the time shifts explain;
+        the rest changes the waveforms' shape.
+    """
+
+    multiplier: complex
+    shift: FloatArray
+    delay: FloatArray
+    timing_fraction: float
+
+
+def mode_profile(flow: FlowMap, orbit: ChevronOrbit, mode: FloatArray,
+                 multiplier: complex) -> ModeProfile:
+    """The time shifts ``s_j`` and delay changes ``delta tau_j`` that a real Floquet mode makes.
+
+    The mode is followed along the orbit for one period by a central difference of the flow,
+    ``v(t_m) = (Phi_t(h0 + d v) - Phi_t(h0 - d v)) / 2d``, divided by ``|mu|^(m / M)`` (its
+    growth), and each flagellum's part is fitted by a time shift of its own beat:
+    ``s_j = sum_m <v_j, f_j> / sum_m <f_j, f_j>`` with ``f_j = dh_j/dt`` and the quadrature
+    weights in ``xi``. If ``h_j(t) -> h_j(t + s_j)`` then the delay of Eq. (5) defined by
+    ``h_(j+1)(t) = h_j(t + tau_j)`` becomes ``tau_j + s_(j+1) - s_j``. On a mirror-symmetric
+    orbit an antisymmetric mode has antisymmetric ``s_j`` and mirror-symmetric
+    ``delta tau_j``: a change of the delays that does not change sign across the interface,
+    as a translation of the antisymmetric ``tau_j`` profile does.
+    """
+    shape = flow.shape
+    v = np.real(np.asarray(mode)).reshape(shape)
+    nv = float(np.linalg.norm(v))
+    if nv == 0.0 or not np.isfinite(nv):
+        raise ParameterError("mode", "zero vector", "a non-zero real mode")
+    delta = 1e-5 * (1.0 + float(np.linalg.norm(orbit.h0))) / nv
+    plus = flow(orbit.h0 + delta * v, orbit.period, record=True)
+    minus = flow(orbit.h0 - delta * v, orbit.period, record=True)
+    frames = flow(orbit.h0, orbit.period, record=True)
+    m = frames.shape[0] - 1
+    growth = abs(complex(multiplier)) ** (-np.arange(m + 1) / m)
+    pert = (plus - minus) / (2.0 * delta) * growth[:, None, None]
+    vel = np.asarray([flow.velocity(f) for f in frames])
+    w = flow.model.grid.quadrature_weights()
+    shift = np.einsum("mjx,mjx,x->j", pert, vel, w) / np.einsum("mjx,mjx,x->j", vel, vel, w)
+    resid = pert - shift[None, :, None] * vel
+    explained = 1.0 - float(np.einsum("mjx,mjx,x->", resid, resid, w)
+                            / np.einsum("mjx,mjx,x->", pert, pert, w))
+    delay = np.diff(shift)
+    scale = float(np.max(np.abs(shift)))
+    sign = 1.0 if delay[int(np.argmax(np.abs(delay)))] >= 0 else -1.0
+    return ModeProfile(complex(multiplier), sign * shift / scale, sign * delay / scale,
+                       explained)
 
 
 def dense_monodromy(flow: FlowMap, orbit: ChevronOrbit) -> FloatArray:
