@@ -65,18 +65,20 @@ def test_carpet_phases_are_drawn_for_the_flat_site_index() -> None:
     np.testing.assert_allclose(run.h[0], h0, rtol=0, atol=1e-14 * np.abs(h0).max())
 
 
-@pytest.mark.parametrize(("kind", "shape", "z"), [
-    ("square", (3, 4), 4), ("hex", (3, 4), 6),
-    ("square", (8, 8), 4),  # 64 sites: the physical torus path (schemes/torus.py)
+@pytest.mark.parametrize(("kind", "shape", "z", "asymmetry"), [
+    ("square", (3, 4), 4, 0.0), ("hex", (3, 4), 6, 0.0),
+    ("square", (8, 8), 4, 0.0),  # 64 sites: the physical torus path (schemes/torus.py)
+    ("square", (3, 4), 4, 0.5),  # tilted: the pairwise modal solve
 ])
 def test_in_phase_carpet_beats_at_the_rescaled_isolated_frequency(
-    kind: str, shape: tuple[int, int], z: int
+    kind: str, shape: tuple[int, int], z: int, asymmetry: float
 ) -> None:
     """In phase on a periodic carpet ``(1 - z eps) dh/dt = N(h)`` (``z`` neighbours), so it
     beats at ``omega_iso / (1 - z eps)``: the isolated flagellum run with the step
     ``dt / (1 - z eps)`` is the same discrete map in rescaled time, as for the longer-range
     ring of tests/test_ensemble_coupling.py. Asserted to 1e-9 relative (measured 2e-12 for the
-    square); the chain's 1 / (1 - 2 eps) would be off by 30 %.
+    square); the chain's 1 / (1 - 2 eps) would be off by 30 %. A tilt leaves every row sum,
+    so the in-phase mode's ``mu = z``, unchanged: the same frequency.
     """
     eps = 0.1
     gain = 1.0 / (1.0 - z * eps)
@@ -85,7 +87,8 @@ def test_in_phase_carpet_beats_at_the_rescaled_isolated_frequency(
     isolated = simulate(iso, t_end * gain, dt=dt * gain, record_every=record * gain,
                         initial_state=ArrayModel(iso).initial_condition(np.zeros(1)))
     expected = beat_frequency(isolated.h[-frames:], record * gain) * gain
-    p = ModelParams.carpet(kind, shape, eps=eps)
+    p = ModelParams.carpet(kind, shape, eps=eps, asymmetry=asymmetry)
+    assert ArrayModel(p).paired_gains == (asymmetry != 0)
     run = simulate(p, t_end, dt=dt, record_every=record,
                    initial_state=ArrayModel(p).initial_condition(np.zeros(p.n_flagella)))
     omega = beat_frequency(run.h[-frames:], record)

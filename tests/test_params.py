@@ -211,10 +211,15 @@ def test_any_accepted_params_run_a_few_sbdf2_steps(params: ModelParams) -> None:
     assert np.isfinite(stepper.h).all()
 
 
-@pytest.mark.parametrize(("name", "value"), [("noise", 0.1), ("freq_spread", 0.1),
-                                             ("asymmetry", 0.2)])
-def test_carpets_refuse_the_one_dimensional_extensions(name: str, value: float) -> None:
-    with pytest.raises(ParameterError, match=f"^{name} = ") as info:
-        ModelParams.carpet("square", (4, 4), eps=0.1, **{name: value})
-    assert "\n" not in str(info.value)
-    assert ModelParams.carpet("square", (4, 4), eps=0.1, **{name: 0.0}).n_flagella == 16
+def test_carpets_take_noise_and_disorder_and_refuse_unsupported_tilts() -> None:
+    noisy = ModelParams.carpet("square", (4, 4), eps=0.1, noise=0.1, freq_spread=0.1)
+    assert (noisy.noise, noisy.freq_spread, noisy.eta.shape) == (0.1, 0.1, (16,))
+    assert ModelParams.carpet("square", (4, 4), eps=0.1, asymmetry=0.2).geometry.asymmetry == 0.2
+    for kind, bc, match in (("hex", "periodic", "not on a hexagonal one"),
+                            ("square", "periodic,open", "needs a periodic column axis")):
+        with pytest.raises(ParameterError, match=f"^asymmetry = 0.2 is not allowed: .*{match}"
+                           ) as info:
+            ModelParams.carpet(kind, (4, 4), bc=bc, eps=0.1, asymmetry=0.2)
+        assert "\n" not in str(info.value)
+    with pytest.raises(ParameterError, match=r"^noise = -0\.1 is not allowed"):
+        ModelParams.carpet("square", (4, 4), eps=0.1, noise=-0.1)

@@ -135,15 +135,22 @@ def test_frequency_disorder_is_advection_at_c_times_one_plus_s_eta() -> None:
                                atol=1e-10 * np.max(np.abs(plain.single_rhs(h))))
 
 
-def test_sbdf2_keeps_second_order_with_frequency_spread() -> None:
-    params = ModelParams(n_flagella=3, bc="open", seed=1, freq_spread=0.3, amplitude=1e-6)
+@pytest.mark.parametrize("params", [
+    ModelParams(n_flagella=3, bc="open", seed=1, freq_spread=0.3, amplitude=1e-6),
+    # carpets (tests/test_carpet_extensions.py), symmetric and tilted (the pairwise solve)
+    ModelParams.carpet("square", (2, 3), eps=0.15, seed=1, freq_spread=0.3, amplitude=1e-6),
+    ModelParams.carpet("square", (2, 3), eps=0.15, seed=1, freq_spread=0.3, amplitude=1e-6,
+                       asymmetry=0.3),
+], ids=["chain", "carpet", "tilted-carpet"])
+def test_sbdf2_keeps_second_order_with_frequency_spread(params: ModelParams) -> None:
     t_end = 1.0
     ref = simulate(params, t_end, dt=1.25e-4).final_state
     errors = [np.max(np.abs(simulate(params, t_end, dt=dt).final_state - ref))
               for dt in (2e-3, 1e-3, 5e-4)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.max(np.abs(ref)) > 0.1  # the cubic term matters
-    # measured 2.02 and 2.07 (errors 1.2e-5, 2.8e-6, 6.8e-7), as without the spread
+    # measured 2.02 and 2.07 (chain: errors 1.2e-5, 2.8e-6, 6.8e-7; both carpets 2.01, 2.07),
+    # as without the spread
     np.testing.assert_allclose(orders, 2.0, atol=0.2)
 
 
@@ -155,15 +162,13 @@ OU = ModelParams(n_flagella=16, bc="periodic", length=2.4, dx=0.3, eps=0.3, asym
                  noise=1e-6, seed=3)
 
 
-def _ou_covariances(params: ModelParams, dt: float, scheme: str) -> tuple[np.ndarray, ...]:
-    """Exact stationary covariances of ``dh = G L h dt + G sqrt(2D/dx) dW``: continuous
-    (Lyapunov) and of the scheme's recursion (discrete Lyapunov)."""
-    model = ArrayModel(params)
-    n, size = model.grid.n, params.n_flagella
-    g = np.linalg.inv(np.eye(size) - params.eps * asymmetric_adjacency(size, params.bc,
-                                                                        params.asymmetry))
-    gf, lf, eye = np.kron(g, np.eye(n)), np.kron(np.eye(size), model.linear), np.eye(size * n)
-    s2 = 2 * params.noise / model.grid.dx
+def stationary_covariances(gain: np.ndarray, linear: np.ndarray, s2: float, dt: float,
+                           scheme: str) -> tuple[np.ndarray, np.ndarray]:
+    """Exact stationary covariances of ``dh = G L h dt + G sqrt(s2) dW``, for the coupling
+    inverse ``G`` (sites x sites) and ``L`` along the flagellum: continuous (Lyapunov) and of
+    the scheme's recursion (discrete Lyapunov)."""
+    size, n = gain.shape[0], linear.shape[0]
+    gf, lf, eye = np.kron(gain, np.eye(n)), np.kron(np.eye(size), linear), np.eye(size * n)
     continuous = sla.solve_continuous_lyapunov(gf @ lf, -s2 * gf @ gf.T)
     if scheme == "imex-euler":
         a = np.linalg.inv(eye - dt * gf @ lf)
@@ -174,6 +179,15 @@ def _ou_covariances(params: ModelParams, dt: float, scheme: str) -> tuple[np.nda
     f = np.block([[4 * mi, -mi, -mi @ gf], [eye, zero, zero], [zero, zero, zero]])
     hh = np.vstack([3 * mi @ gf, zero, eye]) * math.sqrt(s2 * dt)
     return continuous, sla.solve_discrete_lyapunov(f, hh @ hh.T)[:size * n, :size * n]
+
+
+def _ou_covariances(params: ModelParams, dt: float, scheme: str) -> tuple[np.ndarray, ...]:
+    """:func:`stationary_covariances` of ``dh = G L h dt + G sqrt(2D/dx) dW`` on a 1D array."""
+    model = ArrayModel(params)
+    size = params.n_flagella
+    g = np.linalg.inv(np.eye(size) - params.eps * asymmetric_adjacency(size, params.bc,
+                                                                        params.asymmetry))
+    return stationary_covariances(g, model.linear, 2 * params.noise / model.grid.dx, dt, scheme)
 
 
 @pytest.mark.parametrize("scheme", ["sbdf2", "imex-euler"])
@@ -213,10 +227,21 @@ def test_noisy_run_has_the_ou_stationary_variance(scheme: str) -> None:
     assert abs(ratio - 1.0) < 4 * sem  # measured 1.026 for both schemes
 
 
-@pytest.mark.parametrize("scheme", ["sbdf2", "imex-euler"])
-def test_noisy_run_resumes_bit_identically(scheme: str, tmp_path: Path) -> None:
-    params = ModelParams(n_flagella=3, bc="periodic", noise=1e-4, freq_spread=0.1,
-                         asymmetry=0.2, seed=6)
+EXTENDED = {"noise": 1e-4, "freq_spread": 0.1, "seed": 6}
+#: A tilted ring, a tilted carpet (modal, pairwise solve) and a carpet on the physical torus
+#: path (schemes/torus.py, its noise step in the state: tests/test_carpet_extensions.py).
+RESUMED = {"ring": ModelParams(n_flagella=3, bc="periodic", asymmetry=0.2, **EXTENDED),
+           "tilted-carpet": ModelParams.carpet("square", (3, 4), eps=0.15, asymmetry=0.3,
+                                               amplitude=1e-5, **EXTENDED),
+           "torus-carpet": ModelParams.carpet("square", (8, 8), eps=0.15, amplitude=1e-5,
+                                              **EXTENDED)}
+
+
+@pytest.mark.parametrize(("geometry", "scheme"), [
+    ("ring", "sbdf2"), ("ring", "imex-euler"), ("tilted-carpet", "sbdf2"),
+    ("tilted-carpet", "imex-euler"), ("torus-carpet", "sbdf2")])
+def test_noisy_run_resumes_bit_identically(geometry: str, scheme: str, tmp_path: Path) -> None:
+    params = RESUMED[geometry]
     dt, kw = 2e-3, {"record_every": 0.02}
     whole = simulate(params, 1000 * dt, scheme=scheme, dt=dt, **kw)
     ckpt = tmp_path / "run.checkpoint.npz"

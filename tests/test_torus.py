@@ -29,16 +29,25 @@ def test_which_carpets_step_in_physical_space() -> None:
     assert not applies(ArrayModel(ModelParams(n_flagella=100)))  # the ring has its own
 
 
-@pytest.mark.parametrize(("kind", "shape", "eps", "coupling_range"), [
-    ("square", (8, 12), 0.2, 1), ("hex", (9, 8), 0.12, 1), ("square", (8, 10), 0.05, 3),
+NOISY = {"noise": 1e-4, "freq_spread": 0.2, "seed": 3}
+
+
+@pytest.mark.parametrize(("kind", "shape", "eps", "coupling_range", "extensions"), [
+    ("square", (8, 12), 0.2, 1, {}), ("hex", (9, 8), 0.12, 1, {}),
+    ("square", (8, 10), 0.05, 3, {}),
+    ("square", (8, 8), 0.2, 1, NOISY), ("hex", (8, 9), 0.12, 1, NOISY),
 ])
 def test_physical_torus_path_equals_the_modal_path(kind: str, shape: tuple[int, int],
-                                                   eps: float, coupling_range: int) -> None:
+                                                   eps: float, coupling_range: int,
+                                                   extensions: dict) -> None:
     """Into saturated beating (max|h| ~ 4 at t = 4): the same scheme, the solve done by 2D
     Hartley FFTs in physical space instead of in the modes; agreement to 1e-10 relative
-    (measured 1.4e-11 square, 2.3e-11 hex)."""
+    (measured 1.4e-11 square, 2.3e-11 hex). With noise and frequency disorder both paths use
+    the same draws ``Z`` (seed, flat site, step), the physical increments being the modal
+    ones multiplied by ``I - eps A``: the same noisy trajectory, exactly in arithmetic and to
+    round-off in floating point (measured 2.6e-12 relative), not only in distribution."""
     params = ModelParams.carpet(kind, shape, eps=eps, amplitude=1e-5,
-                                coupling_range=coupling_range)
+                                coupling_range=coupling_range, **extensions)
     fast, modal = stepper(params), stepper(params, embed=False)
     assert isinstance(fast._ring, PhysicalTorusSBDF2)
     assert modal._ring is None
@@ -47,6 +56,10 @@ def test_physical_torus_path_equals_the_modal_path(kind: str, shape: tuple[int, 
     scale = np.abs(modal.h).max()
     assert scale > 1.0
     np.testing.assert_allclose(fast.h, modal.h, rtol=0, atol=1e-10 * scale)
+    if extensions:  # the noise is there at this tolerance
+        quiet = stepper(params.replace(noise=0.0))
+        quiet.advance(2000)
+        assert np.abs(quiet.h - fast.h).max() > 1e-4 * scale
 
 
 def test_physical_torus_path_resumes_bit_identically() -> None:

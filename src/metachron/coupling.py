@@ -378,38 +378,49 @@ class AsymmetricChainBasis(MatrixBasis):
         return self._dense_from(x)
 
 
-class AsymmetricRingBasis(ModeBasis):
-    """Periodic ring with asymmetric coupling, in the real Hartley modes.
+class PairedBasis(ModeBasis):
+    """A non-symmetric coupling ``A_a`` in a real, orthonormal, self-inverse basis whose modes
+    pair up.
 
-    ``A_a`` is a non-symmetric circulant: its eigenvalues ``mu_k`` are complex and its
-    eigenvectors complex exponentials. The state stays real: in the Hartley basis ``A_a``
-    couples mode ``k`` with its partner ``N_c - k`` only, acting on the pair as multiplication
-    of ``z_k = u_k + i u_{N_c - k}`` by ``mu_k`` (with ``cas(x + q) + cas(x - q) = 2 cos q
-    cas(x)`` and ``cas(x + q) - cas(x - q) = 2 sin q cas(-x)``), so any function of ``A_a``,
-    e.g. the gains ``g_k = 1/(1 - eps mu_k)``, acts as
-    ``u'_k = Re(g_k) u_k - Im(g_k) u_{partner(k)}`` on real arrays (:meth:`apply_gains`);
-    ``k = 0`` and ``k = N_c / 2`` are their own partners with real ``mu_k``.
+    ``A_a`` is the symmetric coupling of ``symmetric`` (a Hartley basis, or a product with
+    one) plus an antisymmetric part that maps mode ``k`` onto its partner ``p(k)`` only, so
+    that on a pair it acts as multiplication of ``z_k = u_k + i u_{p(k)}`` by the complex
+    eigenvalue ``mu_k`` (``mu_{p(k)} = conj(mu_k)``). Any function of ``A_a``, e.g. the gains
+    ``g_k = 1/(1 - eps mu_k)``, then acts as ``u'_k = Re(g_k) u_k - Im(g_k) u_{p(k)}`` on real
+    arrays (:meth:`apply_gains`): the state stays real. Self-partnered modes have real
+    ``mu_k``. The asymmetric ring (:class:`AsymmetricRingBasis`) and the tilted periodic
+    carpet (:class:`metachron.lattice.AsymmetricLatticeBasis`) are the two instances.
+
+    Parameters
+    ----------
+    symmetric
+        The real orthonormal self-inverse basis (:meth:`to_modes`, :meth:`from_modes`).
+    eigenvalues
+        ``mu_k`` in the order of ``symmetric``'s modes (complex).
+    partner
+        ``p(k)`` for every mode ``k`` (an involution).
     """
 
-    def __init__(self, n_flagella: int, asymmetry: float) -> None:
-        self.n_flagella = n_flagella
-        self.asymmetry = float(asymmetry)
-        self._hartley = HartleyBasis(n_flagella)
-        #: The partner mode ``(N_c - k) mod N_c`` of each mode ``k``.
-        self.partner = (-np.arange(n_flagella)) % n_flagella
+    def __init__(self, symmetric: ModeBasis, eigenvalues: NDArray[Any],
+                 partner: NDArray[np.int64]) -> None:
+        self.n_flagella = symmetric.n_flagella
+        self.symmetric = symmetric
+        self._eigenvalues = eigenvalues
+        #: The partner mode ``p(k)`` of each mode ``k``.
+        self.partner = partner
 
     @property
     def eigenvalues(self) -> NDArray[Any]:
-        return asymmetric_eigenvalues(self.n_flagella, "periodic", self.asymmetry)
+        return self._eigenvalues
 
     def to_modes(self, x: FloatArray) -> FloatArray:
-        return self._hartley.to_modes(x)
+        return self.symmetric.to_modes(x)
 
     def from_modes(self, x: FloatArray) -> FloatArray:
-        return self._hartley.from_modes(x)
+        return self.symmetric.from_modes(x)
 
     def complex_gains(self, eps: float) -> NDArray[Any]:
-        """``g_k = 1/(1 - eps mu_k)`` (complex; ``g_{N - k} = conj(g_k)``)."""
+        """``g_k = 1/(1 - eps mu_k)`` (complex; ``g_{p(k)} = conj(g_k)``)."""
         result: NDArray[Any] = 1.0 / (1.0 - eps * self.eigenvalues)
         return result
 
@@ -428,6 +439,24 @@ class AsymmetricRingBasis(ModeBasis):
     def solve(self, eps: float, rhs: FloatArray) -> FloatArray:
         """Solve ``(I - eps A_a) y = rhs`` exactly (along axis -2)."""
         return self.from_modes(self.apply_gains(eps, self.to_modes(rhs)))
+
+
+class AsymmetricRingBasis(PairedBasis):
+    """Periodic ring with asymmetric coupling, in the real Hartley modes.
+
+    ``A_a`` is a non-symmetric circulant: its eigenvalues ``mu_k`` are complex and its
+    eigenvectors complex exponentials. In the Hartley basis ``A_a`` couples mode ``k`` with
+    its partner ``N_c - k`` only, acting on the pair as multiplication of
+    ``z_k = u_k + i u_{N_c - k}`` by ``mu_k`` (with ``cas(x + q) + cas(x - q) = 2 cos q
+    cas(x)`` and ``cas(x + q) - cas(x - q) = 2 sin q cas(-x)``): a :class:`PairedBasis`;
+    ``k = 0`` and ``k = N_c / 2`` are their own partners with real ``mu_k``.
+    """
+
+    def __init__(self, n_flagella: int, asymmetry: float) -> None:
+        self.asymmetry = float(asymmetry)
+        super().__init__(HartleyBasis(n_flagella),
+                         asymmetric_eigenvalues(n_flagella, "periodic", asymmetry),
+                         (-np.arange(n_flagella)) % n_flagella)
 
 
 def asymmetric_basis(n_flagella: int, bc: str, asymmetry: float) -> ModeBasis:

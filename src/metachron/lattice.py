@@ -40,6 +40,21 @@ Eigenbasis (real, orthonormal, along the site axis ``-2`` of arrays ``(..., n_si
 
 Hexagonal lattices need both axes periodic and at least 3 sites along each: an open axis cuts the
 torus into a rhombus, whose modes have no closed form (they are refused, in one line).
+
+Asymmetric (tilted) coupling, ``asymmetry = a`` in ``(-1, 1)``, tilts the nearest-neighbour
+coupling along the rows' direction only: site ``(r, c)`` couples to ``(r, c + 1)`` with weight
+``1 + a`` and to ``(r, c - 1)`` with ``1 - a``, to ``(r +- 1, c)`` with 1, so
+
+    (A_a h)_(r, c) = (1 + a) h_(r, c + 1) + (1 - a) h_(r, c - 1) + h_(r + 1, c) + h_(r - 1, c)
+
+(on a chain, the 1D ``A[j, j + 1] = 1 + a``, ``A[j, j - 1] = 1 - a``; every row sum is that of
+``a = 0``). On a square lattice whose column axis is periodic (the row axis periodic or open)
+``A_a`` pairs the 2D Hartley mode ``(k1, k2)`` with ``(-k1, -k2)`` (the product mode with
+``(k1, -k2)`` when the row axis is open) and acts on the pair as multiplication by
+``mu = lambda(k1, k2) + 2 i a sin(2 pi k2 / C)`` (:class:`AsymmetricLatticeBasis`, the 2D
+form of the asymmetric ring's :class:`metachron.coupling.AsymmetricRingBasis`); the largest
+admissible ``eps`` is ``1 / max Re(mu)``, where ``I - eps A_a`` becomes singular. A tilt on a
+hexagonal lattice, along an open column axis, or with ``R > 1`` is refused in one line.
 """
 
 from __future__ import annotations
@@ -135,6 +150,9 @@ class Lattice:
         applies to both axes. A chain's boundary is its column axis's.
     coupling_range, coupling_decay
         Range ``R`` (in lattice spacings) and decay exponent ``p`` of the kernel ``|d|^-p``.
+    asymmetry
+        Tilt ``a`` of the nearest-neighbour coupling along the rows' direction, ``-1 < a < 1``
+        (module docstring; ``a = 0``, the default, is symmetric).
     """
 
     kind: str
@@ -142,6 +160,7 @@ class Lattice:
     bc: tuple[str, str] | str = ("periodic", "periodic")
     coupling_range: int = 1
     coupling_decay: float = 1.0
+    asymmetry: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -188,15 +207,37 @@ class Lattice:
         object.__setattr__(self, "bc", bc)
         object.__setattr__(self, "coupling_range", rng)
         object.__setattr__(self, "coupling_decay", float(decay))
+        object.__setattr__(self, "asymmetry", self._check_asymmetry())
+
+    def _check_asymmetry(self) -> float:
+        """The tilt ``a`` as a float, refused in one line where it is not supported."""
+        a = self.asymmetry
+        if isinstance(a, bool) or not isinstance(a, int | float | np.number) or not (
+            math.isfinite(float(a)) and -1 < float(a) < 1
+        ):
+            raise ParameterError("asymmetry", a, "the asymmetry a must satisfy -1 < a < 1")
+        if a == 0:
+            return 0.0
+        if self.coupling_range != 1:
+            raise ParameterError("asymmetry", a, "needs coupling_range = 1 (nearest neighbours)")
+        if self.kind == "hex":
+            raise ParameterError("asymmetry", a, "is supported on chains and square lattices, "
+                                 "not on a hexagonal one")
+        if self.kind == "square" and self._coupled(1) and self.bc[1] == "open":
+            raise ParameterError("asymmetry", a, "tilts the coupling along the rows (col -> "
+                                 "col + 1): a square lattice needs a periodic column axis "
+                                 f"({self.describe()})")
+        return float(a)
 
     # ----------------------------------------------------------------- constructors
     @classmethod
     def from_1d(cls, n_flagella: int, bc: str, coupling_range: int = 1,
-                coupling_decay: float = 1.0) -> Lattice:
+                coupling_decay: float = 1.0, asymmetry: float = 0.0) -> Lattice:
         """The 1D array of ``N_c`` flagella: a ring (``"periodic"``) or open chain."""
         if bc not in BOUNDARIES:
             raise ParameterError("bc", bc, "must be 'periodic' or 'open'")
-        return cls("chain", (1, n_flagella), (bc, bc), coupling_range, coupling_decay)
+        return cls("chain", (1, n_flagella), (bc, bc), coupling_range, coupling_decay,
+                   asymmetry)
 
     # ----------------------------------------------------------------- sites
     @property
@@ -332,13 +373,17 @@ class Lattice:
         return 2.0 * float(np.sum(weights))
 
     def adjacency(self) -> scipy.sparse.csr_array:
-        """The symmetric coupling matrix ``A`` (sparse; equals :func:`coupling.adjacency` on a
-        chain)."""
+        """The coupling matrix ``A`` (sparse; equals :func:`coupling.adjacency` on a chain),
+        symmetric unless tilted: then ``A_a`` of the module docstring
+        (:func:`coupling.asymmetric_adjacency` on a chain)."""
         rows, cols, data = [], [], []
+        a = self.asymmetry
         for term in self.couplings:
             rows += [term.lower, term.upper]
             cols += [term.upper, term.lower]
-            data.append(np.full(2 * term.lower.size, term.weight))
+            tilt = (1.0 + a, 1.0 - a) if term.displacement == (0, 1) else (1.0, 1.0)
+            data += [np.full(term.lower.size, term.weight * tilt[0]),
+                     np.full(term.lower.size, term.weight * tilt[1])]
         n = self.n_sites
         if not data:
             return scipy.sparse.csr_array((n, n))
@@ -352,11 +397,21 @@ class Lattice:
     def basis(self) -> coupling.ModeBasis:
         """The exact real orthonormal eigenbasis of :meth:`adjacency` (module docstring).
 
-        A chain returns :func:`metachron.coupling.mode_basis` itself (today's 1D object).
+        A chain returns :func:`metachron.coupling.mode_basis` itself (today's 1D object), or
+        with a tilt :func:`metachron.coupling.asymmetric_basis`; a tilted square lattice, its
+        :class:`AsymmetricLatticeBasis`.
         """
+        if self.kind == "chain" and self.asymmetry != 0:
+            return coupling.asymmetric_basis(self.cols, self.bc[1], self.asymmetry)
         if self.kind == "chain":
             return coupling.mode_basis(self.cols, self.bc[1], self.coupling_range,
                                        self.coupling_decay)
+        if self.asymmetry != 0:
+            return AsymmetricLatticeBasis(self)
+        return self._symmetric_basis()
+
+    def _symmetric_basis(self) -> coupling.ModeBasis:
+        """The basis of a carpet's symmetric coupling (:attr:`basis` without a tilt)."""
         if self.periodic:
             return LatticeBasis(self, ("hartley2",))
         if self.coupling_range == 1:
@@ -368,11 +423,14 @@ class Lattice:
 
     @property
     def eigenvalues(self) -> FloatArray:
-        """Eigenvalues of ``A`` in the order of :attr:`basis`'s modes (row-major ``(k1, k2)``).
+        """Eigenvalues of ``A`` in the order of :attr:`basis`'s modes (row-major ``(k1, k2)``;
+        complex for a tilted ring or torus).
 
         On a chain, :func:`metachron.coupling.coupling_eigenvalues` (the numbers
         :func:`metachron.params.max_coupling` uses).
         """
+        if self.kind == "chain" and self.asymmetry != 0:
+            return coupling.asymmetric_eigenvalues(self.cols, self.bc[1], self.asymmetry)
         if self.kind == "chain":
             return coupling.coupling_eigenvalues(self.cols, self.bc[1], self.coupling_range,
                                                  self.coupling_decay)
@@ -384,9 +442,13 @@ class Lattice:
 
         1/2 (ring), 1/4 (periodic square), 1/6 (periodic hexagonal), ``1/(2 cos(pi/(N+1)))``
         (open chain); infinite when ``A`` has no positive eigenvalue. On a chain it equals
-        :func:`metachron.params.max_coupling`.
+        :func:`metachron.params.max_coupling`. With a tilt, ``1 / max Re(mu_k)``: every gain
+        ``1/(1 - eps mu_k)`` keeps a positive real part below it, and ``I - eps A_a`` is
+        singular at it (``Re mu`` of a ring or torus does not depend on ``a``; on a chain
+        ``mu_k = 2 sqrt(1 - a^2) cos(pi k / (N + 1))``, as
+        :func:`metachron.params.max_asymmetric_coupling`).
         """
-        lam = float(np.max(self.eigenvalues))
+        lam = float(np.max(np.real(self.eigenvalues)))
         return 1.0 / lam if lam > 1e-12 else math.inf
 
     def check_eps(self, eps: float) -> float:
@@ -395,9 +457,9 @@ class Lattice:
         if isinstance(eps, bool) or not isinstance(eps, int | float | np.floating) or not (
             0 <= float(eps) < limit
         ):
+            bound = "1/lambda_max(A)" if self.asymmetry == 0 else "1/max Re mu(A_a)"
             raise ParameterError(
-                "eps", eps, f"must satisfy 0 <= eps < {limit:.6g} = 1/lambda_max(A) "
-                f"({self.describe()})"
+                "eps", eps, f"must satisfy 0 <= eps < {limit:.6g} = {bound} ({self.describe()})"
             )
         return float(eps)
 
@@ -406,10 +468,12 @@ class Lattice:
         return self.basis.solve(self.check_eps(eps), np.asarray(rhs, dtype=float))
 
     def describe(self) -> str:
-        """A short label, e.g. ``square 8x16 periodic,open`` or ``chain 30 periodic``."""
+        """A short label, e.g. ``square 8x16 periodic,open`` or ``chain 30 periodic`` (with
+        ``asymmetry a`` appended when tilted)."""
+        tilt = f" asymmetry {self.asymmetry:g}" if self.asymmetry != 0 else ""
         if self.kind == "chain":
-            return f"chain {self.cols} {self.bc[1]}"
-        return f"{self.kind} {self.rows}x{self.cols} {','.join(self.bc)}"
+            return f"chain {self.cols} {self.bc[1]}{tilt}"
+        return f"{self.kind} {self.rows}x{self.cols} {','.join(self.bc)}{tilt}"
 
     def to_attrs(self) -> dict[str, Any]:
         """Attributes for a run file: ``lattice``, ``shape``, ``bc_rows``, ``bc_cols``, ..."""
@@ -515,3 +579,34 @@ class LatticeBasis(coupling.ModeBasis):
         """Orthonormal eigenvectors as columns, ``Q[site, mode]`` (dense; small lattices)."""
         eye = np.eye(self.n_flagella)
         return self.from_modes(eye)
+
+
+class AsymmetricLatticeBasis(coupling.PairedBasis):
+    """A tilted square lattice (module docstring) in the real modes of its symmetric part.
+
+    The antisymmetric part ``a (S - S^T)``, ``S`` the shift ``col -> col + 1``, maps the
+    Hartley mode ``cas(x)``, ``x = 2 pi (k1 r / R + k2 c / C)``, onto
+    ``2 a sin(2 pi k2 / C) cas(-x)`` (``cas(x + q) - cas(x - q) = 2 sin q cas(-x)``): onto the
+    mode ``(-k1, -k2)`` of the 2D Hartley transform, or ``(k1, -k2)`` when the row axis carries
+    sine modes (or none). So ``A_a`` acts on each pair as multiplication by
+    ``mu = lambda(k1, k2) + 2 i a sin(2 pi k2 / C)`` and the coupling solve is the
+    :class:`metachron.coupling.PairedBasis` one, as on the asymmetric ring; with ``C <= 2``
+    both column neighbours are one site and ``mu`` is real.
+
+    Parameters
+    ----------
+    lattice
+        A square lattice with a periodic (or uncoupled) column axis and ``R = 1``.
+    """
+
+    def __init__(self, lattice: Lattice) -> None:
+        symmetric = lattice._symmetric_basis()
+        assert isinstance(symmetric, LatticeBasis)
+        rows, cols = lattice.shape
+        k1, k2 = np.divmod(np.arange(lattice.n_sites), cols)
+        mirror_rows = symmetric.transforms == ("hartley2",)
+        partner = ((-k1) % rows if mirror_rows else k1) * cols + (-k2) % cols
+        tilt = (2.0 * lattice.asymmetry * np.sin(2.0 * np.pi * k2 / cols) if cols > 2
+                else np.zeros(lattice.n_sites))
+        super().__init__(symmetric, symmetric.eigenvalues + 1j * tilt, partner)
+        self.lattice = lattice

@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from metachron.coupling import AsymmetricRingBasis, ModeBasis, asymmetric_basis
+from metachron.coupling import ModeBasis, PairedBasis
 from metachron.explicit_term import cubic_rows
 from metachron.operators import FlagellumGrid
 from metachron.params import ModelParams
@@ -40,8 +40,6 @@ class ArrayModel:
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:
         self.params = params
         self.grid = FlagellumGrid(params.length, params.dx)
-        if basis is None and params.asymmetry != 0.0:
-            basis = asymmetric_basis(params.n_flagella, params.bc, params.asymmetry)
         self.basis = basis if basis is not None else params.geometry.basis
         if self.basis.n_flagella != params.n_flagella:
             raise ValueError("basis size does not match n_flagella")
@@ -89,12 +87,13 @@ class ArrayModel:
 
     @property
     def paired_gains(self) -> bool:
-        """Whether the coupling solve mixes Hartley modes pairwise (an asymmetric ring)."""
-        return isinstance(self.basis, AsymmetricRingBasis)
+        """Whether the coupling solve mixes modes pairwise (a tilted ring or carpet,
+        :class:`metachron.coupling.PairedBasis`)."""
+        return isinstance(self.basis, PairedBasis)
 
     def apply_gains(self, modal: FloatArray, scale: float) -> FloatArray:
         """``scale g_k x_k``: the coupling solve of modal ``x`` times ``scale``."""
-        if isinstance(self.basis, AsymmetricRingBasis):
+        if isinstance(self.basis, PairedBasis):
             return self.basis.apply_gains(self.params.eps, modal, scale)
         result: FloatArray = scale * self.gains[:, None] * modal
         return result

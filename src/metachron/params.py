@@ -138,7 +138,11 @@ class ModelParams:
         (:func:`metachron.seeding.frequency_deviates`); every ``1 + s eta_j`` must be > 0.
     asymmetry
         Extension: ``-1 < a < 1``; flagellum ``j`` couples to ``j + 1`` with ``eps (1 + a)``
-        and to ``j - 1`` with ``eps (1 - a)`` (``coupling_range = 1`` only).
+        and to ``j - 1`` with ``eps (1 - a)`` (``coupling_range = 1`` only). On a square
+        carpet the tilt acts along the rows: site ``(r, c)`` couples to ``(r, c + 1)`` with
+        ``eps (1 + a)``, to ``(r, c - 1)`` with ``eps (1 - a)`` and to ``(r +- 1, c)`` with
+        ``eps`` (a periodic column axis only; :mod:`metachron.lattice`). Noise and frequency
+        disorder act on carpets as on chains, per flat site index.
     lattice
         Geometry of the array (:class:`metachron.lattice.Lattice`): ``"chain"`` (the default,
         the paper's 1D array of ``n_flagella`` with boundary ``bc``), ``"square"`` or ``"hex"``
@@ -247,6 +251,14 @@ class ModelParams:
             raise ParameterError("coupling_decay", self.coupling_decay, "must be in [0, 10]")
         set_(self, "coupling_decay", decay)
         self._check_extensions(n, rng)
+        a = self.asymmetry
+        if a != 0 and self.bc == "open" and n > 1:
+            cond = ((1 + abs(a)) / (1 - abs(a))) ** ((n - 1) / 2)
+            if cond > MAX_CHAIN_CONDITION:
+                raise ParameterError(
+                    "asymmetry", a, f"an open chain's mode transform has condition number "
+                    f"((1+|a|)/(1-|a|))^((N_c-1)/2) = {cond:.3g} > {MAX_CHAIN_CONDITION:.0e} "
+                    f"(N_c = {n}); use a smaller |a| or N_c")
         eps = _finite_number("eps", self.eps)
         eps_max = max_coupling(n, self.bc, rng, decay)
         if self.asymmetry != 0.0:
@@ -284,13 +296,6 @@ class ModelParams:
         set_(self, "asymmetry", a)
         if a != 0 and coupling_range != 1:
             raise ParameterError("asymmetry", a, "needs coupling_range = 1 (nearest neighbours)")
-        if a != 0 and self.bc == "open" and n > 1:
-            cond = ((1 + abs(a)) / (1 - abs(a))) ** ((n - 1) / 2)
-            if cond > MAX_CHAIN_CONDITION:
-                raise ParameterError(
-                    "asymmetry", a, f"an open chain's mode transform has condition number "
-                    f"((1+|a|)/(1-|a|))^((N_c-1)/2) = {cond:.3g} > {MAX_CHAIN_CONDITION:.0e} "
-                    f"(N_c = {n}); use a smaller |a| or N_c")
 
     @property
     def extended(self) -> bool:
@@ -311,9 +316,10 @@ class ModelParams:
         if shape is None:
             raise ParameterError("shape", None, f"is required for lattice {self.lattice!r} "
                                  "(ROWSxCOLS)")
-        lat = Lattice(self.lattice, shape, self.bc,
-                      _integer("coupling_range", self.coupling_range),
-                      _finite_number("coupling_decay", self.coupling_decay))
+        rng = _integer("coupling_range", self.coupling_range)
+        self._check_extensions(self.n_flagella, rng)
+        lat = Lattice(self.lattice, shape, self.bc, rng,
+                      _finite_number("coupling_decay", self.coupling_decay), self.asymmetry)
         if lat.n_sites != self.n_flagella:
             raise ParameterError(
                 "n_flagella", self.n_flagella, f"must equal rows * cols = {lat.n_sites} for "
@@ -325,11 +331,6 @@ class ModelParams:
                             ("coupling_decay", lat.coupling_decay)):
             set_(self, name, value)
         set_(self, "eps", lat.check_eps(_finite_number("eps", self.eps)))
-        for name in EXTENSIONS:
-            if getattr(self, name) != 0:
-                raise ParameterError(name, getattr(self, name),
-                                     "must be 0 on a carpet (noise, disorder and asymmetry are "
-                                     "implemented for 1D arrays)")
         self.__dict__["geometry"] = lat  # the cached property's value (its basis is reused)
 
     @cached_property
@@ -337,7 +338,7 @@ class ModelParams:
         """The array's :class:`~metachron.lattice.Lattice` (``Lattice.from_1d`` for a chain,
         whose basis is :func:`metachron.coupling.mode_basis`)."""
         return Lattice.from_1d(self.n_flagella, self.bc, self.coupling_range,
-                               self.coupling_decay)
+                               self.coupling_decay, self.asymmetry)
 
     @classmethod
     def carpet(cls, lattice: str, shape: tuple[int, int] | str, bc: str = "periodic",

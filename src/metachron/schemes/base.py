@@ -81,8 +81,8 @@ class Stepper(abc.ABC):
     default_dt: ClassVar[float] = 1e-3
     #: Citation of the scheme, for the docs and provenance.
     reference: ClassVar[str] = ""
-    #: Whether the scheme takes noise (``params.noise > 0``) and an asymmetric ring's
-    #: pairwise coupling solve (:attr:`metachron.model.ArrayModel.paired_gains`).
+    #: Whether the scheme takes noise (``params.noise > 0``) and the pairwise coupling solve
+    #: of a tilted ring or carpet (:attr:`metachron.model.ArrayModel.paired_gains`).
     stochastic: ClassVar[bool] = False
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
@@ -90,7 +90,8 @@ class Stepper(abc.ABC):
         self.dt = float(dt)
         self.check_dt(model, self.dt)
         if not self.stochastic and (model.params.noise > 0 or model.paired_gains):
-            what = "noise (D > 0)" if model.params.noise > 0 else "asymmetry on a ring"
+            where = "ring" if model.params.geometry.kind == "chain" else "carpet"
+            what = "noise (D > 0)" if model.params.noise > 0 else f"asymmetry on a {where}"
             raise ParameterError("scheme", self.name, f"{what} needs scheme imex-euler or sbdf2")
         self._gains = model.gains[:, None]
         self.u: FloatArray = model.basis.to_modes(np.asarray(h0, dtype=float))

@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.coupling import AsymmetricRingBasis, MatrixBasis
+from metachron.coupling import MatrixBasis, PairedBasis
 from metachron.errors import ParameterError
 from metachron.model import ArrayModel
 from metachron.noise import NoiseSource, stream_key
@@ -67,18 +67,18 @@ class _ModalSolver:
 
 
 class _PairedModalSolver:
-    """``M^-1`` for an asymmetric ring, whose coupling solve mixes Hartley modes pairwise.
+    """``M^-1`` for a tilted ring or carpet, whose coupling solve mixes modes pairwise.
 
     On a pair ``(u_k, u_p)``, ``p = N_c - k``, the system ``(a I - b dt G L) u = r`` is the
     complex ``(a I - b dt g_k L) z = r_k + i r_p`` for ``z = u_k + i u_p``
-    (:class:`metachron.coupling.AsymmetricRingBasis`); it is solved by the dense complex
+    (:class:`metachron.coupling.PairedBasis`); it is solved by the dense complex
     inverse, computed once, and split back into its real and imaginary parts, so the state
-    stays real. Self-partnered modes (``k = 0``, ``N_c / 2``) have real gains.
+    stays real. Self-partnered modes (on a ring ``k = 0``, ``N_c / 2``) have real gains.
     """
 
     def __init__(self, model: ArrayModel, a: float, b_dt: float) -> None:
         basis = model.basis
-        assert isinstance(basis, AsymmetricRingBasis)
+        assert isinstance(basis, PairedBasis)
         g = basis.complex_gains(model.params.eps)
         modes = np.arange(basis.n_flagella)
         partner = basis.partner
@@ -277,8 +277,8 @@ class SBDF2(_TwoStep):
         )
         if embed and paper and embedding.applies(model):
             self._ring = PhysicalSBDF2(model, self.dt)
-        elif embed and paper and torus.applies(model):  # a periodic carpet: its 2D Hartley solve
-            self._ring = PhysicalTorusSBDF2(model, self.dt)
+        elif embed and torus.applies(model):  # a periodic carpet: its 2D Hartley solve
+            self._ring = PhysicalTorusSBDF2(model, self.dt, self._noise)
         # the mode-basis factors, which the physical paths never use
         self._solver = None if self._ring is not None else _solver(
             model, SBDF2_A, SBDF2_B * self.dt)
@@ -316,6 +316,8 @@ class SBDF2(_TwoStep):
         basis = self.model.basis
         self._ring.set({"h": basis.from_modes(self._u), "h_prev": basis.from_modes(self.u_prev),
                          "cubic_prev": basis.from_modes(self.n_prev)})
+        if isinstance(self._ring, PhysicalTorusSBDF2):  # noise and disorder take this path
+            self._ring.noise_step = self.noise_step
         # the modal state and start-up factors are not used on the embedded path: freed
         self.u_prev = self.n_prev = self._start = None
         self._u = np.empty((*self._u.shape[:-1], 0))

@@ -11,6 +11,15 @@ is, mode by mode, the pentadiagonal ``[3 (1 - eps lambda_k) - 2 dt L]`` of one f
 Hartley FFT replaced by the torus's 2D one (one ``rfft2`` per grid point ``xi_i``; the ring
 never needs a correction). The state is held flagella-last, ``(n, rows * cols)``, so that the
 stencils, the neighbour sums of ``A`` and the substitutions all run along contiguous sites.
+
+Noise and frequency disorder (docs/robustness.md) take this path too, with the modal path's
+discretisation multiplied by ``(I - eps A)``: the explicit term gains the detuned advection
+``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the modes), and the right-hand
+side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``, ``xi_n = sqrt(2 D dt / dx)
+Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index and step) as the modal
+path, so both paths follow the same noisy trajectory to round-off. The step counter
+``noise_step`` is part of the state. A tilted carpet (asymmetric coupling) keeps the modal
+path.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ import numpy as np
 from metachron.coupling import ModeBasis
 from metachron.lattice import LatticeBasis
 from metachron.model import ArrayModel
+from metachron.noise import NoiseSource
 from metachron.schemes.embedding import PhysicalSBDF2
 from metachron.schemes.kernels import (
     SBDF2_A,
@@ -107,6 +117,8 @@ def sbdf2_torus_steps(
     dt: float,
     inv_dx2: float,
     n_steps: int,
+    detuned: FloatArray,
+    kick: FloatArray,
 ) -> None:
     """Advance SBDF2 on a torus by ``n_steps`` steps in physical space, in place.
 
@@ -114,9 +126,15 @@ def sbdf2_torus_steps(
     ``displacements`` (``(D, 2)``, ``(dr, dc)``) and ``weights`` are the kernel's half-set of
     displacements, so ``(A g)_(r, c) = sum_d w_d (g_(r + dr, c + dc) + g_(r - dr, c - dc))``
     (wrapped); ``bands_t``: the factors of ``3 (1 - eps lambda_k) - 2 dt L`` per 2D Hartley
-    mode (:func:`~metachron.schemes.kernels.interleave_bands`).
+    mode (:func:`~metachron.schemes.kernels.interleave_bands`). ``detuned`` (``(N_c,)``, or
+    empty without frequency disorder): ``c s eta_j``, whose upwind advection joins the explicit
+    term; ``kick`` (``(n, N_c)``, or empty without noise): the noise increment added to the
+    right-hand side (one step: ``n_steps = 1``).
     """
     n, N = ht.shape
+    disordered = detuned.shape[0] > 0
+    noisy = kick.shape[0] > 0
+    inv_dx = math.sqrt(inv_dx2)
     x = np.empty((n, N))
     work = np.empty((n, N))
     y = np.empty((n, N))
@@ -127,6 +145,10 @@ def sbdf2_torus_steps(
     for _ in range(n_steps):
         for i in range(n):
             cubic_and_history_row(ht, hpt, i, inv_dx2, cubic, g)
+            if disordered:
+                for j in range(N):
+                    left = ht[i - 1, j] if i > 0 else 0.0
+                    cubic[j] -= detuned[j] * ((ht[i, j] - left) * inv_dx)
             coupled[:] = 0.0
             for d in range(weights.shape[0]):
                 dr, dc = displacements[d, 0], displacements[d, 1]
@@ -134,6 +156,8 @@ def sbdf2_torus_steps(
             for j in range(N):
                 x[i, j] = g[j] - eps * coupled[j] + two_dt * ab2_extrapolation(
                     cubic[j], cpt[i, j])
+                if noisy:
+                    x[i, j] += kick[i, j]
                 cpt[i, j] = cubic[j]
         hartley2_last(x, work, rows, cols)
         solve_modes(bands_t, work, y)
@@ -142,9 +166,19 @@ def sbdf2_torus_steps(
 
 class PhysicalTorusSBDF2(PhysicalSBDF2):
     """SBDF2 in physical space on a periodic carpet (module docstring); the state keys,
-    checkpoints and hand-over from the modal start-up step are :class:`PhysicalSBDF2`'s."""
+    checkpoints and hand-over from the modal start-up step are :class:`PhysicalSBDF2`'s, plus
+    ``noise_step`` (in the state's shape, as the modal path's) for a noisy run.
 
-    def __init__(self, model: ArrayModel, dt: float) -> None:
+    Parameters
+    ----------
+    model, dt
+        The carpet's model and the time step.
+    noise
+        The stepper's noise draws (:class:`metachron.noise.NoiseSource`, one stream per site),
+        or ``None`` without noise.
+    """
+
+    def __init__(self, model: ArrayModel, dt: float, noise: NoiseSource | None = None) -> None:
         basis = model.basis
         assert isinstance(basis, LatticeBasis)
         lattice = basis.lattice
@@ -165,12 +199,48 @@ class PhysicalTorusSBDF2(PhysicalSBDF2):
         bands = np.stack([banded_lu(SBDF2_A * f * eye - SBDF2_B * self.dt * model.linear)
                           for f in unique])
         self.bands_t = interleave_bands(np.ascontiguousarray(bands[index]))
+        self.detuned = (np.ascontiguousarray(model.detuned_speeds) if params.freq_spread > 0
+                        else np.zeros(0))
+        self.noise = noise
+        #: Index of the next step's noise draws (the modal path's ``noise_step``).
+        self.noise_step = 0
+        self._noise_amplitude = math.sqrt(2.0 * params.noise * self.dt / model.grid.dx)
+
+    def get(self) -> dict[str, FloatArray]:
+        state = super().get()
+        if self.noise is not None:
+            state["noise_step"] = np.full(self.shape, float(self.noise_step))
+        return state
+
+    def set(self, arrays: dict[str, FloatArray]) -> None:
+        super().set(arrays)
+        if "noise_step" in arrays:
+            self.noise_step = int(np.asarray(arrays["noise_step"]).flat[0])
+
+    def _kick(self) -> FloatArray:
+        """``3 xi_n - xi_{n-1}`` of step ``n = noise_step``, flagella-last ``(n, N_c)``."""
+        assert self.noise is not None
+        amp = self._noise_amplitude
+        xi, xi_prev = amp * self.noise.at(self.noise_step), amp * self.noise.at(
+            self.noise_step - 1)
+        return np.ascontiguousarray((3.0 * xi - xi_prev).T)
 
     def advance(self, n_steps: int) -> None:
         """Advance the state by ``n_steps`` SBDF2 steps (the state is held flagella-last,
-        ``(batch, n, N_c)``, by :class:`PhysicalSBDF2`; each batch member steps in place)."""
+        ``(batch, n, N_c)``, by :class:`PhysicalSBDF2`; each batch member steps in place; a
+        noisy run, one state, step by step with its draws)."""
         a = self._arrays
+        none = np.zeros((0, 0))
+        if self.noise is not None:
+            for _ in range(n_steps):
+                sbdf2_torus_steps(a["h"][0], a["h_prev"][0], a["cubic_prev"][0], self.eps,
+                                  self.weights, self.displacements, self.rows, self.cols,
+                                  self.bands_t, self.dt, self.inv_dx2, 1, self.detuned,
+                                  self._kick())
+                self.noise_step += 1
+            return
         for s in range(a["h"].shape[0]):
             sbdf2_torus_steps(a["h"][s], a["h_prev"][s], a["cubic_prev"][s], self.eps,
                               self.weights, self.displacements, self.rows, self.cols,
-                              self.bands_t, self.dt, self.inv_dx2, n_steps)
+                              self.bands_t, self.dt, self.inv_dx2, n_steps, self.detuned,
+                              none)
