@@ -34,7 +34,9 @@ class ArrayModel:
         Eigenbasis of the coupling matrix; by default the lattice's
         (:attr:`metachron.params.ModelParams.geometry`): Hartley modes for a ring, sine modes
         for a nearest-neighbour chain, dense otherwise (:func:`metachron.coupling.mode_basis`),
-        and a carpet's :class:`~metachron.lattice.LatticeBasis`.
+        a carpet's :class:`~metachron.lattice.LatticeBasis`, and with a tilt (``asymmetry``)
+        the paired or scaled bases of :mod:`metachron.coupling` and
+        :class:`~metachron.lattice.AsymmetricLatticeBasis`.
     """
 
     def __init__(self, params: ModelParams, basis: ModeBasis | None = None) -> None:

@@ -109,7 +109,8 @@ def add_robustness_arguments(group: argparse._ActionsContainer, default: float |
                        "standard normal from the seed; 0 <= s < 1 (default 0)")
     group.add_argument("--asymmetry", type=float, default=default, metavar="A",
                        help="beyond the paper: couple to j+1 with eps (1 + a), to j-1 with "
-                       "eps (1 - a); -1 < a < 1 (default 0)")
+                       "eps (1 - a) (on a square carpet along its rows, col +- 1); -1 < a < 1 "
+                       "(default 0)")
 
 
 def add_execution_arguments(group: argparse._ActionsContainer) -> None:

@@ -12,8 +12,9 @@ Hartley FFT replaced by the torus's 2D one (one ``rfft2`` per grid point ``xi_i`
 never needs a correction). The state is held flagella-last, ``(n, rows * cols)``, so that the
 stencils, the neighbour sums of ``A`` and the substitutions all run along contiguous sites.
 
-Noise and frequency disorder (docs/robustness.md) take this path too, with the modal path's
-discretisation multiplied by ``(I - eps A)``: the explicit term gains the detuned advection
+Noise and frequency disorder (docs/guide/robustness-model.md) take this path too, with the
+modal path's discretisation multiplied by ``(I - eps A)``: the explicit term gains the detuned
+advection
 ``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the modes), and the right-hand
 side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``, ``xi_n = sqrt(2 D dt / dx)
 Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index and step) as the modal
