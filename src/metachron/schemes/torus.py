@@ -14,11 +14,10 @@ stencils, the neighbour sums of ``A`` and the substitutions all run along contig
 
 Noise and frequency disorder (docs/guide/robustness-model.md) take this path too, with the
 modal path's discretisation multiplied by ``(I - eps A)``: the explicit term gains the detuned
-advection
-``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the modes), and the right-hand
-side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``, ``xi_n = sqrt(2 D dt / dx)
-Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index and step) as the modal
-path, so both paths follow the same noisy trajectory to round-off. The step counter
+advection ``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the modes), and the
+right-hand side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``,
+``xi_n = sqrt(2 D dt / dx) Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index
+and step) as the modal path, so both paths follow the same noisy trajectory to round-off. The step counter
 ``noise_step`` is part of the state. A tilted carpet (asymmetric coupling) keeps the modal
 path.
 """
