@@ -223,7 +223,7 @@ class Lattice:
         if self.kind == "hex":
             raise ParameterError("asymmetry", a, "is supported on chains and square lattices, "
                                  "not on a hexagonal one")
-        if self.kind == "square" and self._coupled(1) and self.bc[1] == "open":
+        if self.kind == "square" and self._coupled(1) and not self.periodic_axes[1]:
             raise ParameterError("asymmetry", a, "tilts the coupling along the rows (col -> "
                                  "col + 1): a square lattice needs a periodic column axis "
                                  f"({self.describe()})")
@@ -255,11 +255,27 @@ class Lattice:
         """Number of flagella ``rows * cols``."""
         return self.shape[0] * self.shape[1]
 
+    @cached_property
+    def periodic_axes(self) -> tuple[bool, bool]:
+        """Whether each axis (rows, cols) is periodic: the one reading of the boundary names
+        that the other layers ask instead of testing strings."""
+        return (self.bc[0] == "periodic", self.bc[1] == "periodic")
+
     @property
     def periodic(self) -> bool:
         """Whether every coupled axis is periodic (a torus, or a ring; an uncoupled axis of
         length 1 does not count)."""
-        return all(self.bc[a] == "periodic" or not self._coupled(a) for a in (0, 1))
+        return all(self.periodic_axes[a] or not self._coupled(a) for a in (0, 1))
+
+    @property
+    def is_ring(self) -> bool:
+        """Whether this is the 1D periodic array (a chain of kind ``"chain"``, periodic)."""
+        return self.kind == "chain" and self.periodic_axes[1]
+
+    @property
+    def is_open_chain(self) -> bool:
+        """Whether this is the 1D open array."""
+        return self.kind == "chain" and not self.periodic_axes[1]
 
     def site(self, row: Any, col: Any) -> IntArray:
         """Flat index ``row * cols + col`` (row-major; vectorised)."""
@@ -332,7 +348,7 @@ class Lattice:
         for axis, (pos, step) in enumerate(zip((row, col), displacement, strict=True)):
             size = self.shape[axis]
             moved = pos + step
-            if self.bc[axis] == "periodic":
+            if self.periodic_axes[axis]:
                 moved = np.mod(moved, size)
             else:
                 keep &= (moved >= 0) & (moved < size)
@@ -417,7 +433,7 @@ class Lattice:
         if self.coupling_range == 1:
             return LatticeBasis(self, tuple(
                 "none" if not self._coupled(a) else
-                ("hartley" if self.bc[a] == "periodic" else "dst1") for a in (0, 1)
+                ("hartley" if self.periodic_axes[a] else "dst1") for a in (0, 1)
             ))
         return coupling.DenseBasis(self.adjacency().toarray())
 

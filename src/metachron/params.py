@@ -240,7 +240,8 @@ class ModelParams:
                 self.coupling_range,
                 f"must be in [1, max(1, N_c // 2) = {max(1, n // 2)}]",
             )
-        if rng > 1 and (n * rng > MAX_KERNEL_SIZE or (self.bc == "open" and n > MAX_DENSE)):
+        chain = Lattice.from_1d(n, self.bc)  # the geometry's questions (nearest-neighbour)
+        if rng > 1 and (n * rng > MAX_KERNEL_SIZE or (chain.is_open_chain and n > MAX_DENSE)):
             raise ParameterError(  # the eigenvalues below would take hours or all memory
                 "coupling_range", rng, f"R > 1 needs N_c * R <= {MAX_KERNEL_SIZE:.0e} and, "
                 f"for an open chain (dense eigenbasis), N_c <= {MAX_DENSE}; N_c = {n}",
@@ -252,7 +253,7 @@ class ModelParams:
         set_(self, "coupling_decay", decay)
         self._check_extensions(n, rng)
         a = self.asymmetry
-        if a != 0 and self.bc == "open" and n > 1:
+        if a != 0 and chain.is_open_chain and n > 1:
             cond = ((1 + abs(a)) / (1 - abs(a))) ** ((n - 1) / 2)
             if cond > MAX_CHAIN_CONDITION:
                 raise ParameterError(

@@ -179,7 +179,7 @@ def plaquettes(lattice: Lattice) -> Plaquettes:
         for dr, dc in off:
             r, c = row + dr, col + dc
             for axis, pos in ((0, r), (1, c)):
-                if lattice.bc[axis] == "open":
+                if not lattice.periodic_axes[axis]:
                     keep &= pos < lattice.shape[axis]
             idx.append(lattice.site(r % lattice.rows, c % lattice.cols))
         corners.append(np.stack(idx, axis=1)[keep])

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from metachron.angles import winding_number as ring_winding
 from metachron.errors import ParameterError
+from metachron.lattice import Lattice
 from metachron.types import FloatArray
 
 if TYPE_CHECKING:  # xarray is imported where a DataArray is made
@@ -62,13 +63,11 @@ def pair_indices(n_flagella: int, bc: str) -> tuple[IntArray, IntArray]:
     lower, upper
         Integer arrays: pair ``k`` compares flagellum ``upper[k]`` with ``lower[k]``.
     """
-    if bc not in ("periodic", "open"):
-        raise ParameterError("bc", bc, "'periodic' or 'open'")
+    lattice = Lattice.from_1d(max(int(n_flagella), 1), bc)  # refuses a bc it does not know
     if n_flagella < 2:
         raise ParameterError("n_flagella", n_flagella, "at least 2 flagella to form a pair")
-    n_pairs = n_flagella if bc == "periodic" else n_flagella - 1
-    lower = np.arange(n_pairs, dtype=np.intp)
-    return lower, (lower + 1) % n_flagella
+    lower, upper = lattice.neighbour_pairs("col")
+    return lower.astype(np.intp), upper.astype(np.intp)
 
 
 def _block_size(stride: int, m: int, n_xi: int) -> int:

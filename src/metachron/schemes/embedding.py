@@ -238,7 +238,7 @@ def applies(model: ArrayModel) -> bool:
     n = params.n_flagella
     if params.coupling_range != 1:
         return False
-    if params.bc == "open":
+    if params.geometry.is_open_chain:
         return type(model.basis) is SineBasis and n >= MIN_CHAIN and params.eps <= MAX_EPS
     smooth = ring_length(n) == n
     return type(model.basis) is HartleyBasis and n >= (MIN_RING if smooth

@@ -17,9 +17,9 @@ modal path's discretisation multiplied by ``(I - eps A)``: the explicit term gai
 advection ``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the modes), and the
 right-hand side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``,
 ``xi_n = sqrt(2 D dt / dx) Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index
-and step) as the modal path, so both paths follow the same noisy trajectory to round-off. The step counter
-``noise_step`` is part of the state. A tilted carpet (asymmetric coupling) keeps the modal
-path.
+and step) as the modal path, so both paths follow the same noisy trajectory to round-off.
+The step counter ``noise_step`` is part of the state. A tilted carpet (asymmetric coupling)
+keeps the modal path.
 """
 
 from __future__ import annotations
