@@ -261,9 +261,10 @@ class ModelParams:
                     f"((1+|a|)/(1-|a|))^((N_c-1)/2) = {cond:.3g} > {MAX_CHAIN_CONDITION:.0e} "
                     f"(N_c = {n}); use a smaller |a| or N_c")
         eps = _finite_number("eps", self.eps)
-        eps_max = max_coupling(n, self.bc, rng, decay)
+        # the lattice's limit: max_coupling, or with a tilt max_asymmetric_coupling (the same
+        # numbers, from the same eigenvalues)
+        eps_max = self.geometry.max_coupling
         if self.asymmetry != 0.0:
-            eps_max = max_asymmetric_coupling(n, self.bc, self.asymmetry)
             if not 0 <= eps < eps_max:
                 raise ParameterError(
                     "eps", self.eps, f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A_a "
