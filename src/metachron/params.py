@@ -264,12 +264,11 @@ class ModelParams:
         # the lattice's limit: max_coupling, or with a tilt max_asymmetric_coupling (the same
         # numbers, from the same eigenvalues)
         eps_max = self.geometry.max_coupling
-        if self.asymmetry != 0.0:
-            if not 0 <= eps < eps_max:
-                raise ParameterError(
-                    "eps", self.eps, f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A_a "
-                    f"is invertible with gains of positive real part ({self.bc} array, "
-                    f"N_c = {n}, asymmetry {self.asymmetry:g})")
+        if self.asymmetry != 0.0 and not 0 <= eps < eps_max:
+            raise ParameterError(
+                "eps", self.eps, f"must satisfy 0 <= eps < {eps_max:.6g} so that I - eps A_a "
+                f"is invertible with gains of positive real part ({self.bc} array, "
+                f"N_c = {n}, asymmetry {self.asymmetry:g})")
         if not 0 <= eps < eps_max:
             raise ParameterError(
                 "eps",
