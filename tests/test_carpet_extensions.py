@@ -12,6 +12,7 @@ from metachron.coupling import asymmetric_adjacency
 from metachron.errors import ParameterError
 from metachron.lattice import AsymmetricLatticeBasis, Lattice
 from metachron.model import ArrayModel
+from metachron.noise import NOISE_CHUNK, NoiseSource, standard_increments, stream_key
 from metachron.params import ModelParams
 from metachron.schemes import get_scheme
 from metachron.schemes.torus import PhysicalTorusSBDF2
@@ -222,3 +223,20 @@ def test_tilt_changes_a_carpet_run() -> None:
     sym = simulate(base, 0.4, dt=2e-3).final_state
     tilted = simulate(base.replace(asymmetry=0.3), 0.4, dt=2e-3).final_state
     assert np.max(np.abs(tilted - sym)) > 1e-3 * np.max(np.abs(sym))
+
+
+# ------------------------------------------------------------------ the noise draws
+def test_noise_source_draws_the_streams_in_chunks_in_any_order() -> None:
+    """The simulation's source holds two chunks of steps, not a block of 256 (2.7 GB for a
+    128 x 128 carpet): its draws equal :func:`standard_increments` (the streams' definition)
+    at every step, asked for in order, backwards, across blocks and at random."""
+    keys = np.stack([stream_key(5, 2, j) for j in range(3)])
+    reference = standard_increments(keys, 0, 800, 7)
+    source = NoiseSource(keys, 7)
+    rng = np.random.default_rng(1)
+    order = [*range(800), 3, 700, 699, 255, 256, 0, 511, 512, 513, *range(600, 0, -7),
+             *rng.integers(0, 800, 300)]
+    for step in order:
+        np.testing.assert_array_equal(source.at(int(step)), reference[step])
+    assert len(source._chunks) <= 2
+    assert 256 % NOISE_CHUNK == 0

@@ -65,23 +65,58 @@ def standard_increments(keys: ArrayLike, start: int, n_steps: int, n: int) -> Fl
     return out
 
 
+#: Steps per chunk that :class:`NoiseSource` holds at a time (not part of the streams'
+#: definition: a block drawn chunk by chunk is the same numbers as drawn at once).
+NOISE_CHUNK = 16
+
+
 class NoiseSource:
-    """Step-indexed standard normals of several streams, one block of steps cached.
+    """Step-indexed standard normals of several streams, drawn a chunk of steps at a time.
 
     ``at(i)`` is row ``i`` of :func:`standard_increments` (shape ``(streams, n)``), whatever
-    the order in which steps are asked for.
+    the order in which steps are asked for. Each stream's generator stays positioned inside
+    its current block, and the draws of a block are made :data:`NOISE_CHUNK` steps at a time
+    (a generator's consecutive draws are the numbers of one draw of their total size), so only
+    two chunks are held: ``2 * NOISE_CHUNK * streams * n`` numbers instead of a whole block's
+    ``NOISE_BLOCK * streams * n`` (2.7 GB for a 128 x 128 carpet of 80 grid points). Asking
+    for a step behind the current chunk (other than the previous chunk) restarts its block.
     """
 
     def __init__(self, keys: ArrayLike, n: int) -> None:
         self.keys = np.asarray(keys, dtype=np.uint64).reshape(-1, 2)
         self.n = int(n)
         self._block_index = -1
-        self._block: FloatArray = np.empty((0, 0, 0))
+        self._generators: list[np.random.Generator] = []
+        self._next_chunk = 0  # index within the block of the chunk the generators draw next
+        self._chunks: dict[int, FloatArray] = {}  # global chunk index -> (chunk, streams, n)
+
+    def _start_block(self, block: int) -> None:
+        self._generators = [np.random.Generator(np.random.Philox(key=k, counter=block << 128))
+                            for k in self.keys]
+        self._block_index, self._next_chunk = block, 0
+
+    def _draw_chunk(self) -> FloatArray:
+        out = np.empty((NOISE_CHUNK, self.keys.shape[0], self.n))
+        for s, gen in enumerate(self._generators):
+            out[:, s] = gen.standard_normal((NOISE_CHUNK, self.n))
+        self._next_chunk += 1
+        return out
+
+    def _chunk(self, chunk: int) -> FloatArray:
+        if chunk in self._chunks:
+            return self._chunks[chunk]
+        per_block = NOISE_BLOCK // NOISE_CHUNK
+        block, within = divmod(chunk, per_block)
+        if block != self._block_index or within < self._next_chunk:
+            self._start_block(block)
+        while self._next_chunk < within:  # skip to the chunk (draws discarded)
+            self._draw_chunk()
+        drawn = self._draw_chunk()
+        self._chunks = {k: v for k, v in self._chunks.items() if k == chunk - 1}
+        self._chunks[chunk] = drawn
+        return drawn
 
     def at(self, step: int) -> FloatArray:
         """The draws of step ``step``, shape ``(streams, n)``."""
-        b = step // NOISE_BLOCK
-        if b != self._block_index:
-            self._block = standard_increments(self.keys, b * NOISE_BLOCK, NOISE_BLOCK, self.n)
-            self._block_index = b
-        return self._block[step - b * NOISE_BLOCK]
+        chunk = step // NOISE_CHUNK
+        return self._chunk(chunk)[step - chunk * NOISE_CHUNK]
