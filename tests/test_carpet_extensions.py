@@ -10,7 +10,7 @@ import pytest
 
 from metachron.coupling import asymmetric_adjacency
 from metachron.errors import ParameterError
-from metachron.lattice import AsymmetricLatticeBasis, Lattice
+from metachron.lattice import AsymmetricLatticeBasis, Lattice, run_lattice
 from metachron.model import ArrayModel
 from metachron.noise import NOISE_CHUNK, NoiseSource, standard_increments, stream_key
 from metachron.params import ModelParams
@@ -218,11 +218,16 @@ def test_schemes_without_the_paired_solve_refuse_a_tilted_carpet() -> None:
         simulate(params, 0.01, scheme="sbdf3", dt=1e-3)
 
 
-def test_tilt_changes_a_carpet_run() -> None:
+def test_tilt_changes_a_carpet_run_and_its_file_keeps_the_lattice() -> None:
     base = ModelParams.carpet("square", (3, 4), eps=0.15, amplitude=1e-6, seed=4)
     sym = simulate(base, 0.4, dt=2e-3).final_state
-    tilted = simulate(base.replace(asymmetry=0.3), 0.4, dt=2e-3).final_state
-    assert np.max(np.abs(tilted - sym)) > 1e-3 * np.max(np.abs(sym))
+    run = simulate(base.replace(asymmetry=0.3), 0.4, dt=2e-3)
+    assert np.max(np.abs(run.final_state - sym)) > 1e-3 * np.max(np.abs(sym))
+    ds = run.to_dataset()
+    assert run_lattice(ds.attrs) == base.replace(asymmetry=0.3).geometry
+    assert run_lattice(ds.attrs).asymmetry == 0.3
+    ring = simulate(ModelParams(n_flagella=5, asymmetry=-0.2), 0.01, dt=2e-3).to_dataset()
+    assert run_lattice(ring.attrs) == Lattice.from_1d(5, "periodic", asymmetry=-0.2)
 
 
 # ------------------------------------------------------------------ the noise draws

@@ -499,14 +499,16 @@ class Lattice:
 
     @classmethod
     def from_attrs(cls, attrs: Mapping[str, Any]) -> Lattice:
-        """Inverse of :meth:`to_attrs` (validated again; a missing key is a one-line error)."""
+        """Inverse of :meth:`to_attrs` (validated again; a missing key is a one-line error);
+        the tilt is the run's ``asymmetry`` attribute, written only when non-zero."""
         missing = [k for k in ("lattice", "shape", "bc_rows", "bc_cols") if k not in attrs]
         if missing:
             raise ParameterError("lattice attributes", sorted(attrs),
                                  f"missing {', '.join(missing)}")
         return cls(str(attrs["lattice"]), parse_shape(str(attrs["shape"])),
                    (str(attrs["bc_rows"]), str(attrs["bc_cols"])),
-                   int(attrs.get("coupling_range", 1)), float(attrs.get("coupling_decay", 1.0)))
+                   int(attrs.get("coupling_range", 1)), float(attrs.get("coupling_decay", 1.0)),
+                   float(attrs.get("asymmetry", 0.0)))
 
 
 def run_lattice(attrs: Mapping[str, Any]) -> Lattice:
@@ -517,7 +519,8 @@ def run_lattice(attrs: Mapping[str, Any]) -> Lattice:
         return Lattice.from_attrs(attrs)
     return Lattice.from_1d(int(attrs["n_flagella"]), str(attrs["bc"]),
                            int(attrs.get("coupling_range", 1)),
-                           float(attrs.get("coupling_decay", 1.0)))
+                           float(attrs.get("coupling_decay", 1.0)),
+                           float(attrs.get("asymmetry", 0.0)))
 
 
 def _hartley_axis(x: FloatArray, axis: int) -> FloatArray:
