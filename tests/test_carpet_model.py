@@ -68,7 +68,8 @@ def test_carpet_phases_are_drawn_for_the_flat_site_index() -> None:
 @pytest.mark.parametrize(("kind", "shape", "z", "asymmetry"), [
     ("square", (3, 4), 4, 0.0), ("hex", (3, 4), 6, 0.0),
     ("square", (8, 8), 4, 0.0),  # 64 sites: the physical torus path (schemes/torus.py)
-    ("square", (3, 4), 4, 0.5),  # tilted: the pairwise modal solve
+    ("square", (3, 4), 4, 0.5),  # tilted: the pairwise modal solve (the physical torus
+    # path's tilted in-phase run equals the symmetric one: tests/test_torus.py)
 ])
 def test_in_phase_carpet_beats_at_the_rescaled_isolated_frequency(
     kind: str, shape: tuple[int, int], z: int, asymmetry: float

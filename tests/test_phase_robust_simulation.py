@@ -228,18 +228,22 @@ def test_noisy_run_has_the_ou_stationary_variance(scheme: str) -> None:
 
 
 EXTENDED = {"noise": 1e-4, "freq_spread": 0.1, "seed": 6}
-#: A tilted ring, a tilted carpet (modal, pairwise solve) and a carpet on the physical torus
-#: path (schemes/torus.py, its noise step in the state: tests/test_carpet_extensions.py).
+#: A tilted ring, a tilted carpet (modal, pairwise solve) and carpets on the physical torus
+#: path, symmetric and tilted (schemes/torus.py, its noise step in the state).
 RESUMED = {"ring": ModelParams(n_flagella=3, bc="periodic", asymmetry=0.2, **EXTENDED),
            "tilted-carpet": ModelParams.carpet("square", (3, 4), eps=0.15, asymmetry=0.3,
                                                amplitude=1e-5, **EXTENDED),
            "torus-carpet": ModelParams.carpet("square", (8, 8), eps=0.15, amplitude=1e-5,
-                                              **EXTENDED)}
+                                              **EXTENDED),
+           "tilted-torus-carpet": ModelParams.carpet("square", (8, 8), eps=0.15,
+                                                     asymmetry=0.3, amplitude=1e-5,
+                                                     **EXTENDED)}
 
 
 @pytest.mark.parametrize(("geometry", "scheme"), [
     ("ring", "sbdf2"), ("ring", "imex-euler"), ("tilted-carpet", "sbdf2"),
-    ("tilted-carpet", "imex-euler"), ("torus-carpet", "sbdf2")])
+    ("tilted-carpet", "imex-euler"), ("torus-carpet", "sbdf2"),
+    ("tilted-torus-carpet", "sbdf2")])
 def test_noisy_run_resumes_bit_identically(geometry: str, scheme: str, tmp_path: Path) -> None:
     params = RESUMED[geometry]
     dt, kw = 2e-3, {"record_every": 0.02}

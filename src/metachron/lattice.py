@@ -627,5 +627,6 @@ class AsymmetricLatticeBasis(coupling.PairedBasis):
         partner = ((-k1) % rows if mirror_rows else k1) * cols + (-k2) % cols
         tilt = (2.0 * lattice.asymmetry * np.sin(2.0 * np.pi * k2 / cols) if cols > 2
                 else np.zeros(lattice.n_sites))
+        tilt[partner == np.arange(lattice.n_sites)] = 0.0  # sin(pi) = 1.2e-16: exactly real
         super().__init__(symmetric, symmetric.eigenvalues + 1j * tilt, partner)
         self.lattice = lattice

@@ -18,8 +18,15 @@ advection ``-c s eta_j (h_i - h_{i-1}) / dx`` (first-order upwind, as in the mod
 right-hand side the physical Buckwar-Winkler increment ``3 xi_n - xi_{n-1}``,
 ``xi_n = sqrt(2 D dt / dx) Z_n`` with the same draws ``Z_n`` (keyed on seed, flat site index
 and step) as the modal path, so both paths follow the same noisy trajectory to round-off.
-The step counter ``noise_step`` is part of the state. A tilted carpet (asymmetric coupling)
-keeps the modal path.
+The step counter ``noise_step`` is part of the state.
+
+A tilted square torus (asymmetric coupling, :class:`metachron.lattice.AsymmetricLatticeBasis`)
+takes this path too: the neighbour sum weights ``(r, c + 1)`` by ``1 + a`` and ``(r, c - 1)``
+by ``1 - a``, and in the 2D Hartley modes the implicit system couples each mode ``k`` with its
+partner ``p`` only, as the complex pentadiagonal ``[3 (1 - eps mu_k) - 2 dt L] z = x_k + i x_p``
+for ``z = y_k + i y_p`` (the modal path's pairwise solve in the physical form), factored once
+and solved with the same substitution kernel in complex arithmetic; self-partnered modes keep
+the real factors. The state stays real.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ import math
 import numba
 import numpy as np
 
-from metachron.coupling import ModeBasis
+from metachron.coupling import ModeBasis, PairedBasis
 from metachron.lattice import LatticeBasis
 from metachron.model import ArrayModel
 from metachron.noise import NoiseSource
@@ -37,6 +44,7 @@ from metachron.schemes.embedding import PhysicalSBDF2
 from metachron.schemes.kernels import (
     SBDF2_A,
     SBDF2_B,
+    _eliminate,
     ab2_extrapolation,
     banded_lu,
     cubic_and_history_row,
@@ -52,9 +60,11 @@ MIN_SITES = 64
 
 def applies(model: ArrayModel) -> bool:
     """Whether SBDF2 on ``model`` runs as :class:`PhysicalTorusSBDF2`: a carpet with every
-    axis periodic and coupled (its basis the 2D Hartley transform) and at least
+    axis periodic and coupled (its basis the 2D Hartley transform, tilted or not) and at least
     :data:`MIN_SITES` flagella. Depends only on the parameters."""
     basis: ModeBasis = model.basis
+    if isinstance(basis, PairedBasis):
+        basis = basis.symmetric
     return (isinstance(basis, LatticeBasis) and basis.transforms == ("hartley2",)
             and min(basis.lattice.shape) > 1 and basis.n_flagella >= MIN_SITES)
 
@@ -103,6 +113,106 @@ def add_neighbour_pair(acc: FloatArray, g: FloatArray, w: float, dr: int, dc: in
                 acc[dst + c] += w * (g[sp + c] + g[sm + c])
 
 
+@numba.njit(inline="always")
+def add_tilted_pair(acc: FloatArray, g: FloatArray, w: float, w_tilt: float, dc: int,
+                    rows: int, cols: int) -> None:
+    """``acc[(r, c)] += w (g[(r, c + dc)] + g[(r, c - dc)]) + w_tilt (g[(r, c + dc)] -
+    g[(r, c - dc)])`` on the torus (a displacement along the rows, ``dr = 0``; ``w_tilt = w a``
+    gives the weights ``w (1 +- a)``), in column runs as :func:`add_neighbour_pair`. The
+    symmetric part is :func:`add_neighbour_pair`'s arithmetic, so a field uniform along the
+    rows (the in-phase state) gets exactly the symmetric sum."""
+    shift = dc % cols
+    first, second = min(shift, cols - shift), max(shift, cols - shift)
+    for r in range(rows):
+        dst = r * cols
+        for part in range(3):
+            lo = 0 if part == 0 else (first if part == 1 else second)
+            hi = first if part == 0 else (second if part == 1 else cols)
+            if lo >= hi:
+                continue
+            sp = dst + shift - (cols if lo >= cols - shift else 0)
+            sm = dst - shift + (cols if lo < shift else 0)
+            for c in range(lo, hi):
+                acc[dst + c] += w * (g[sp + c] + g[sm + c]) + w_tilt * (g[sp + c] - g[sm + c])
+
+
+@numba.njit(inline="always")
+def _step_arrays(n: int, N: int) -> tuple[FloatArray, ...]:
+    """Work arrays of one torus step: ``x, work, y`` (``(n, N_c)``), ``cubic, g, coupled``."""
+    return (np.empty((n, N)), np.empty((n, N)), np.empty((n, N)), np.empty(N), np.empty(N),
+            np.empty(N))
+
+
+@numba.njit(inline="always")
+def torus_rhs(ht: FloatArray, hpt: FloatArray, cpt: FloatArray, eps: float,
+              weights: FloatArray, tilt: float, displacements: IntArray, rows: int, cols: int,
+              two_dt: float, inv_dx2: float, detuned: FloatArray, kick: FloatArray,
+              x: FloatArray, cubic: FloatArray, g: FloatArray, coupled: FloatArray) -> None:
+    """The right-hand side ``x = (I - eps A)(4 h - h_prev) + 2 dt (2 N - N_prev) [+ kick]``
+    of one step (flagella-last), ``cpt`` taking the new explicit term (with the detuned
+    advection when ``detuned`` is not empty); ``tilt = a`` weights the row neighbours of the
+    displacement ``(0, 1)`` by ``1 +- a`` (``0``: the symmetric arithmetic)."""
+    n, N = ht.shape
+    disordered = detuned.shape[0] > 0
+    noisy = kick.shape[0] > 0
+    inv_dx = math.sqrt(inv_dx2)
+    for i in range(n):
+        cubic_and_history_row(ht, hpt, i, inv_dx2, cubic, g)
+        if disordered:
+            for j in range(N):
+                left = ht[i - 1, j] if i > 0 else 0.0
+                cubic[j] -= detuned[j] * ((ht[i, j] - left) * inv_dx)
+        coupled[:] = 0.0
+        for d in range(weights.shape[0]):
+            dr, dc = displacements[d, 0], displacements[d, 1]
+            if tilt != 0.0 and dr == 0 and dc == 1:
+                add_tilted_pair(coupled, g, weights[d], weights[d] * tilt, dc, rows, cols)
+            else:
+                add_neighbour_pair(coupled, g, weights[d], dr, dc, rows, cols)
+        for j in range(N):
+            x[i, j] = g[j] - eps * coupled[j] + two_dt * ab2_extrapolation(cubic[j], cpt[i, j])
+            if noisy:
+                x[i, j] += kick[i, j]
+            cpt[i, j] = cubic[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def sbdf2_torus_tilted_steps(
+    ht: FloatArray, hpt: FloatArray, cpt: FloatArray, eps: float, weights: FloatArray,
+    tilt: float, displacements: IntArray, rows: int, cols: int, own: IntArray,
+    first: IntArray, second: IntArray, bands_own: FloatArray, bands_pair: FloatArray,
+    dt: float, inv_dx2: float, n_steps: int, detuned: FloatArray, kick: FloatArray,
+) -> None:
+    """:func:`sbdf2_torus_steps` on a tilted torus (module docstring): the modes ``own``
+    solved with the real factors ``bands_own`` (``(n, 5, len(own))``), each pair
+    ``(first[q], second[q])`` with the complex factors ``bands_pair[:, :, q]``."""
+    n, N = ht.shape
+    x, work, y, cubic, g, coupled = _step_arrays(n, N)
+    r_own = np.empty((n, own.shape[0]))
+    y_own = np.empty((n, own.shape[0]))
+    r_pair = np.empty((n, first.shape[0]), dtype=np.complex128)
+    y_pair = np.empty((n, first.shape[0]), dtype=np.complex128)
+    for _ in range(n_steps):
+        torus_rhs(ht, hpt, cpt, eps, weights, tilt, displacements, rows, cols, SBDF2_B * dt,
+                  inv_dx2, detuned, kick, x, cubic, g, coupled)
+        hartley2_last(x, work, rows, cols)
+        for i in range(n):
+            for q in range(own.shape[0]):
+                r_own[i, q] = work[i, own[q]]
+            for q in range(first.shape[0]):
+                r_pair[i, q] = work[i, first[q]] + 1j * work[i, second[q]]
+        solve_modes(bands_own, r_own, y_own)
+        # the substitution kernel in complex arithmetic (numba compiles that specialization)
+        solve_modes(bands_pair, r_pair, y_pair)  # type: ignore[arg-type]
+        for i in range(n):
+            for q in range(own.shape[0]):
+                y[i, own[q]] = y_own[i, q]
+            for q in range(first.shape[0]):
+                y[i, first[q]] = y_pair[i, q].real
+                y[i, second[q]] = y_pair[i, q].imag
+        hartley2_last(y, ht, rows, cols)
+
+
 @numba.njit(cache=True, nogil=True)
 def sbdf2_torus_steps(
     ht: FloatArray,
@@ -132,33 +242,10 @@ def sbdf2_torus_steps(
     right-hand side (one step: ``n_steps = 1``).
     """
     n, N = ht.shape
-    disordered = detuned.shape[0] > 0
-    noisy = kick.shape[0] > 0
-    inv_dx = math.sqrt(inv_dx2)
-    x = np.empty((n, N))
-    work = np.empty((n, N))
-    y = np.empty((n, N))
-    cubic = np.empty(N)
-    g = np.empty(N)
-    coupled = np.empty(N)
-    two_dt = SBDF2_B * dt
+    x, work, y, cubic, g, coupled = _step_arrays(n, N)
     for _ in range(n_steps):
-        for i in range(n):
-            cubic_and_history_row(ht, hpt, i, inv_dx2, cubic, g)
-            if disordered:
-                for j in range(N):
-                    left = ht[i - 1, j] if i > 0 else 0.0
-                    cubic[j] -= detuned[j] * ((ht[i, j] - left) * inv_dx)
-            coupled[:] = 0.0
-            for d in range(weights.shape[0]):
-                dr, dc = displacements[d, 0], displacements[d, 1]
-                add_neighbour_pair(coupled, g, weights[d], dr, dc, rows, cols)
-            for j in range(N):
-                x[i, j] = g[j] - eps * coupled[j] + two_dt * ab2_extrapolation(
-                    cubic[j], cpt[i, j])
-                if noisy:
-                    x[i, j] += kick[i, j]
-                cpt[i, j] = cubic[j]
+        torus_rhs(ht, hpt, cpt, eps, weights, 0.0, displacements, rows, cols, SBDF2_B * dt,
+                  inv_dx2, detuned, kick, x, cubic, g, coupled)
         hartley2_last(x, work, rows, cols)
         solve_modes(bands_t, work, y)
         hartley2_last(y, ht, rows, cols)
@@ -180,8 +267,9 @@ class PhysicalTorusSBDF2(PhysicalSBDF2):
 
     def __init__(self, model: ArrayModel, dt: float, noise: NoiseSource | None = None) -> None:
         basis = model.basis
-        assert isinstance(basis, LatticeBasis)
-        lattice = basis.lattice
+        symmetric = basis.symmetric if isinstance(basis, PairedBasis) else basis
+        assert isinstance(symmetric, LatticeBasis)
+        lattice = symmetric.lattice
         params = model.params
         self.eps = float(params.eps)
         self.dt = float(dt)
@@ -193,18 +281,49 @@ class PhysicalTorusSBDF2(PhysicalSBDF2):
         self.weights = np.array([t.weight for t in terms])
         self.displacements = np.array([t.displacement for t in terms],
                                       dtype=np.int64).reshape(-1, 2)
-        factors = 1.0 - self.eps * basis.eigenvalues
-        unique, index = np.unique(np.round(factors, 14), return_inverse=True)
-        eye = np.eye(model.grid.n)
-        bands = np.stack([banded_lu(SBDF2_A * f * eye - SBDF2_B * self.dt * model.linear)
-                          for f in unique])
-        self.bands_t = interleave_bands(np.ascontiguousarray(bands[index]))
+        #: The tilt ``a`` (0: symmetric; else :meth:`_tilted_factors` hold the solve).
+        self.tilt = float(lattice.asymmetry)
+        if isinstance(basis, PairedBasis):
+            self._tilted_factors(basis, model)
+        else:
+            self.bands_t = _mode_factors(1.0 - self.eps * basis.eigenvalues, model, self.dt)
         self.detuned = (np.ascontiguousarray(model.detuned_speeds) if params.freq_spread > 0
                         else np.zeros(0))
         self.noise = noise
         #: Index of the next step's noise draws (the modal path's ``noise_step``).
         self.noise_step = 0
         self._noise_amplitude = math.sqrt(2.0 * params.noise * self.dt / model.grid.dx)
+
+    def _tilted_factors(self, basis: PairedBasis, model: ArrayModel) -> None:
+        """Real factors of the self-partnered modes, complex ones of each pair (module
+        docstring)."""
+        modes = np.arange(basis.n_flagella)
+        partner = basis.partner
+        self.own = modes[partner == modes]
+        self.first = modes[modes < partner]
+        self.second = partner[self.first]
+        factors = 1.0 - self.eps * basis.eigenvalues
+        self.bands_own = _mode_factors(factors[self.own].real, model, self.dt)
+        eye, lin = np.eye(model.grid.n), model.linear
+        pairs = np.zeros((self.first.size, model.grid.n, 5), dtype=complex)
+        for q, k in enumerate(self.first):
+            if not _eliminate(SBDF2_A * factors[k] * eye - SBDF2_B * self.dt * lin, pairs[q]):
+                raise ValueError("zero pivot in the tilted torus's banded LU")
+        self.bands_pair = np.ascontiguousarray(pairs.transpose(1, 2, 0))
+
+    def _steps(self, s: int, n_steps: int, kick: FloatArray) -> None:
+        """``n_steps`` steps of batch member ``s`` by the symmetric or the tilted kernel."""
+        a = self._arrays
+        h, hp, cp = a["h"][s], a["h_prev"][s], a["cubic_prev"][s]
+        if self.tilt == 0.0:
+            sbdf2_torus_steps(h, hp, cp, self.eps, self.weights, self.displacements, self.rows,
+                              self.cols, self.bands_t, self.dt, self.inv_dx2, n_steps,
+                              self.detuned, kick)
+            return
+        sbdf2_torus_tilted_steps(h, hp, cp, self.eps, self.weights, self.tilt,
+                                 self.displacements, self.rows, self.cols, self.own, self.first,
+                                 self.second, self.bands_own, self.bands_pair, self.dt,
+                                 self.inv_dx2, n_steps, self.detuned, kick)
 
     def get(self) -> dict[str, FloatArray]:
         state = super().get()
@@ -229,18 +348,21 @@ class PhysicalTorusSBDF2(PhysicalSBDF2):
         """Advance the state by ``n_steps`` SBDF2 steps (the state is held flagella-last,
         ``(batch, n, N_c)``, by :class:`PhysicalSBDF2`; each batch member steps in place; a
         noisy run, one state, step by step with its draws)."""
-        a = self._arrays
-        none = np.zeros((0, 0))
         if self.noise is not None:
             for _ in range(n_steps):
-                sbdf2_torus_steps(a["h"][0], a["h_prev"][0], a["cubic_prev"][0], self.eps,
-                                  self.weights, self.displacements, self.rows, self.cols,
-                                  self.bands_t, self.dt, self.inv_dx2, 1, self.detuned,
-                                  self._kick())
+                self._steps(0, 1, self._kick())
                 self.noise_step += 1
             return
-        for s in range(a["h"].shape[0]):
-            sbdf2_torus_steps(a["h"][s], a["h_prev"][s], a["cubic_prev"][s], self.eps,
-                              self.weights, self.displacements, self.rows, self.cols,
-                              self.bands_t, self.dt, self.inv_dx2, n_steps, self.detuned,
-                              none)
+        for s in range(self._arrays["h"].shape[0]):
+            self._steps(s, n_steps, np.zeros((0, 0)))
+
+
+def _mode_factors(factors: FloatArray, model: ArrayModel, dt: float) -> FloatArray:
+    """Banded factors of ``3 f_k - 2 dt L`` for real ``f_k = 1 - eps lambda_k``, one per
+    distinct ``f_k``, interleaved (:func:`~metachron.schemes.kernels.interleave_bands`)."""
+    unique, index = np.unique(np.round(factors, 14), return_inverse=True)
+    eye = np.eye(model.grid.n)
+    bands = np.stack([banded_lu(SBDF2_A * f * eye - SBDF2_B * dt * model.linear)
+                      for f in unique])
+    result: FloatArray = interleave_bands(np.ascontiguousarray(bands[index]))
+    return result
