@@ -40,17 +40,16 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from metachron.ensemble.delay_search import (
+    band_minima,
+    inverse_vandermonde,
+    refine_stencils,
+    store_frame,
+)
 from metachron.ensemble.spec import AnalysisSettings
 from metachron.errors import MetachronError
 from metachron.observables import beat_frequency, pair_indices, time_delays
-from metachron.observables.delays import (
-    IntArray,
-    banded_xcorr,
-    discrete_minimum,
-    refine_minimum,
-    search_window,
-    wrap_delay,
-)
+from metachron.observables.delays import IntArray, search_window, wrap_delay
 from metachron.observables.frequency import _MAX_FLAGELLA, _XI_FRACTIONS
 from metachron.observables.states import AVERAGE_PASSES, SteadyState, steady_state
 from metachron.observers import Observer, RunContext
@@ -62,6 +61,8 @@ from metachron.types import FloatArray
 #: grid: the observables' defaults.
 _HALF_STENCIL: int = inspect.signature(time_delays).parameters["half_stencil"].default
 _SHIFT_PHASE_STEP: float = inspect.signature(time_delays).parameters["shift_phase_step"].default
+#: Polynomial coefficients of the refinement stencil from its values.
+_TO_COEFFICIENTS = inverse_vandermonde(_HALF_STENCIL)
 #: Delay outputs from one search over the whole period window to the next.
 CHECK_EVERY = 25
 #: Shifts the tracked search adds on each side of the range its two checks span.
@@ -126,7 +127,6 @@ class OnlineAnalysis(Observer):
         self.stride = round(settings.tau_every / settings.record_every)
         self.analysis_frames = round(settings.analysis_every / settings.record_every)
         self.frames_seen = 0  # global index of the next frame
-        self.frames_synced = 0  # frames whose norms and mirror copy are made
         self.next_output = 0  # global frame index of the next tau output
         self._times = np.zeros(0)
         self._tau = np.zeros((0, self.n_pairs))
@@ -149,15 +149,6 @@ class OnlineAnalysis(Observer):
             return data[lo : lo + n]
         return np.concatenate([data[lo:], data[: lo + n - self.capacity]])
 
-    def _sync(self) -> None:
-        """Squared norms of the frames buffered since the last analysis."""
-        first = max(self.frames_synced, self.frames_seen - self.capacity)
-        lo, hi = first % self.capacity, (self.frames_seen - 1) % self.capacity + 1
-        for a, b in ([(lo, hi)] if lo < hi else [(lo, self.capacity), (0, hi)]):
-            frames = self.buffer[a:b]
-            self.norms[a:b] = np.einsum("tfx,tfx->tf", frames, frames)
-        self.frames_synced = self.frames_seen
-
     def _stretch(self, first: int, stop: int) -> tuple[FloatArray, FloatArray]:
         """Scaled frames and their norms ``first .. stop - 1`` (time first): buffer views.
 
@@ -177,13 +168,9 @@ class OnlineAnalysis(Observer):
 
     def observe(self, run: RunContext) -> None:
         slot = self.frames_seen % self.capacity
-        h = run.stepper.h
-        n = h.shape[0]
-        frame = self.buffer[slot]
-        np.multiply(h, self.sqrt_weights, out=frame[:n])
-        if frame.shape[0] > n:
-            frame[n] = frame[0]
-        np.take(h, self.signal_index, out=self.signals[slot].reshape(-1))
+        store_frame(np.ascontiguousarray(run.stepper.h, dtype=np.float64), self.sqrt_weights,
+                    self.buffer[slot], self.norms[slot], self.signals[slot].reshape(-1),
+                    self.signal_index)
         self.frames_seen += 1
         if self.frames_seen % self.analysis_frames == 0:
             self.analyze(run)
@@ -194,12 +181,18 @@ class OnlineAnalysis(Observer):
     # -- analysis -----------------------------------------------------------------------
 
     def current_omega(self) -> float | None:
-        """``omega`` of the buffered frames (None if they show no beating)."""
+        """``omega`` of the buffered frames (None if they show no beating).
+
+        Refined from the previous analysis's ``omega`` where there is one (the ``start`` of
+        :func:`~metachron.observables.beat_frequency`: the least-squares optimum to about
+        ``1e-13`` relative, a few fits instead of a Brent search).
+        """
         frames = self._window(self.signals, self._oldest(), self.frames_seen)
         if frames.shape[0] < 16 or not np.any(frames):
             return None
+        start = self.omegas[-1] if self.omegas else None
         try:
-            omega = beat_frequency(frames, self.settings.record_every)
+            omega = beat_frequency(frames, self.settings.record_every, start=start)
         except MetachronError:
             return None
         return omega if math.isfinite(omega) and omega > 0 else None
@@ -221,7 +214,6 @@ class OnlineAnalysis(Observer):
         rows = np.full((targets.size, self.n_pairs), np.nan)
         ok = targets - m >= self._oldest()
         if omega is not None and ok.any():
-            self._sync()
             rows[ok] = self._delays_at(targets[ok], period)
         if not ok.all() or omega is None:
             self._track = None
@@ -290,8 +282,9 @@ class OnlineAnalysis(Observer):
             else:
                 shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
         self._track = (int(targets[-1]), c, shifts[-1].copy(), rival[-1].copy())
-        frac = refine_minimum(stencil.reshape(-1, 2 * q + 1), q).reshape(n_t, n_p)
-        tau = wrap_delay((shifts + frac) * (c * ri), period)
+        frac = np.empty(n_t * n_p)
+        refine_stencils(stencil.reshape(-1, 2 * q + 1), _TO_COEFFICIENTS, frac)
+        tau = wrap_delay((shifts + frac.reshape(n_t, n_p)) * (c * ri), period)
         if np.any(norms == 0.0):
             tau[search.dead(rows)] = np.nan
         return tau
@@ -344,32 +337,26 @@ class _Search:
 
     ``scaled`` (time, rows ``0 .. n_pairs``, xi) and its squared norms ``norms`` (time,
     rows) are the stretch; shifts are in units of ``c`` frames and searched within ``-w ..
-    w``.
+    w``. The inner products, minima and rival test are one compiled loop
+    (:func:`metachron.ensemble.delay_search.band_minima`).
     """
 
     def __init__(self, scaled: FloatArray, norms: FloatArray, c: int, half_window: int,
                  q: int) -> None:
-        self.scaled, self.norms = scaled.transpose(1, 0, 2), norms.T  # (row, time, ...)
+        self.scaled, self.norms = scaled, norms
         self.c, self.half_window, self.q = c, half_window, q
         self.n_pairs = scaled.shape[1] - 1
 
-    def objective(self, rows: IntArray, lo: IntArray, width: int) -> FloatArray:
-        """``I`` at shifts ``lo[p] + k``, ``k < width``: shape ``(pairs, rows, width)``."""
-        c, n_p = self.c, self.n_pairs
-        step = int(rows[1] - rows[0]) if rows.size > 1 else 1
-        span = int(rows[-1] - rows[0]) + c * (width - 1) + 1
-        a = self.scaled[1:, rows[0] : rows[-1] + 1 : step]
-        start = int(rows[0]) + c * lo
-        if np.all(lo == lo[0]):
-            b = self.scaled[:n_p, start[0] : start[0] + span]
-            norm_b = self.norms[:n_p, start[0] : start[0] + span]
-        else:
-            pair = np.arange(n_p)[:, None]
-            frames = start[:, None] + np.arange(span)
-            b, norm_b = self.scaled[pair, frames], self.norms[pair, frames]
-        corr = banded_xcorr(a, b, step, width, c)
-        offsets = (rows - rows[0])[:, None] + c * np.arange(width)
-        return self.norms[1:, rows][..., None] - 2.0 * corr + norm_b[:, offsets]
+    def _minimum(self, rows: IntArray, lo: IntArray, span: int,
+                 rival_depth: float = 0.0) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        n_t, n_p, q = rows.size, self.n_pairs, self.q
+        shifts = np.empty((n_t, n_p), dtype=np.intp)
+        stencil = np.empty((n_t, n_p, 2 * q + 1))
+        rival = np.zeros((n_t, n_p), dtype=np.bool_)
+        band_minima(self.scaled, self.norms, np.ascontiguousarray(rows, dtype=np.intp),
+                    np.ascontiguousarray(lo, dtype=np.intp), span, self.c, q, rival_depth,
+                    shifts, stencil, rival)
+        return shifts, stencil, rival
 
     def at(self, rows: IntArray, lo: IntArray, span: int) -> tuple[IntArray, FloatArray]:
         """Discrete minimum among shifts ``lo .. lo + span - 1`` and its refinement stencil.
@@ -386,23 +373,7 @@ class _Search:
         range of ``I_j`` over the window above the deepest one: the minimum may jump to it.
         """
         w = self.half_window
-        shifts, stencil, objective = self._minimum(rows, np.full(self.n_pairs, -w), 2 * w + 1)
-        inner = objective[..., self.q : self.q + 2 * w + 1]  # (pairs, rows, shifts)
-        padded = np.pad(inner, ((0, 0), (0, 0), (1, 1)), constant_values=np.inf)
-        local = (inner < padded[..., :-2]) & (inner <= padded[..., 2:])
-        local[np.arange(self.n_pairs)[:, None], np.arange(rows.size), (shifts + w).T] = False
-        best, top = inner.min(axis=2), inner.max(axis=2)
-        second = np.where(local, inner, np.inf).min(axis=2)
-        return shifts, stencil, ((second - best) < RIVAL_DEPTH * (top - best)).T
-
-    def _minimum(self, rows: IntArray, lo: IntArray,
-                 span: int) -> tuple[IntArray, FloatArray, FloatArray]:
-        q = self.q
-        objective = self.objective(rows, lo - q, span + 2 * q)
-        k, stencil = discrete_minimum(objective.reshape(-1, span + 2 * q), q, q, q + span)
-        shape = (self.n_pairs, rows.size)
-        shifts = (k.reshape(shape) - q + lo[:, None]).T
-        return shifts, stencil.reshape(*shape, 2 * q + 1).transpose(1, 0, 2), objective
+        return self._minimum(rows, np.full(self.n_pairs, -w), 2 * w + 1, RIVAL_DEPTH)
 
     def between(self, rows: IntArray, k0: IntArray, k1: IntArray) -> tuple[IntArray, FloatArray]:
         """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
@@ -427,5 +398,5 @@ class _Search:
         """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
         c, m, n_p = self.c, self.half_window + self.q, self.n_pairs
         offsets = rows[:, None] + c * np.arange(-m, m + 1)
-        window_max = self.norms[:n_p][:, offsets].max(axis=2)
-        return ((self.norms[1:, rows] == 0.0) | (window_max == 0.0)).T
+        window_max = self.norms[offsets, :n_p].max(axis=1)
+        return (self.norms[rows, 1:] == 0.0) | (window_max == 0.0)

@@ -23,6 +23,8 @@ _PAD = 8
 #: Most flagella and points along each flagellum used as signals.
 _MAX_FLAGELLA = 8
 _XI_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+#: Most secant steps of the warm-started refinement.
+_WARM_STEPS = 8
 
 
 def _signals(h: FloatArray) -> FloatArray:
@@ -42,6 +44,51 @@ def _unexplained(omega: float, t: FloatArray, x: FloatArray, n_harmonics: int) -
     q, _ = np.linalg.qr(design)
     explained = q.T @ x
     return float(np.sum(x * x) - np.sum(explained * explained))
+
+
+def _slope(omega: float, t: FloatArray, x: FloatArray, n_harmonics: int) -> float:
+    """Derivative in ``omega`` of :func:`_unexplained` (the envelope theorem).
+
+    With the design ``D`` of the fit, its derivative ``D'`` in ``omega`` and the
+    least-squares coefficients ``beta = (D^T D)^{-1} D^T x``, the residual ``r = x - D
+    beta`` gives ``d/d omega |r|^2 = -2 r^T D' beta = -2 (x^T D' beta - beta^T D^T D'
+    beta)``: all from one product of ``[D, D']^T`` with ``[D, x]``.
+    """
+    m = np.arange(1, n_harmonics + 1)
+    phase = np.outer(t, omega * m)
+    cos, sin = np.cos(phase), np.sin(phase)
+    tm = t[:, None] * m
+    n, p = t.size, 2 * n_harmonics + 1
+    design = np.hstack([np.ones((n, 1)), cos, sin, np.zeros((n, 1)), -tm * sin, tm * cos])
+    products = design.T @ np.hstack([design[:, :p], x])
+    beta = np.linalg.solve(products[:p, :p], products[:p, p:])
+    moved = products[p:, :p] @ beta  # D'^T D beta
+    return float(-2.0 * (np.sum(products[p:, p:] * beta) - np.sum(beta * moved)))
+
+
+def _warm_minimum(start: float, t: FloatArray, x: FloatArray, n_harmonics: int,
+                  bounds: tuple[float, float]) -> float | None:
+    """The minimum of :func:`_unexplained` nearest ``start``: secant steps on its slope.
+
+    None if the steps leave ``bounds``, do not settle to ``1e-13`` relative within
+    :data:`_WARM_STEPS`, or end on a maximum.
+    """
+    a, b = start, start * (1.0 + 1e-7)
+    slope_a, slope_b = _slope(a, t, x, n_harmonics), _slope(b, t, x, n_harmonics)
+    for _ in range(_WARM_STEPS):
+        if slope_b == slope_a:
+            break
+        curvature = (slope_b - slope_a) / (b - a)
+        if not curvature > 0:
+            return None
+        a, slope_a = b, slope_b
+        b = b - slope_b / curvature
+        if not bounds[0] < b < bounds[1]:
+            return None
+        if abs(b - a) <= 1e-13 * abs(b):
+            return b
+        slope_b = _slope(b, t, x, n_harmonics)
+    return b if slope_b == 0.0 or slope_b == slope_a else None
 
 
 def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
@@ -73,7 +120,8 @@ def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
     return 2.0 * np.pi * k / (_PAD * n * record_interval)
 
 
-def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3) -> float:
+def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3,
+                   start: float | None = None) -> float:
     """Angular frequency ``omega`` of the beating in a steady stretch of a run.
 
     Parameters
@@ -85,6 +133,15 @@ def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3
         Sampling interval.
     n_harmonics
         ``K``, the harmonics of the fitted periodic model (reduced to stay below Nyquist).
+    start
+        A nearby ``omega`` (e.g. that of an overlapping, earlier stretch of the same run):
+        instead of a bounded Brent search over the spectral peak's bin, the minimum of the
+        same least-squares objective is found by secant steps on its exact derivative from
+        ``start``, a few fits instead of about ten. It is the objective's stationary point
+        to about ``1e-13`` relative, where the Brent search stops once its bracket is below
+        ``sqrt(machine epsilon)`` relative, so the two agree to about ``1e-8`` relative (the
+        Brent result's own accuracy). Ignored (the Brent search is used) where ``start`` is
+        outside the peak's bin or the steps leave it.
 
     Returns
     -------
@@ -107,9 +164,14 @@ def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3
     nyquist = np.pi / record_interval
     harmonics = max(1, min(n_harmonics, int(0.95 * nyquist / omega0)))
     bin_width = 2.0 * np.pi / (x.shape[0] * record_interval)
+    bounds = (max(omega0 - bin_width, 0.5 * omega0), omega0 + bin_width)
+    if start is not None and bounds[0] < start < bounds[1]:
+        omega = _warm_minimum(start, t, x, harmonics, bounds)
+        if omega is not None:
+            return float(omega)
     result = minimize_scalar(
         _unexplained,
-        bounds=(max(omega0 - bin_width, 0.5 * omega0), omega0 + bin_width),
+        bounds=bounds,
         args=(t, x, harmonics),
         method="bounded",
         options={"xatol": 1e-12 * omega0},
