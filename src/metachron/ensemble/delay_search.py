@@ -29,6 +29,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from metachron.schemes.kernels import vector_dot
 from metachron.types import FloatArray
 
 IntArray = NDArray[np.intp]
@@ -37,20 +38,11 @@ IntArray = NDArray[np.intp]
 NEWTON_STEPS = 8
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _dot(a: FloatArray, b: FloatArray) -> float:
-    """``a . b``, summed in whatever order the compiler vectorises (reassociation allowed)."""
-    s = 0.0
-    for i in range(a.size):
-        s += a[i] * b[i]
-    return s
-
-
 @numba.njit(cache=True, nogil=True)
 def _objective(scaled: FloatArray, norms: FloatArray, a: FloatArray, norm_a: float, f: int,
                p: int) -> float:
     """``I = |a|^2 - 2 a . b + |b|^2`` with ``b`` row ``p`` of frame ``f``."""
-    return (norm_a - 2.0 * _dot(a, scaled[f, p])) + norms[f, p]
+    return (norm_a - 2.0 * vector_dot(a, scaled[f, p])) + norms[f, p]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -197,7 +189,7 @@ def store_frame(h: FloatArray, sqrt_weights: FloatArray, frame: FloatArray, norm
         dst = frame[j]
         for x in range(n_xi):
             dst[x] = src[x] * sqrt_weights[x]
-        norms[j] = _dot(dst, dst)
+        norms[j] = vector_dot(dst, dst)
     for i in range(signal_index.size):
         k = signal_index[i]
         signals[i] = h[k // n_xi, k % n_xi]
