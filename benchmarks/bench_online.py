@@ -1,13 +1,15 @@
-"""The tracked online analysis against the one it replaced, sample by sample, in one process.
+"""The online analysis against the one it replaced, sample by sample, in one process.
 
 Runs ensemble samples of the reproduction (master seed 0, the ensemble's defaults) twice, with
-this code's :class:`metachron.ensemble.online.OnlineAnalysis` and with the former one (the
-whole-window search of every analysis, read from git at ``--reference``, default the commit
-before the tracked analysis), and compares their results: state, winding number, chevron
-index, step count, ``tau_s``, ``omega``, ``t_converged`` and the stored ``tau_j(t)``. It also
-splits each sample's CPU time (``time.process_time``, so that other processes on a loaded
-machine do not count) into the online analysis (everything the observer does: the physical
-state it asks for, buffering, omega, delays, verdict) and the rest (stepping).
+this code's :class:`metachron.ensemble.online.OnlineAnalysis` and with the former one, read
+from git at ``--reference`` (by default the commit before the compiled delay search and the
+warm-started omega; ``edd4438`` is the one before the tracked search), and compares their
+results: state, winding number, chevron index, step count, ``tau_s``, ``omega``,
+``t_converged`` and the stored ``tau_j(t)``. It also splits each sample's CPU time
+(``time.process_time``, so that other processes on a loaded machine do not count) into the
+online analysis (everything the observer does: the physical state it asks for, buffering,
+omega, delays, verdict) and the rest (stepping), and this code's online analysis into omega,
+delays, verdict and the per-frame rest.
 
 Usage: ``python benchmarks/bench_online.py [--samples 10:periodic:0,1 ...] [--reference REV]``
 (``N:BC:k,k,...``; the default is the 25 samples of docs/benchmarks.md).
@@ -33,7 +35,9 @@ DEFAULT_SAMPLES = (
     "50:periodic:0,2,5", "50:open:0,1", "70:periodic:0,1,17", "70:open:0,1",
     "100:periodic:0,2,45", "100:open:0,1",
 )
-REFERENCE = "edd4438"
+#: The code before the compiled delay search and the warm-started omega (issue 21, second
+#: round); the first round compared against ``edd4438``, before the tracked search.
+REFERENCE = "42a0ced"
 
 
 def reference_class(rev: str) -> type:
@@ -47,17 +51,44 @@ def reference_class(rev: str) -> type:
     return cls
 
 
+PARTS = ("current_omega", "_delays_at", "verdict")
+
+
 def timed(cls: type) -> type:
-    """``cls`` with the CPU time of its ``observe`` calls added up in ``cls.cpu``."""
+    """``cls`` with the CPU time of its ``observe`` calls added up in ``cls.cpu``.
+
+    ``cls.parts`` splits it: the time inside ``current_omega``, ``_delays_at`` and
+    ``verdict`` during ``observe`` (the rest is the per-frame work and the analysis's glue).
+    """
 
     class Timed(cls):  # type: ignore[misc, valid-type]
         cpu = 0.0
+        parts: dict[str, float] = dict.fromkeys(PARTS, 0.0)
+        inside = False
 
         def observe(self, run: Any) -> None:
             start = time.process_time()
+            Timed.inside = True
             super().observe(run)
+            Timed.inside = False
             Timed.cpu += time.process_time() - start
 
+    def part(name: str) -> Any:
+        method = getattr(cls, name)
+
+        def wrapped(self: Any, *args: Any, **kwargs: Any) -> Any:
+            if not Timed.inside:
+                return method(self, *args, **kwargs)
+            start = time.process_time()
+            try:
+                return method(self, *args, **kwargs)
+            finally:
+                Timed.parts[name] += time.process_time() - start
+
+        return wrapped
+
+    for name in PARTS:
+        setattr(Timed, name, part(name))
     return Timed
 
 
@@ -65,11 +96,13 @@ def run(spec: Any, cls: type) -> tuple[dict[str, Any], float, float]:
     """One sample with ``cls`` as the online analysis: attributes, tau, CPU total and online."""
     sample.OnlineAnalysis = cls  # type: ignore[attr-defined]
     cls.cpu = 0.0  # type: ignore[attr-defined]
+    cls.parts = dict.fromkeys(PARTS, 0.0)  # type: ignore[attr-defined]
     start = time.process_time()
     ds = sample.simulate_sample(spec).dataset
     total = time.process_time() - start
     attrs = dict(ds.attrs)
     attrs["tau_history"] = np.asarray(ds["tau"].values, dtype=float)
+    attrs["cpu_parts"] = dict(cls.parts)  # type: ignore[attr-defined]
     return attrs, total, float(cls.cpu)  # type: ignore[attr-defined]
 
 
@@ -92,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
           "| sample CPU before / now |")
     print("| ---: | --- | ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     totals = np.zeros(4)
+    splits: list[str] = []
+    split_totals = np.zeros(7)
     worst = {"tau_s": 0.0, "omega": 0.0, "tau": 0.0}
     agree = count = 0
     for item in args.samples:
@@ -117,6 +152,13 @@ def main(argv: list[str] | None = None) -> int:
             worst["omega"] = max(worst["omega"], d_omega)
             worst["tau"] = max(worst["tau"], d_hist)
             totals += (old_online, new_online, old_total, new_total)
+            parts = [new["cpu_parts"][name] for name in PARTS]
+            frame = new_online - sum(parts)
+            split_totals += (new_total, new_total - new_online, new_online, *parts, frame)
+            splits.append(f"| {n} | {bc} | {k} | {new['steps']} | {new_total:.3f} | "
+                          f"{new_total - new_online:.3f} | {new_online:.3f} "
+                          f"({new_online / new_total:.0%}) | {parts[0]:.3f} | {parts[1]:.3f} | "
+                          f"{parts[2]:.3f} | {frame:.3f} |")
             label = new["state"]
             if bc == "periodic":
                 label += f" ({new['winding_number']})"
@@ -133,6 +175,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Summed CPU: online {totals[0]:.2f} s before, {totals[1]:.2f} s now "
           f"({totals[0] / totals[2]:.0%} and {totals[1] / totals[3]:.0%} of the samples); "
           f"samples {totals[2]:.2f} s before, {totals[3]:.2f} s now.")
+    print("\nThis code's CPU split, seconds per sample (per frame = observe minus the three):")
+    print("| N_c | bc | k | steps | sample | stepping | online | omega | delays | verdict "
+          "| per frame |")
+    print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("\n".join(splits))
+    sample_cpu, *rest = split_totals
+    print("| all | | | | " + " | ".join(f"{v:.2f}" for v in split_totals) + " |")
+    print("shares of the summed sample CPU: " + ", ".join(
+        f"{name} {v / sample_cpu:.1%}" for name, v in zip(
+            ("stepping", "online", "omega", "delays", "verdict", "per frame"), rest,
+            strict=True)))
     return 0 if agree == count else 1
 
 

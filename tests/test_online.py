@@ -167,3 +167,36 @@ def test_verdict_on_the_end_is_the_whole_historys(t_c: float, t_end: float,
     assert got.spread == pytest.approx(want.spread, rel=1e-9, nan_ok=True)
     np.testing.assert_allclose(got.steady_delays, want.steady_delays, rtol=1e-12)
     assert want.converged == (t_c < t_end - 12)
+
+
+def test_no_verdict_before_the_delays_span_the_window(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rule is not applied while the measured delays span less than its window.
+
+    10 periods of 1.16 = 11.6 time units: of the analyses at t = 2, 4, ..., 24 of a steady
+    record, those whose delays (from about t = 0.6) span less than that skip the verdict;
+    the others give the rule's verdict, which converges.
+    """
+    calls: list[float] = []
+    original = OnlineAnalysis.verdict
+
+    def counted(self: OnlineAnalysis, omega: float):  # type: ignore[no-untyped-def]
+        calls.append(float(self.delays()[0][-1]))
+        return original(self, omega)
+
+    monkeypatch.setattr(OnlineAnalysis, "verdict", counted)
+    delays = np.array([0.05, -0.12, 0.31, -0.4, 0.2])
+    obs = _observe(6, "open", offsets_from_delays(delays), 24.0)
+    times, _ = obs.delays()
+    span = times[-1] - times[0]
+    assert 21.0 < span < 24.0
+    assert len(obs.omegas) == 12
+    first_output = times[0]
+    # every call is at an analysis whose delays span the window; none before
+    assert calls
+    assert min(calls) - first_output >= 10 * PERIOD
+    assert min(calls) - first_output < 10 * PERIOD + 2.0 + 1e-9
+    assert obs.converged
+    whole = original(obs, obs.omegas[-1])
+    assert whole is not None
+    assert (obs.converged, obs.t_converged, obs.spread) == (
+        whole.converged, whole.t_converged, whole.spread)

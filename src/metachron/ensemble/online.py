@@ -28,7 +28,10 @@ the window is the one the checks enclose (a steady or slowly drifting state); a 
 deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY * tau_every``
 apart, without being a rival at either, is missed (docs/benchmarks.md: the same delays in 25
 samples of the reproduction's ensemble). The verdict is taken on the end of the history
-only, as long as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`).
+only, as long as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`),
+and not at all while the delays measured so far span less than the stationary window (it
+would be "not converged"). The inner products, minima and refinement are compiled loops
+(:mod:`metachron.ensemble.delay_search`); ``omega`` is refined from the previous analysis's.
 """
 
 from __future__ import annotations
@@ -131,6 +134,7 @@ class OnlineAnalysis(Observer):
         self._times = np.zeros(0)
         self._tau = np.zeros((0, self.n_pairs))
         self._rows = 0
+        self._first_finite: float | None = None  # time of the first output with a delay
         # (frame, c, shifts, rivals) of the last output
         self._track: tuple[int, int, IntArray, NDArray[np.bool_]] | None = None
         self.omega_times: list[float] = []
@@ -219,13 +223,39 @@ class OnlineAnalysis(Observer):
             self._track = None
         self._append(targets.astype(float) * ri, rows)
         self.next_output = int(targets[-1]) + self.stride
-        verdict = self.verdict(omega) if omega is not None else None
+        if omega is None:
+            return
+        if self._finite_span() < self.settings.window_periods * 2.0 * math.pi / omega:
+            # the rule's stationary window does not fit in the delays measured so far: its
+            # verdict is "not converged, spread undefined" (steady_state is not called)
+            self.converged, self.t_converged, self.spread = False, None, math.nan
+            return
+        verdict = self.verdict(omega)
         if verdict is None:
             return
         self.converged, self.t_converged = verdict.converged, verdict.t_converged
         self.spread = verdict.spread
         if self.converged and run is not None and self.settings.stop_on_convergence:
             run.request_stop("converged")
+
+    def _finite_span(self) -> float:
+        """Time from the first to the last output with any finite delay (-inf if none).
+
+        An upper bound of the span the convergence rule finds stationary (its period averages
+        are finite only where the delays are), so the rule cannot converge on less.
+        """
+        times, tau = self.delays()
+        if self._first_finite is None:
+            finite = np.flatnonzero(np.isfinite(tau).any(axis=1))
+            if finite.size == 0:
+                return -math.inf
+            self._first_finite = float(times[finite[0]])
+        recent = np.flatnonzero(np.isfinite(tau[-self.analysis_frames:]).any(axis=1))
+        if recent.size:
+            last = times[times.size - min(times.size, self.analysis_frames) + recent[-1]]
+        else:
+            last = times[np.flatnonzero(np.isfinite(tau).any(axis=1))[-1]]
+        return float(last) - self._first_finite
 
     def _append(self, times: FloatArray, rows: FloatArray) -> None:
         """Add rows to the history (arrays that grow by doubling)."""
