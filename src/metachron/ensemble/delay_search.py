@@ -29,13 +29,22 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.schemes.kernels import vector_dot
 from metachron.types import FloatArray
 
 IntArray = NDArray[np.intp]
 
 #: Newton iterations of the sub-frame refinement (those of the observables' refinement).
 NEWTON_STEPS = 8
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def vector_dot(a: FloatArray, b: FloatArray) -> float:
+    """``a . b`` summed in the order the compiler vectorises (reassociation allowed in this
+    one loop: about twice as fast as a strict left-to-right sum, equal to round-off)."""
+    s = 0.0
+    for k in range(a.size):
+        s += a[k] * b[k]
+    return s
 
 
 @numba.njit(cache=True, nogil=True)

@@ -291,33 +291,14 @@ def embedded_solve(
         hartley_last(work, x)
         return
     solve_modes(bands_h, work, y)  # y = B^{-1} r, in the ring's modes
-    w = np.empty(F * n)  # w = U^T y, the solution on the cut flagella, flagellum-major
-    for f in range(F):
-        for i in range(n):
-            w[f * n + i] = vector_dot(y[i], cas_cut[f])
-    z = np.dot(correction, w)
-    for i in range(n):  # U z, in the ring's modes: sum_f z[f, i] cas[f, k]
-        for k in range(M):
-            work[i, k] = 0.0
-        for f in range(F):
-            zf = z[f * n + i]
-            for k in range(M):
-                work[i, k] += zf * cas_cut[f, k]
+    w = np.dot(y, cas_cut.T)  # w = U^T y, the solution on the cut flagella, as (n, F)
+    z = np.dot(correction, w.T.copy().reshape(F * n)).reshape(F, n)
+    np.dot(z.T.copy(), cas_cut, work)  # U z, in the ring's modes
     solve_modes(bands_h, work, work)
     for i in range(n):  # x = y - B^{-1} U z
         for k in range(M):
             y[i, k] -= work[i, k]
     hartley_last(y, x)
-
-
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def vector_dot(a: FloatArray, b: FloatArray) -> float:
-    """``a . b`` summed in the order the compiler vectorises (reassociation allowed in this
-    one loop: about twice as fast as a strict left-to-right sum, equal to round-off)."""
-    s = 0.0
-    for k in range(a.size):
-        s += a[k] * b[k]
-    return s
 
 
 @numba.njit(inline="always")
