@@ -35,22 +35,18 @@ def test_band_minima_is_the_brute_force_minimum(c: int, span: int, rival_depth: 
     shifts = np.empty((rows.size, n_p), dtype=np.intp)
     stencil = np.empty((rows.size, n_p, 2 * q + 1))
     rival = np.zeros((rows.size, n_p), dtype=np.bool_)
-    pairs = np.arange(n_p, dtype=np.intp)
-    spans = np.full(n_p, span, dtype=np.intp)
-    spans[0] += 2  # ranges of their own per pair
-    band_minima(scaled, norms, rows, pairs, lo, spans, c, q, rival_depth, shifts, stencil,
-                rival)
+    band_minima(scaled, norms, rows, lo, span, c, q, rival_depth, shifts, stencil, rival)
     found_rival = False
     for t, r in enumerate(rows):
         for p in range(n_p):
             values = np.array([_objective(scaled, norms, r, p, r + c * s)
-                               for s in range(lo[p] - q, lo[p] + spans[p] + q)])
-            k = int(np.argmin(values[q : q + spans[p]])) + q
+                               for s in range(lo[p] - q, lo[p] + span + q)])
+            k = int(np.argmin(values[q : q + span])) + q
             assert shifts[t, p] == k - q + lo[p]
             np.testing.assert_allclose(stencil[t, p], values[k - q : k + q + 1], rtol=1e-13,
                                        atol=1e-12 * norms.max())
             if rival_depth > 0:
-                inner = values[q : q + spans[p]]
+                inner = values[q : q + span]
                 padded = np.pad(inner, 1, constant_values=np.inf)
                 local = (inner < padded[:-2]) & (inner <= padded[2:])
                 local[k - q] = False
@@ -99,18 +95,3 @@ def test_store_frame(ring: bool) -> None:
         np.testing.assert_array_equal(frame[7], frame[0])
     np.testing.assert_allclose(norms, np.einsum("fx,fx->f", frame, frame), rtol=1e-14)
     np.testing.assert_array_equal(signals, h.reshape(-1)[index])
-
-
-def test_band_minima_searches_only_the_pairs_given() -> None:
-    scaled, norms = _stretch(5)
-    rows = np.arange(30, 40, dtype=np.intp)
-    n_p = scaled.shape[1] - 1
-    lo, spans = np.full(n_p, -3, dtype=np.intp), np.full(n_p, 7, dtype=np.intp)
-    shifts = np.full((rows.size, n_p), 99, dtype=np.intp)
-    stencil = np.full((rows.size, n_p, 7), 7.0)
-    rival = np.zeros((rows.size, n_p), dtype=np.bool_)
-    band_minima(scaled, norms, rows, np.array([1, 3], dtype=np.intp), lo, spans, 1, 3, 0.0,
-                shifts, stencil, rival)
-    assert np.all(shifts[:, [0, 2, 4]] == 99)
-    assert np.all(stencil[:, [0, 2, 4]] == 7.0)
-    assert np.all(np.abs(shifts[:, [1, 3]]) <= 3)

@@ -55,10 +55,10 @@ def _objective(scaled: FloatArray, norms: FloatArray, a: FloatArray, norm_a: flo
 
 
 @numba.njit(cache=True, nogil=True)
-def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, pairs: IntArray,
-                lo: IntArray, span: IntArray, c: int, q: int, rival_depth: float,
-                shifts: IntArray, stencil: FloatArray, rival: NDArray[np.bool_]) -> None:
-    """Discrete minima of ``I`` among shifts ``lo[p] .. lo[p] + span[p] - 1``, in place.
+def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, lo: IntArray, span: int,
+                c: int, q: int, rival_depth: float, shifts: IntArray, stencil: FloatArray,
+                rival: NDArray[np.bool_]) -> None:
+    """Discrete minima of ``I`` among shifts ``lo[p] .. lo[p] + span - 1``, in place.
 
     Parameters
     ----------
@@ -67,8 +67,6 @@ def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, pairs: In
         row ``p + 1`` with row ``p``) and their squared norms ``(time, rows)``.
     rows
         Output frames (indices into the stretch); every shift they need must be in it.
-    pairs
-        The pairs searched (the other columns of the outputs are left as they are).
     lo, span
         First searched shift per pair and the number searched; where the minimum is within
         ``q`` of an end, ``I`` is evaluated beyond it for the refinement stencil (every
@@ -82,33 +80,33 @@ def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, pairs: In
     shifts, stencil, rival
         Outputs ``(rows, pairs)``, ``(rows, pairs, 2 q + 1)`` and ``(rows, pairs)``.
     """
-    n_t = rows.size
-    values = np.empty(np.max(span) + 2 * q)
-    for p in pairs:
-        n_s = span[p]
+    n_t, n_p = rows.size, lo.size
+    width = span + 2 * q
+    values = np.empty(width)
+    for p in range(n_p):
         for t in range(n_t):
             r = rows[t]
             a = scaled[r, p + 1]
             norm_a = norms[r, p + 1]
             first = r + c * (lo[p] - q)
-            for k in range(q, q + n_s):
+            for k in range(q, q + span):
                 values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
             best_k = q
             best = values[q]
-            for k in range(q + 1, q + n_s):
+            for k in range(q + 1, q + span):
                 v = values[k]
                 if v < best or (v != v and best == best):  # np.argmin: the first NaN wins
                     best, best_k = v, k
             # the stencil's shifts beyond the searched ones
             for k in range(best_k - q, q):
                 values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
-            for k in range(q + n_s, best_k + q + 1):
+            for k in range(q + span, best_k + q + 1):
                 values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
             shifts[t, p] = best_k - q + lo[p]
             for i in range(2 * q + 1):
                 stencil[t, p, i] = values[best_k - q + i]
             if rival_depth > 0.0:
-                rival[t, p] = _has_rival(values[q : q + n_s], best_k - q, rival_depth)
+                rival[t, p] = _has_rival(values[q : q + span], best_k - q, rival_depth)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

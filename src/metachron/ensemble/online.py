@@ -17,12 +17,11 @@ The delays are tracked rather than searched afresh (the discrete minimum of ``I_
 whole period window, :func:`metachron.observables.time_delays`, costs ``2 w + 2 q + 1``
 inner products per pair and time, 65 at the defaults). Every :data:`CHECK_EVERY`-th time is
 searched over the whole window, as :func:`~metachron.observables.time_delays` does; at the
-times between two such checks the minimum of each pair is searched only among the shifts
-that the pair's two checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5
-shifts instead of 59). A minimum on the edge of that range is not trusted, nor a check at
-which the pair's ``I_j`` has a rival (a second local minimum less than :data:`RIVAL_DEPTH`
-of its range above the deepest): that pair's stretch next to it is searched over the whole
-window. The refinement below the shift
+times between two such checks the minimum is searched only among the shifts that the two
+checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5 shifts instead of 59).
+A minimum on the edge of that range is not trusted, nor a check at which ``I_j`` has a
+rival (a second local minimum less than :data:`RIVAL_DEPTH` of its range above the deepest):
+the stretch next to it is searched over the whole window. The refinement below the shift
 step is the same polynomial one, so the delays agree with
 :func:`~metachron.observables.time_delays` to round-off wherever the minimum of ``I_j`` over
 the window is the one the checks enclose (a steady or slowly drifting state); a second,
@@ -293,6 +292,7 @@ class OnlineAnalysis(Observer):
             previous, previous_rival = np.clip(track[2], -half_window, half_window), track[3]
         elif bounds[0] != 0:
             bounds.insert(0, 0)
+        whole = np.full(n_p, -half_window)
         checks = np.asarray(bounds)  # the checks: the whole window, equally spaced but the first
         regular = checks[1:] if checks.size > 1 and checks[0] == 0 and (
             checks[1] != CHECK_EVERY) else checks
@@ -306,8 +306,11 @@ class OnlineAnalysis(Observer):
                 continue
             k0 = previous if j0 < 0 else shifts[j0]
             inner = slice(j0 + 1, j1)
-            rivals = (previous_rival if j0 < 0 else rival[j0]) | rival[j1]
-            shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1], rivals)
+            if np.any(previous_rival if j0 < 0 else rival[j0]) or np.any(rival[j1]):
+                shifts[inner], stencil[inner] = search.at(rows[inner], whole,
+                                                          2 * half_window + 1)
+            else:
+                shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
         self._track = (int(targets[-1]), c, shifts[-1].copy(), rival[-1].copy())
         frac = np.empty(n_t * n_p)
         refine_stencils(stencil.reshape(-1, 2 * q + 1), _TO_COEFFICIENTS, frac)
@@ -374,51 +377,52 @@ class _Search:
         self.c, self.half_window, self.q = c, half_window, q
         self.n_pairs = scaled.shape[1] - 1
 
-    def _minimum(self, rows: IntArray, lo: IntArray, span: IntArray, rival_depth: float = 0.0,
-                 pairs: IntArray | None = None,
-                 ) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+    def _minimum(self, rows: IntArray, lo: IntArray, span: int,
+                 rival_depth: float = 0.0) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
         n_t, n_p, q = rows.size, self.n_pairs, self.q
-        shifts = np.zeros((n_t, n_p), dtype=np.intp)
-        stencil = np.zeros((n_t, n_p, 2 * q + 1))
+        shifts = np.empty((n_t, n_p), dtype=np.intp)
+        stencil = np.empty((n_t, n_p, 2 * q + 1))
         rival = np.zeros((n_t, n_p), dtype=np.bool_)
         band_minima(self.scaled, self.norms, np.ascontiguousarray(rows, dtype=np.intp),
-                    np.arange(n_p, dtype=np.intp) if pairs is None else pairs,
-                    np.ascontiguousarray(lo, dtype=np.intp),
-                    np.ascontiguousarray(span, dtype=np.intp), self.c, q, rival_depth,
+                    np.ascontiguousarray(lo, dtype=np.intp), span, self.c, q, rival_depth,
                     shifts, stencil, rival)
         return shifts, stencil, rival
 
-    def check(self, rows: IntArray) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
-        """The minimum over the whole window, and where ``I_j`` has a rival minimum.
+    def at(self, rows: IntArray, lo: IntArray, span: int) -> tuple[IntArray, FloatArray]:
+        """Discrete minimum among shifts ``lo .. lo + span - 1`` and its refinement stencil.
 
-        Returns the shifts, shape ``(rows, pairs)``, ``I`` around them (the refinement
-        stencil), shape ``(rows, pairs, 2 q + 1)``, and the rivals, shape ``(rows, pairs)``:
-        a rival is a second discrete local minimum less than :data:`RIVAL_DEPTH` of the
-        range of ``I_j`` over the window above the deepest one (the minimum may jump to it).
+        Returns the shifts, shape ``(rows, pairs)``, and ``I`` around them, shape ``(rows,
+        pairs, 2 q + 1)``.
         """
-        w, n_p = self.half_window, self.n_pairs
-        return self._minimum(rows, np.full(n_p, -w), np.full(n_p, 2 * w + 1), RIVAL_DEPTH)
+        return self._minimum(rows, lo, span)[:2]
 
-    def between(self, rows: IntArray, k0: IntArray, k1: IntArray,
-                whole: NDArray[np.bool_]) -> tuple[IntArray, FloatArray]:
-        """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
+    def check(self, rows: IntArray) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        """:meth:`at` over the whole window, and where ``I_j`` has a rival minimum.
 
-        Per pair, searched among the shifts the two span, widened by :data:`TRACK_MARGIN`;
-        over the whole window for the pairs ``whole`` (a rival at either time) and for those
-        whose minimum falls on the edge of their range (short of the window's) at any of
-        the rows. Returns the shifts and stencils as :meth:`check` does.
+        A rival is a second discrete local minimum less than :data:`RIVAL_DEPTH` of the
+        range of ``I_j`` over the window above the deepest one: the minimum may jump to it.
         """
         w = self.half_window
-        lo = np.where(whole, -w, np.maximum(np.minimum(k0, k1) - TRACK_MARGIN, -w))
-        hi = np.where(whole, w, np.minimum(np.maximum(k0, k1) + TRACK_MARGIN, w))
-        shifts, stencil, _ = self._minimum(rows, lo, hi - lo + 1)
-        edge = ((shifts == lo) & (lo > -w)) | ((shifts == hi) & (hi < w))
-        redo = np.flatnonzero(edge.any(axis=0))
-        if redo.size:
-            lo[redo], hi[redo] = -w, w
-            again, again_stencil, _ = self._minimum(rows, lo, hi - lo + 1, pairs=redo)
-            shifts[:, redo], stencil[:, redo] = again[:, redo], again_stencil[:, redo]
-        return shifts, stencil
+        return self._minimum(rows, np.full(self.n_pairs, -w), 2 * w + 1, RIVAL_DEPTH)
+
+    def between(self, rows: IntArray, k0: IntArray, k1: IntArray) -> tuple[IntArray, FloatArray]:
+        """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
+
+        Searched among the shifts the two span, widened by :data:`TRACK_MARGIN`; where a
+        minimum falls on the edge of that range (short of the window's), over the whole
+        window.
+        """
+        w = self.half_window
+        lo = np.maximum(np.minimum(k0, k1) - TRACK_MARGIN, -w)
+        span = int(np.max(np.minimum(np.maximum(k0, k1) + TRACK_MARGIN, w) - lo)) + 1
+        if span < 2 * w + 1:
+            lo = np.minimum(lo, w + 1 - span)
+            shifts, stencil = self.at(rows, lo, span)
+            low_edge = (shifts == lo) & (lo > -w)
+            high_edge = (shifts == lo + span - 1) & (lo + span - 1 < w)
+            if not np.any(low_edge | high_edge):
+                return shifts, stencil
+        return self.at(rows, np.full(self.n_pairs, -w), 2 * w + 1)
 
     def dead(self, rows: IntArray) -> FloatArray:
         """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
