@@ -200,3 +200,32 @@ def test_no_verdict_before_the_delays_span_the_window(monkeypatch: pytest.Monkey
     assert whole is not None
     assert (obs.converged, obs.t_converged, obs.spread) == (
         whole.converged, whole.t_converged, whole.spread)
+
+
+def test_norms_missing_from_an_older_checkpoint_are_restored() -> None:
+    """A checkpoint of the code that made the norms once per analysis lacks the latest ones.
+
+    Resumed, the next analysis computes them first and gives the delays of an
+    uninterrupted run (to round-off: the norms are summed in another order).
+    """
+    n, t_end = 5, 8.0
+    delays = np.array([0.05, -0.12, 0.31, -0.4])
+    ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=0.02, bc="open")
+    frames = ds["h"].values
+    run = types.SimpleNamespace(stepper=types.SimpleNamespace(h=None),
+                                request_stop=lambda reason: None)
+
+    def feed(obs: OnlineAnalysis, chunk: np.ndarray) -> None:
+        for frame in chunk:
+            run.stepper.h = np.ascontiguousarray(frame)
+            obs.observe(run)  # type: ignore[arg-type]
+
+    whole = OnlineAnalysis(ModelParams(n_flagella=n, bc="open"), SETTINGS)
+    feed(whole, frames)
+    resumed = OnlineAnalysis(ModelParams(n_flagella=n, bc="open"), SETTINGS)
+    feed(resumed, frames[:250])  # analyses at frames 100 and 200, then 50 more frames
+    resumed.frames_synced = 200  # as the older code left it: no norms after the analysis
+    resumed.norms[200 % resumed.capacity : 250 % resumed.capacity] = 0.0
+    feed(resumed, frames[250:])
+    np.testing.assert_allclose(resumed.delays()[1], whole.delays()[1], rtol=0, atol=1e-12)
+    assert np.isfinite(whole.delays()[1]).sum() > 100

@@ -130,6 +130,7 @@ class OnlineAnalysis(Observer):
         self.stride = round(settings.tau_every / settings.record_every)
         self.analysis_frames = round(settings.analysis_every / settings.record_every)
         self.frames_seen = 0  # global index of the next frame
+        self.frames_synced = 0  # frames whose squared norms are in ``norms``
         self.next_output = 0  # global frame index of the next tau output
         self._times = np.zeros(0)
         self._tau = np.zeros((0, self.n_pairs))
@@ -152,6 +153,17 @@ class OnlineAnalysis(Observer):
         if lo + n <= self.capacity:
             return data[lo : lo + n]
         return np.concatenate([data[lo:], data[: lo + n - self.capacity]])
+
+    def _restore_norms(self) -> None:
+        """Squared norms of buffered frames that lack them.
+
+        Only after resuming from a checkpoint of a version that computed the norms once per
+        analysis (each frame now gets its norms as it is stored).
+        """
+        for frame in range(max(self.frames_synced, self._oldest()), self.frames_seen):
+            slot = self.buffer[frame % self.capacity]
+            self.norms[frame % self.capacity] = np.einsum("fx,fx->f", slot, slot)
+        self.frames_synced = self.frames_seen
 
     def _stretch(self, first: int, stop: int) -> tuple[FloatArray, FloatArray]:
         """Scaled frames and their norms ``first .. stop - 1`` (time first): buffer views.
@@ -176,6 +188,8 @@ class OnlineAnalysis(Observer):
                     self.buffer[slot], self.norms[slot], self.signals[slot].reshape(-1),
                     self.signal_index)
         self.frames_seen += 1
+        if self.frames_synced == self.frames_seen - 1:  # else a gap to restore (_restore_norms)
+            self.frames_synced = self.frames_seen
         if self.frames_seen % self.analysis_frames == 0:
             self.analyze(run)
 
@@ -218,6 +232,8 @@ class OnlineAnalysis(Observer):
         rows = np.full((targets.size, self.n_pairs), np.nan)
         ok = targets - m >= self._oldest()
         if omega is not None and ok.any():
+            if self.frames_synced < self.frames_seen:
+                self._restore_norms()
             rows[ok] = self._delays_at(targets[ok], period)
         if not ok.all() or omega is None:
             self._track = None
