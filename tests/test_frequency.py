@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import brentq
 
 from _synthetic_runs import make_run
-from metachron.errors import MetachronError
+from metachron.errors import MetachronError, ParameterError
 from metachron.observables import beat_frequency, coarse_frequency, frequency
 
 
@@ -96,3 +96,10 @@ def test_warm_start_outside_the_peak_bin_is_the_brent_search() -> None:
     brent = beat_frequency(x, 0.02)
     assert beat_frequency(x, 0.02, start=2.0 * brent) == brent
     assert beat_frequency(x, 0.02, start=None) == brent
+
+
+@pytest.mark.parametrize("start", [0.0, -5.4, float("nan"), float("inf")])
+def test_warm_start_must_be_a_positive_finite_frequency(start: float) -> None:
+    x, _ = _drifting_signals(0)
+    with pytest.raises(ParameterError, match="start"):
+        beat_frequency(x, 0.02, start=start)

@@ -11,6 +11,8 @@ periodic with at most ``K`` harmonics the fit is exact, however few periods are 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
@@ -141,7 +143,7 @@ def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3
         to about ``1e-13`` relative, where the Brent search stops once its bracket is below
         ``sqrt(machine epsilon)`` relative, so the two agree to about ``1e-8`` relative (the
         Brent result's own accuracy). Ignored (the Brent search is used) where ``start`` is
-        outside the peak's bin or the steps leave it.
+        outside the peak's bin or the steps leave it. Must be positive and finite.
 
     Returns
     -------
@@ -157,6 +159,8 @@ def beat_frequency(h: ArrayLike, record_interval: float, *, n_harmonics: int = 3
     data = np.asarray(h, dtype=float)
     if not record_interval > 0:
         raise ParameterError("record_interval", record_interval, "positive")
+    if start is not None and not (math.isfinite(start) and start > 0):
+        raise ParameterError("start", start, "a positive, finite angular frequency, or None")
     x = _signals(data) if data.ndim == 3 else data.reshape(data.shape[0], -1)
     x = x - x.mean(axis=0)
     omega0 = coarse_frequency(x, record_interval)
