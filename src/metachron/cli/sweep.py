@@ -22,6 +22,10 @@ _MODEL_OPTIONS: tuple[tuple[str, str], ...] = (
     ("amplitude", "initial amplitude A of Eq. (4)"),
     ("coupling_range", "beyond the paper: coupling range R (integers)"),
     ("coupling_decay", "beyond the paper: decay exponent p of the r^-p weights"),
+    ("noise", "beyond the paper: noise intensity D of Eq. 1, 0 <= D <= 1000"),
+    ("freq_spread", "beyond the paper: frequency spread s, c_j = c (1 + s eta_j), 0 <= s < 1"),
+    ("asymmetry", "beyond the paper: coupling asymmetry a, eps (1 +- a) to j +- 1, -1 < a < 1; "
+     "a list starting with a negative value needs '=': --asymmetry=-0.2,0.2"),
 )
 
 

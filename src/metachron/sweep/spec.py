@@ -1,7 +1,8 @@
 """Sweep specification: the grid of parameter values, its points and its manifest.
 
 A sweep is the Cartesian product of the values of its *axes* (always ``n_flagella`` and ``bc``,
-then any model parameter of Eq. 1 that an ensemble carries: ``eps``, ``c``, ``length``...),
+then any model parameter of Eq. 1 that an ensemble carries: ``eps``, ``c``, ``length``...,
+and the extensions ``noise``, ``freq_spread`` and ``asymmetry`` of docs/guide/robustness-model.md),
 with ``samples`` runs from random initial phases (Eq. 4) at every grid point. Each grid point
 is one ensemble (:class:`metachron.ensemble.EnsembleSpec`) of one ``(N_c, bc)`` with the sweep's
 master seed, so sample ``k`` of a point draws its phases from
@@ -42,7 +43,7 @@ SWEEP_FORMAT_VERSION = 1
 POINTS_DIRNAME = "points"
 #: Model parameters a sweep may vary besides ``n_flagella`` and ``bc``, in axis order.
 MODEL_AXES: tuple[str, ...] = ("eps", "c", "length", "dx", "amplitude", "coupling_range",
-                               "coupling_decay")
+                               "coupling_decay", "noise", "freq_spread", "asymmetry")
 #: Axes whose values are integers.
 INTEGER_AXES: tuple[str, ...] = ("n_flagella", "coupling_range")
 #: Largest number of runs of any sweep (a guard against typos such as ``0:1:1e6``).
