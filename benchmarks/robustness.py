@@ -211,8 +211,8 @@ def section_disorder(quick: bool) -> list[str]:
         lines.append(f"| {n} | {float(np.mean(th)) / omega:.4f} | "
                      f"{float(np.mean(th)) / (omega * spread * math.sqrt(n)):.4f} | "
                      f"{BRIDGE_SUP_MEAN:.4f} |")
-    lines += ["", "The simulation's threshold (20 realisations per point) is not measured here "
-              "(see \"Not measured\").", ""]
+    lines += ["", "The simulation's threshold (20 realisations per point) is in the next "
+              "section (benchmarks/robustness_simulation.py).", ""]
     return lines
 
 

@@ -310,6 +310,15 @@ def ensemble_summary(cache: Path, sizes: tuple[int, ...], bc: str, samples: int,
     return run_ensemble(spec, cache / "ensembles" / name, workers=1, progress=False).summary
 
 
+def phase_model_exponents() -> str:
+    """The phase model's synchronization exponents, as the page's phase-model table states
+    them (its row ``| exponent | x | y |``)."""
+    match = re.search(r"^\| exponent \| ([-\d.]+) \| ([-\d.]+) \|$", DOC.read_text(), re.M)
+    if match is None:
+        return "not found on the page"
+    return f"exponents {match.group(1)} without and {match.group(2)} with asymmetry"
+
+
 def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> list[str]:
     import matplotlib.pyplot as plt
 
@@ -389,8 +398,8 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     lines.append("| exponent | " + " | ".join(f"{exps[a]:.2f} | | " for a in sync_asyms)
                  + " |")
-    lines += ["", "Phase model (section \"Asymmetric coupling\" above, Gamma = -sin psi, "
-              "Kuramoto order 0.9): exponents 2.38 without and 1.27 with asymmetry.", "",
+    lines += ["", f"Phase model (section \"Asymmetric coupling\" above: Gamma = -sin psi, "
+              f"time to a Kuramoto order of 0.9): {phase_model_exponents()}.", "",
               "![asymmetry in the simulation](figures/robustness_sim_asymmetry.png)", ""]
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8.0, 3.2))
