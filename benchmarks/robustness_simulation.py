@@ -53,7 +53,7 @@ DT = 4e-3
 RECORD = 0.04
 EPS_LOW, EPS_HIGH, STEPS = 0.01, 0.4, 6
 #: The phase model's long protocol (its asymptotic threshold).
-PM_LONG_T, PM_LONG_WINDOW = 4000.0, 1000.0
+PM_LONG_T, PM_LONG_WINDOW = 2000.0, 500.0
 #: Relative step in c of the finite difference d ln omega / d ln c of the isolated flagellum.
 DC_REL = 0.02
 
@@ -205,6 +205,8 @@ def disorder_sizes(quick: bool) -> tuple[tuple[int, ...], int]:
 def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> list[str]:
     import matplotlib.pyplot as plt
 
+    from metachron.params import max_coupling
+
     red = reduction(cache)
     sizes, count = disorder_sizes(quick)
     for n in sizes:  # the simulation first: the phase model is cheap and can follow
@@ -226,6 +228,12 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
         return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else math.nan, cens
 
     ratio_bits = (EPS_HIGH / EPS_LOW) ** (2.0 ** -steps)
+    sims = [(r["simulation"]["estimate"], n) for n, res in rows for r in res]
+    top = max(sims)
+    above = sum(1 for e, _ in sims if e > 0.25)
+    limits = ", ".join(f"{max_coupling(n, 'open'):.4f}" for n, _ in rows)
+    largest = (f"the largest estimate is {top[0]:.4f} (N_c = {top[1]}); {above} of "
+               f"{len(sims)} are above 1/4")
     lines = ["## Frequency disorder in the simulation: locking threshold of open chains", "",
              f"Eq. 1 on open chains with `freq_spread = s = {SPREAD:g}` (advection speeds "
              f"`c (1 + s eta_j)`), paper's parameters otherwise (SBDF2, dt = {DT:g}, "
@@ -240,9 +248,9 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
              f"**Threshold** per realisation: {steps} geometric bisections of eps in "
              f"[{EPS_LOW:g}, {EPS_HIGH:g}] (the ends taken as unlocked and locked, not run); "
              f"the estimate is the geometric mean of the final bracket, whose ratio is "
-             f"{ratio_bits:.3f}. Below the model's limit eps < 1/2 for open chains "
-             "(`max_coupling`), and below 1/4 for every realisation found here unless the "
-             "table says otherwise.", "",
+             f"{ratio_bits:.3f}. The spread s = {SPREAD:g} was chosen so that the thresholds "
+             "lie well below the model's limit for open chains, eps < 1/2 (`max_coupling`: "
+             f"{limits}): {largest}.", "",
              "**Phase model**, reduced Gamma (the phase reduction of the isolated flagellum, "
              f"docs/theory.md: omega = {red['base']['omega']:.6f}, Gamma(psi) = "
              f"{red['base']['cos'][1]:.4f} cos psi {red['base']['sin'][1]:+.4f} sin psi + "
@@ -252,20 +260,23 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
              f"1.5 and 1.5 (1 + {DC_REL:g})), so that they match the simulation's to first "
              "order in s. It is run with the same test twice: the simulation's protocol "
              f"(t = {t_run:g}, W = {window:g}) and a long one (t = {PM_LONG_T:g}, W = "
-             f"{PM_LONG_WINDOW:g}: close to its asymptotic threshold). **Strogatz-Mirollo**: "
+             f"{PM_LONG_WINDOW:g}: nearer its asymptotic threshold, which slips slower than "
+             "once per window still miss). **Strogatz-Mirollo**: "
              "the exact threshold of `Gamma = b_1 sin psi` alone (the odd part), `max_i "
              "|sum_{j<=i} (omega_j - mean)| / (omega |b_1|)`.", "",
              "| N_c | realisations | simulation: mean eps_c | sd | phase model, same "
              "protocol: mean | sd | phase model, long: mean | sd | Strogatz-Mirollo (odd "
-             "part): mean | simulation / phase model (long) | censored (sim, pm, pm long) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "part): mean | simulation / phase model (same) | simulation / phase model (long) "
+             "| censored (sim, pm, pm long) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     table = []
     for n, res in rows:
         (sm, ss, sc), (pm, ps, pc), (lm, ls, lc) = (stats(res, k) for k in keys)
         smir = float(np.mean([r["strogatz_mirollo"] for r in res]))
         table.append((n, sm, ss, pm, ps, lm, ls, smir))
         lines.append(f"| {n} | {len(res)} | {sm:.4f} | {ss:.4f} | {pm:.4f} | {ps:.4f} | "
-                     f"{lm:.4f} | {ls:.4f} | {smir:.4f} | {sm / lm:.3f} | {sc}, {pc}, {lc} |")
+                     f"{lm:.4f} | {ls:.4f} | {smir:.4f} | {sm / pm:.3f} | {sm / lm:.3f} | "
+                     f"{sc}, {pc}, {lc} |")
     ratios = [r["simulation"]["estimate"] / r["phase_model_long"]["estimate"]
               for _, res in rows for r in res]
     wall = sum(r["simulation_wall"] for _, res in rows for r in res)
@@ -292,9 +303,9 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
 
 # ----------------------------------------------------------------------------- asymmetry
 #: Direction share: ring size, asymmetries, samples per asymmetry.
-RING, ASYMMETRIES, RING_SAMPLES = 30, (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2), 32
+RING, ASYMMETRIES, RING_SAMPLES = 30, (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2), 20
 #: Synchronization time: chain sizes, asymmetries, samples per point, horizon.
-CHAINS, SYNC_ASYMMETRIES, CHAIN_SAMPLES, SYNC_T_MAX = (10, 20, 30, 50), (0.0, 0.2), 16, 200.0
+CHAINS, SYNC_ASYMMETRIES, CHAIN_SAMPLES, SYNC_T_MAX = (10, 20, 30, 50), (0.0, 0.2), 10, 200.0
 
 
 def ensemble_summary(cache: Path, sizes: tuple[int, ...], bc: str, samples: int,
@@ -348,8 +359,10 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
              "t_max=200, scheme='sbdf2', dt=4e-3)` (paper's parameters otherwise; runs stop at "
              "convergence). Share of n > 0 among the metachronal final states (n != 0, the "
              "winding number of the final delays), with 95 % Wilson intervals "
-             "(`metachron.statistics.wilson_interval`). The sample count was budgeted from the "
-             "reproduction ensemble's wall time per ring of 30 (about 2 s).", "",
+             "(`metachron.statistics.wilson_interval`). The sample counts were budgeted from "
+             "the reproduction ensemble's wall time per sample (docs/reproduction/summary.csv: "
+             "about 2 s per ring of 30, 2 to 8 s per chain of 10 to 50, on an idle machine).",
+             "",
              "| a | samples | converged | n > 0 | n != 0 | share n > 0 | 95 % interval |",
              "|---|---|---|---|---|---|---|"]
     for a, pos, meta, tot, low, high, conv, _ in share_rows:
@@ -364,10 +377,15 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
         if m:
             lo, hi = wilson_interval(k, m)
             pooled.append(f"{label}: {k} / {m} = {k / m:.3f} [{lo:.3f}, {hi:.3f}]")
+    ring_wall = sum(r[7] for r in share_rows)
+    ring_count = sum(r[3] for r in share_rows)
     lines += ["", "Pooled over the signs of a: " + ("; ".join(pooled) if pooled else
-                                                    "no metachronal final state") + ".", ""]
+                                                    "no metachronal final state") + ". "
+              f"Wall time: {ring_wall:.0f} s for {ring_count} samples "
+              f"({ring_wall / max(ring_count, 1):.1f} s each, {MACHINE}).", ""]
 
     sync: dict[float, list[tuple[int, float, float, int, int]]] = {}
+    chain_wall = 0.0
     for a in sync_asyms:
         for n in chains:
             t0 = time.perf_counter()
@@ -375,6 +393,7 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
             tc = s["t_converged"].to_numpy(dtype=float)
             mean, err, count = mean_and_error(tc)
             sync.setdefault(a, []).append((n, mean, err, count, len(s)))
+            chain_wall += float(s["wall_seconds"].sum())
             log(f"asymmetry chain a={a:+g} N={n}: t_conv {mean:.1f} "
                 f"({time.perf_counter() - t0:.0f} s)")
     exps = {a: scaling_exponent([r[0] for r in rows], [r[1] for r in rows])
@@ -399,7 +418,10 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
     lines.append("| exponent | " + " | ".join(f"{exps[a]:.2f} | | " for a in sync_asyms)
                  + " |")
     lines += ["", f"Phase model (section \"Asymmetric coupling\" above: Gamma = -sin psi, "
-              f"time to a Kuramoto order of 0.9): {phase_model_exponents()}.", "",
+              f"time to a Kuramoto order of 0.9): {phase_model_exponents()}. "
+              "The simulation's t_converged includes the linear growth from the initial "
+              "amplitude 1e-8 and the criterion's window of 10 periods, both independent of "
+              f"N_c. Wall time: {chain_wall:.0f} s for the chains ({MACHINE}).", "",
               "![asymmetry in the simulation](figures/robustness_sim_asymmetry.png)", ""]
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8.0, 3.2))
