@@ -305,7 +305,7 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
 #: Direction share: ring size, asymmetries, samples per asymmetry.
 RING, ASYMMETRIES, RING_SAMPLES = 30, (-0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2), 20
 #: Synchronization time: chain sizes, asymmetries, samples per point, horizon.
-CHAINS, SYNC_ASYMMETRIES, CHAIN_SAMPLES, SYNC_T_MAX = (10, 20, 30, 50), (0.0, 0.2), 10, 200.0
+CHAINS, SYNC_ASYMMETRIES, CHAIN_SAMPLES, SYNC_T_MAX = (10, 20, 30, 50), (0.0, 0.2), 8, 200.0
 
 
 def ensemble_summary(cache: Path, sizes: tuple[int, ...], bc: str, samples: int,
