@@ -280,7 +280,20 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
     ratios = [r["simulation"]["estimate"] / r["phase_model_long"]["estimate"]
               for _, res in rows for r in res]
     wall = sum(r["simulation_wall"] for _, res in rows for r in res)
-    lines += ["", f"Per realisation, simulation / phase model (long): median "
+    first, last = table[0], table[-1]
+    censored_same = sum(1 for r in rows[-1][1] if r["phase_model_same"]["censored"])
+    lines += ["", f"Reading: the simulation's mean threshold goes from {first[1]:.3f} "
+              f"(N_c = {first[0]}) to {last[1]:.3f} (N_c = {last[0]}); the phase model with "
+              f"the reduced Gamma, run long, from {first[5]:.3f} to {last[5]:.3f}; "
+              f"Strogatz-Mirollo with the odd part of that Gamma alone from {first[7]:.3f} "
+              f"to {last[7]:.3f}. Run only as long as the simulation, the phase model does "
+              f"not lock by eps = {EPS_HIGH:g} in {censored_same} of {len(rows[-1][1])} "
+              f"realisations of N_c = {last[0]} (censored above; its mean there is a lower "
+              "bound), while every simulated realisation locks within that time: the "
+              "simulated chain locks faster than the first-order phase model at the same "
+              "eps (docs/theory.md, Sec. 1: at eps = 0.4 the first-order theory also misses "
+              "the coupled frequency by a factor 2.8).", "",
+              f"Per realisation, simulation / phase model (long): median "
               f"{np.median(ratios):.3f}, range {min(ratios):.3f} .. {max(ratios):.3f} "
               f"({len(ratios)} realisations). Simulation time: {wall:.0f} s of wall time for "
               f"{len(ratios) * steps} runs on {MACHINE}.", "",
@@ -379,6 +392,16 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
             pooled.append(f"{label}: {k} / {m} = {k / m:.3f} [{lo:.3f}, {hi:.3f}]")
     ring_wall = sum(r[7] for r in share_rows)
     ring_count = sum(r[3] for r in share_rows)
+    from metachron.statistics import sign_balance_p
+
+    zero = [r for r in share_rows if r[0] == 0.0]
+    if zero and zero[0][2]:
+        z = zero[0]
+        lines += ["", f"At a = 0: {z[1]} of {z[2]} metachronal states have n > 0 (two-sided "
+                  f"binomial p = {sign_balance_p(z[1], z[2] - z[1]):.2g} against 1/2). The "
+                  "share of metachronal states (n != 0) against a: " + ", ".join(
+                      f"{r[2]}/{r[3]} at a = {r[0]:+g}" for r in share_rows) + ". The sign "
+                  "is that of the phase model above (a < 0 favours n > 0)."]
     lines += ["", "Pooled over the signs of a: " + ("; ".join(pooled) if pooled else
                                                     "no metachronal final state") + ". "
               f"Wall time: {ring_wall:.0f} s for {ring_count} samples "
@@ -437,6 +460,12 @@ def section_asymmetry(cache: Path, quick: bool, log: Callable[[str], None]) -> l
                      fmt="o-", capsize=3, label=f"a = {a:g} (exponent {exps[a]:.2f})")
     ax2.set(xscale="log", yscale="log", xlabel="N_c (open chain)",
             ylabel="mean t_converged", title="time to synchronize")
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    ax2.set_xticks(list(chains))
+    for axis in (ax2.xaxis, ax2.yaxis):
+        axis.set_major_formatter(ScalarFormatter())
+        axis.set_minor_formatter(NullFormatter())
     ax2.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(FIGURES / "robustness_sim_asymmetry.png", dpi=120)
