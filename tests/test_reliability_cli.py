@@ -99,7 +99,7 @@ STRINGS = {
     **{("sweep", opt): ("", "abc", "nan", "inf", "-1", "1e308", "0.1,0.1", "0.1:0.4",
                         "0.1:0.4:0", "0.1:0.4:-2", "0.1:nan:3")
        for opt in ("--eps", "--c", "--length", "--dx", "--amplitude", "--coupling-range",
-                   "--coupling-decay")},
+                   "--coupling-decay", "--noise", "--freq-spread", "--asymmetry")},
     # plot: a run file is not a sweep (--phase-diagram); --quantity only with --phase-diagram
     ("plot", "--phase-diagram"): ("", "eps", "eps,n_flagella", "a,b,c", ","),
     ("plot", "--quantity"): ("share_metachronal", "bogus", ""),
