@@ -241,8 +241,10 @@ def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> li
              f"k)`, k = 0..{count - 1}: it fixes eta_j and the initial phases (Eq. 4).", "",
              f"**Locked** (`metachron.locking`): run to t = {t_run:g}; the phase theta_j(t) of "
              "each flagellum is the demodulated phase of its free end (as for carpets, "
-             f"docs/guide/carpets.md); `Omega_j = [theta_j(t) - theta_j(t - W)] / W` over the "
-             f"last W = {window:g}; locked iff `max Omega_j - min Omega_j < pi / W` (half a "
+             f"docs/guide/carpets.md; recorded every {RECORD:g}); `Omega_j = [theta_j(t) - "
+             f"theta_j(t - W)] / W` over the last W = {window:g} of the phase record (which "
+             "ends one beat period before the run: the demodulation window); locked iff "
+             "`max Omega_j - min Omega_j < pi / W` (half a "
              "phase slip per window; pairs that slip less than once per window pass, so the "
              "threshold found is biased low by those).", "",
              f"**Threshold** per realisation: {steps} geometric bisections of eps in "
