@@ -297,11 +297,10 @@ def main() -> None:
         timings.append(f"{name} {time.time() - t0:.0f} s")
         print(timings[-1], flush=True)
     lines += ["## Not measured", "",
-              "- In the simulation: the share of time in a twisted state and the slip rate "
-              "against D (they need the noisy-run observables of issue 17, sec. 4, not built "
-              "yet), the locking threshold of disordered chains (20 realisations per point) and "
-              "the direction share and synchronization time under asymmetry: each needs long "
-              "ensembles of Eq. 1 that did not fit in the time of this change.", "",
+              "- The simulation's side of noise, disorder and asymmetry is in the blocks that "
+              "benchmarks/robustness_noise.py and benchmarks/robustness_simulation.py write "
+              "into this page; not measured there: disorder thresholds of chains longer than "
+              "50 or at other spreads s, and direction shares of rings other than 30.", "",
               f"Run time of this page's sections: {', '.join(timings)}.", ""]
     args.out.write_text("\n".join(lines))
 

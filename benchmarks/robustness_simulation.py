@@ -199,7 +199,7 @@ def phase_model_thresholds(cache: Path, red: dict[str, Any], n: int, k: int,
 
 def disorder_sizes(quick: bool) -> tuple[tuple[int, ...], int]:
     """Chain sizes and realisations per size."""
-    return ((10, 20, 30), 20) if not quick else ((4,), 2)
+    return ((10, 20, 30, 50), 20) if not quick else ((4,), 2)
 
 
 def section_disorder(cache: Path, quick: bool, log: Callable[[str], None]) -> list[str]:
