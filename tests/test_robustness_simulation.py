@@ -67,3 +67,21 @@ def test_quick_run_writes_both_blocks_and_figures(tmp_path: Path) -> None:
                         "--figures", str(tmp_path / "fig"), "--sections", "disorder"]) == 0
     block = after.split("<!-- simulation-disorder:start -->")[1].split("took")[0]
     assert block in doc.read_text()
+
+
+def test_the_phase_model_generator_keeps_the_other_generators_blocks() -> None:
+    """benchmarks/robustness.py rewrites the page; the blocks of the other two survive it."""
+    path = ROOT / "benchmarks" / "robustness.py"
+    spec = importlib.util.spec_from_file_location("robustness", path)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    page = (ROOT / "docs" / "robustness.md").read_text()
+    for name in module.KEPT_BLOCKS.values():
+        block = module.kept_block(page, name)
+        assert block[0] == f"<!-- {name}:start -->"
+        assert block[-2] == f"<!-- {name}:end -->"
+        assert "\n".join(block[:-1]) in page
+        assert len(block) > 5
+    assert module.kept_block("no markers here", "noise-simulation") == []
