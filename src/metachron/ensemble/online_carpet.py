@@ -126,13 +126,19 @@ class CarpetOnlineAnalysis(Observer):
         self.last_state = np.array(run.stepper.h)
 
     def current_omega(self) -> float | None:
-        """``omega`` of the last ``buffer_time`` of frames (None if they show no beating)."""
+        """``omega`` of the last ``buffer_time`` of frames (None if they show no beating).
+
+        Refined from the previous analysis's ``omega`` where there is one, as the 1D online
+        analysis does (:meth:`metachron.ensemble.online.OnlineAnalysis.current_omega`), so a
+        one-row carpet measures the ring's ``omega``.
+        """
         first = max(0, self.count - self.capacity)
         frames = self.signals[first : self.count].reshape(-1, *self.signal_shape)
         if frames.shape[0] < 16 or not np.any(frames):
             return None
+        start = self.omegas[-1] if self.omegas else None
         try:
-            omega = beat_frequency(frames, self.settings.record_every)
+            omega = beat_frequency(frames, self.settings.record_every, start=start)
         except MetachronError:
             return None
         return omega if math.isfinite(omega) and omega > 0 else None
