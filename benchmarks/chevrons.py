@@ -575,6 +575,20 @@ def _mode_lines(d: dict[str, Any], key: str, what: str) -> list[str]:
     return out
 
 
+def _failed_note(d: dict[str, Any], key: str) -> str:
+    """Where Newton from guess ``key`` stopped: its closure after its steps, and the found
+    orbit (or the central chevron) whose delays are within 1e-3 of its last iterate's."""
+    r = d["targets"][key]
+    tau = np.asarray(r["tau"])
+    known = [("the central chevron", d["central"])] + [
+        (f"the orbit of guess {k}", q) for k, q in sorted(d["targets"].items(),
+                                                          key=lambda kq: int(kq[0]))
+        if q["residual"] < 1e-8 and "same_as" not in q]
+    gap, name = min((float(np.max(np.abs(np.asarray(q["tau"]) - tau))), n) for n, q in known)
+    return (f"{key}: closure {r['residual']:.1e} after {r['newton_steps']} Newton steps"
+            + (f", its delays within {gap:.0e} of {name}'s" if gap < 1e-3 else ""))
+
+
 def _positions_section(docs: Path) -> list[str]:
     """Every interface guess of the ``positions`` runs: where Newton went, and stability."""
     data = _positions_data(docs)
@@ -641,8 +655,9 @@ def _positions_section(docs: Path) -> list[str]:
                         + _stability(targets[v[0]]).replace("**", "")
                         + f", from {len(v)} guess{'es' if len(v) > 1 else ''})"
                         for pos, v in sorted(found.items()))
-                    + (f"; no convergence from {len(failed)} guesses ("
-                       + ", ".join(sorted(failed, key=int)) + "; Newton's step diverged)"
+                    + (f"; no convergence to 1e-8 from {len(failed)} "
+                       f"guess{'es' if len(failed) > 1 else ''} ("
+                       + "; ".join(_failed_note(d, k) for k in sorted(failed, key=int)) + ")"
                        if failed else "") + ".", ""]
         out += _mode_lines(d, "central_mode", "The central chevron's unstable (antisymmetric) "
                            "mode" if _stability(c) == "**unstable**" else "The central "
@@ -734,6 +749,54 @@ def _profile_lines(docs: Path) -> list[str]:
     return out
 
 
+def _distinct(d: dict[str, Any]) -> list[tuple[float, dict[str, Any]]]:
+    """Every distinct orbit of a ``positions`` run (the simulated, the central and the
+    converged guesses with multipliers), by its interface as pairs from the nearer end: one
+    per place within 0.3 pairs, the first record found there."""
+    recs = [d["simulated"], d["central"], *[r for r in d.get("targets", {}).values()
+                                            if r["residual"] < 1e-8 and "leading_abs" in r]]
+    seen: dict[float, dict[str, Any]] = {}
+    for r in recs:
+        pos = interface_position(r["tau"])
+        if pos is not None:
+            seen.setdefault(_same_place(seen, pos), r)
+    return sorted(seen.items())
+
+
+def _walk(data: list[dict[str, Any]], n_c: int, dx: float, other: int) -> str:
+    """The orbits of the ``n_c`` chain along its half, as "in a 100-chain held at 8.6 (...),
+    pushed at 16.3 (...), ...": consecutive orbits of one kind named together, with the
+    ``|mu|`` of the ``other`` chain's orbit at the same place (within 0.3 pairs, its centre
+    excepted), and how close to 1 the multipliers past 30 pairs are."""
+    d = next((e for e in data if e["n_flagella"] == n_c and e["dx"] == dx), None)
+    if d is None:
+        return f"the {n_c}-chain not measured"
+    ref = next((e for e in data if e["n_flagella"] == other and e["dx"] == dx), None)
+    near = [] if ref is None else [(p, r) for p, r in _distinct(ref) if p < other / 2 - 0.5]
+    kinds = {"stable": "held", "**unstable**": "pushed"}
+    groups: list[tuple[str, list[str]]] = []
+    for pos, r in _distinct(d):
+        label = _stability(r)
+        kind = kinds.get(label, label[:-1] + ", the discrete map's error)")
+        text = f"{pos:.1f}" + (" (the centre)" if abs(pos - n_c / 2) < 0.05 else "")
+        twin = next((q for p, q in near if abs(p - pos) <= 0.3), None)
+        if twin is not None:
+            text += (f" (|mu| {r['leading_abs']:.4f}, the {other}-chain's "
+                     f"{twin['leading_abs']:.4f})")
+        if groups and groups[-1][0] == kind:
+            groups[-1][1].append(text)
+        else:
+            groups.append((kind, [text]))
+    parts = [f"{kind} at " + (", ".join(v[:-1]) + " and " + v[-1] if len(v) > 1 else v[0])
+             for kind, v in groups]
+    if len(parts) > 1:
+        parts[-1] = "and " + parts[-1]
+    far = [abs(r["leading_abs"] - 1.0) for p, r in _distinct(d) if p > 30]
+    mant, exp = f"{max(far, default=0.0):.1e}".split("e")
+    return (f"in a {n_c}-chain " + ", ".join(parts)
+            + (f"; every one past 30 pairs within {mant}e{int(exp)} of 1" if far else ""))
+
+
 def _preferred(docs: Path) -> list[str]:
     """Item by item what the orbits measure about the preferred positions, then the
     conjecture that would explain them."""
@@ -821,14 +884,7 @@ def _preferred(docs: Path) -> list[str]:
             "| N_c | dx | interface | omega | leading non-trivial \\|mu\\| | stability |",
             "| --- | --- | --- | --- | --- | --- |"]
     for d in data:
-        recs = [d["simulated"], d["central"], *[r for r in d.get("targets", {}).values()
-                                                if r["residual"] < 1e-8 and "leading_abs" in r]]
-        seen: dict[float, dict[str, Any]] = {}
-        for r in recs:
-            pos = interface_position(r["tau"])
-            if pos is not None:
-                seen.setdefault(_same_place(seen, pos), r)
-        for pos, r in sorted(seen.items()):
+        for pos, r in _distinct(d):
             out.append(f"| {d['n_flagella']} | {d['dx']:g} | {pos:.1f} | {r['omega']:.5f} | "
                        f"{r['leading_abs']:.5f} | {_stability(r).replace('**', '')} |")
     out += ["",
@@ -840,12 +896,9 @@ def _preferred(docs: Path) -> list[str]:
             "chain the orbits alternate between held and pushed away. At dx = 0.3: in a 30-chain"
             " held at 8.4 pairs from an end, pushed at the centre (15; at dx = 0.15 likewise: "
             "held at 7.8, the centre's multiplier 1.1147); in a 50-chain held at 8.6, pushed at "
-            "16.3, held at the centre (25); in a 100-chain held at 8.6 (the 50-chain's "
-            "multiplier 0.9683 again: the rest of the chain does not matter there), pushed at "
-            "16.3 (1.0627, the 50-chain's 1.0623 again), held at 24.3, pushed at 32.2, held at "
-            "40.4, and neutral (within 2e-4 of 1, the discrete map's error) at 45.4 and at the "
-            "centre (50), the last four within 2e-3 of 1: held and pushed positions alternate "
-            "about every 8 pairs, until they can no longer be told apart. At the reproduction's "
+            "16.3, held at the centre (25); " + _walk(data, 100, 0.3, 50) + ": held and "
+            "pushed positions alternate about every 8 pairs, until they can no longer be told "
+            "apart. At the reproduction's "
             "dx = 0.15 the 50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is "
             "pushed away (|mu| = 1.0018): these are the two positions of the committed N_c = 50 "
             "ensemble (7-8 and 20-24 pairs in the table above, which counts whole pairs before "
