@@ -763,26 +763,56 @@ def _distinct(d: dict[str, Any]) -> list[tuple[float, dict[str, Any]]]:
     return sorted(seen.items())
 
 
+def _orbits_of(d: dict[str, Any]) -> list[tuple[float, dict[str, Any]]]:
+    """Every orbit of a ``positions`` run told apart as Newton tells them (another interface
+    pair, omega by more than 1e-4 or a delay by more than 1e-3), by its interface as pairs
+    from the nearer end, in order."""
+    recs = [d["simulated"], d["central"], *[r for r in d.get("targets", {}).values()
+                                            if r["residual"] < 1e-8 and "leading_abs" in r]]
+    out: list[tuple[float, dict[str, Any]]] = []
+    for r in recs:
+        pos = interface_position(r["tau"])
+        if pos is not None and not any(
+                abs(q["omega"] - r["omega"]) < 1e-4
+                and np.max(np.abs(np.asarray(q["tau"]) - np.asarray(r["tau"]))) < 1e-3
+                for _, q in out):
+            out.append((pos, r))
+    return sorted(out, key=lambda pr: pr[0])
+
+
 def _walk(data: list[dict[str, Any]], n_c: int, dx: float, other: int) -> str:
     """The orbits of the ``n_c`` chain along its half, as "in a 100-chain held at 8.6 (...),
-    pushed at 16.3 (...), ...": consecutive orbits of one kind named together, with the
-    ``|mu|`` of the ``other`` chain's orbit at the same place (within 0.3 pairs, its centre
-    excepted), and how close to 1 the multipliers past 30 pairs are."""
+    pushed at 16.3 (...), ...": orbits of one kind within 0.5 pairs of each other named as
+    one span (with their number and ``|mu|`` range), consecutive spans of one kind together,
+    the ``|mu|`` of the ``other`` chain's orbit at the same place (within 0.3 pairs, its
+    centre excepted), and how close to 1 the multipliers past 30 pairs are."""
     d = next((e for e in data if e["n_flagella"] == n_c and e["dx"] == dx), None)
     if d is None:
         return f"the {n_c}-chain not measured"
     ref = next((e for e in data if e["n_flagella"] == other and e["dx"] == dx), None)
     near = [] if ref is None else [(p, r) for p, r in _distinct(ref) if p < other / 2 - 0.5]
     kinds = {"stable": "held", "**unstable**": "pushed"}
-    groups: list[tuple[str, list[str]]] = []
-    for pos, r in _distinct(d):
+    spans: list[tuple[str, list[tuple[float, dict[str, Any]]]]] = []
+    for pos, r in _orbits_of(d):
         label = _stability(r)
         kind = kinds.get(label, label[:-1] + ", the discrete map's error)")
-        text = f"{pos:.1f}" + (" (the centre)" if abs(pos - n_c / 2) < 0.05 else "")
-        twin = next((q for p, q in near if abs(p - pos) <= 0.3), None)
-        if twin is not None:
-            text += (f" (|mu| {r['leading_abs']:.4f}, the {other}-chain's "
-                     f"{twin['leading_abs']:.4f})")
+        if spans and spans[-1][0] == kind and pos - spans[-1][1][-1][0] <= 0.5:
+            spans[-1][1].append((pos, r))
+        else:
+            spans.append((kind, [(pos, r)]))
+    groups: list[tuple[str, list[str]]] = []
+    for kind, members in spans:
+        lo, hi = members[0][0], members[-1][0]
+        mus = [r["leading_abs"] for _, r in members]
+        if len(members) > 1:
+            text = (f"{lo:.1f}-{hi:.1f} ({len(members)} orbits, |mu| {min(mus):.5f} to "
+                    f"{max(mus):.5f})")
+        else:
+            text = f"{lo:.1f}" + (" (the centre)" if abs(lo - n_c / 2) < 0.05 else "")
+            twin = next((q for p, q in near if abs(p - lo) <= 0.3), None)
+            if twin is not None:
+                text += (f" (|mu| {mus[0]:.4f}, the {other}-chain's "
+                         f"{twin['leading_abs']:.4f})")
         if groups and groups[-1][0] == kind:
             groups[-1][1].append(text)
         else:
@@ -791,7 +821,7 @@ def _walk(data: list[dict[str, Any]], n_c: int, dx: float, other: int) -> str:
              for kind, v in groups]
     if len(parts) > 1:
         parts[-1] = "and " + parts[-1]
-    far = [abs(r["leading_abs"] - 1.0) for p, r in _distinct(d) if p > 30]
+    far = [abs(r["leading_abs"] - 1.0) for p, r in _orbits_of(d) if p > 30]
     mant, exp = f"{max(far, default=0.0):.1e}".split("e")
     return (f"in a {n_c}-chain " + ", ".join(parts)
             + (f"; every one past 30 pairs within {mant}e{int(exp)} of 1" if far else ""))
