@@ -514,14 +514,20 @@ def _same_place(known: dict[float, Any], pos: float) -> float:
     return next((k for k in known if abs(k - pos) <= 0.3), round(pos, 1))
 
 
+def _band(rec: dict[str, Any]) -> float:
+    """The neutral band of an orbit's multipliers: three times the trivial multiplier's
+    offset from 1, and 2e-4 at least."""
+    mu = np.array([complex(*m) for m in rec["multipliers"]])
+    return max(3.0 * float(np.min(np.abs(mu - 1.0))), 2e-4)
+
+
 def _stability(rec: dict[str, Any]) -> str:
     """``stable``, ``unstable`` or ``neutral``: the leading non-trivial ``|mu|`` against 1,
     where ``neutral`` means within three times the trivial multiplier's own offset from 1
     (the discrete map's error, up to 8e-5 at 300 steps), and 2e-4 at least."""
     if "leading_abs" not in rec:
         return "not computed"
-    mu = np.array([complex(*m) for m in rec["multipliers"]])
-    band = max(3.0 * float(np.min(np.abs(mu - 1.0))), 2e-4)
+    band = _band(rec)
     if abs(rec["leading_abs"] - 1.0) < band:
         return f"neutral (within {band:.0e} of 1)"
     return "stable" if rec["leading_abs"] < 1 else "**unstable**"
@@ -585,6 +591,8 @@ def _failed_note(d: dict[str, Any], key: str) -> str:
                                                           key=lambda kq: int(kq[0]))
         if q["residual"] < 1e-8 and "same_as" not in q]
     gap, name = min((float(np.max(np.abs(np.asarray(q["tau"]) - tau))), n) for n, q in known)
+    if not np.isfinite(r["residual"]):
+        return f"{key}: Newton's step diverged at step {r['newton_steps']}"
     return (f"{key}: closure {r['residual']:.1e} after {r['newton_steps']} Newton steps"
             + (f", its delays within {gap:.0e} of {name}'s" if gap < 1e-3 else ""))
 
@@ -794,8 +802,7 @@ def _walk(data: list[dict[str, Any]], n_c: int, dx: float, other: int) -> str:
     kinds = {"stable": "held", "**unstable**": "pushed"}
     spans: list[tuple[str, list[tuple[float, dict[str, Any]]]]] = []
     for pos, r in _orbits_of(d):
-        label = _stability(r)
-        kind = kinds.get(label, label[:-1] + ", the discrete map's error)")
+        kind = kinds.get(_stability(r), "neutral")
         if spans and spans[-1][0] == kind and pos - spans[-1][1][-1][0] <= 0.5:
             spans[-1][1].append((pos, r))
         else:
@@ -817,7 +824,11 @@ def _walk(data: list[dict[str, Any]], n_c: int, dx: float, other: int) -> str:
             groups[-1][1].append(text)
         else:
             groups.append((kind, [text]))
-    parts = [f"{kind} at " + (", ".join(v[:-1]) + " and " + v[-1] if len(v) > 1 else v[0])
+    band = max((_band(r) for _, r in _orbits_of(d) if _stability(r).startswith("neutral")),
+               default=0.0)
+    parts = [(kind if kind != "neutral" else f"neutral (within {band:.0e} of 1, the discrete "
+              "map's error)") + " at "
+             + (", ".join(v[:-1]) + " and " + v[-1] if len(v) > 1 else v[0])
              for kind, v in groups]
     if len(parts) > 1:
         parts[-1] = "and " + parts[-1]
@@ -928,30 +939,36 @@ def _preferred(docs: Path) -> list[str]:
             "held at 7.8, the centre's multiplier 1.1147); in a 50-chain held at 8.6, pushed at "
             "16.3, held at the centre (25); " + _walk(data, 100, 0.3, 50) + ": held and "
             "pushed positions alternate about every 8 pairs, until they can no longer be told "
-            "apart. At the reproduction's "
+            "apart. Near 40 and 45 pairs Newton lands on several fixed points of the map, up to "
+            "a pair apart and told apart by their delays (the 18 guesses that reach the 24.3 "
+            "orbit spread by 0.04 pairs): with the translation's |mu - 1| there within a few "
+            "times the map's own error, they may be one orbit of the flow seen through that "
+            "error; not settled. At the reproduction's "
             "dx = 0.15 the 50-chain is held at 7.8 and at 22.9 pairs, and its centre (25) is "
             "pushed away (|mu| = 1.0018): these are the two positions of the committed N_c = 50 "
             "ensemble (7-8 and 20-24 pairs in the table above, which counts whole pairs before "
             "the interface). The hold fades with distance: |mu - 1| of the translation is 0.12 "
             "at 15 pairs (both ends), 0.014 at 25 (both ends), 0.009 at 24 (one end, the leading"
-            " one), 0.0017 at 32, 3e-4 at 40 and 1e-4 at 50 (dx = 0.3), and it is finer-grid "
+            " one), 0.0017 at 32, 2-4e-4 at 40 (six orbits at 39.7-40.8) and 1e-4 at 45-50 (dx = "
+            "0.3, inside the neutral band), and it is finer-grid "
             "sensitive: one halving of dx turns the 50-chain's centre from held (0.986) to "
             "pushed (1.0018).",
             "",
             "**Conjecture** (not derived from Eq. 1): the interface interacts with each end "
             "through a tail of the end's boundary layer that decays while oscillating along the "
             "chain with a wavelength of about 16 pairs, so that held positions recur every 16 "
-            "pairs (7.8 and 22.9 at dx = 0.15; 8.6, 24.3 and 40.4 at dx = 0.3) with pushed ones "
-            "half-way between (16.3 and 32.2), each holding more weakly than the one before. "
+            "pairs (7.8 and 22.9 at dx = 0.15; 8.6, 24.3 and 39.7-40.8 at dx = 0.3) with pushed "
+            "ones half-way between (16.3 and 32.2), each holding more weakly than the one before. "
             "This accounts for the ensembles' 8 and 21: a 30-chain has room only for the first "
             "held position (its centre, 15, is a pushed one, hence no central peak in Fig. 5b); "
             "a 50-chain has the first and the second (22.9 at dx = 0.15, which the ensemble "
             "counts as 20-24 whole pairs); in a 100-chain every position past about 30 pairs "
-            "holds so weakly (e-folding times of hundreds of periods) that the ensemble's "
+            "holds so weakly (e-folding times of 2900-4300 periods at 40 pairs, and past 45 "
+            "none told apart from the map's error) that the ensemble's "
             "interfaces stop wherever the convergence test first finds the delays stationary, "
             "hence its broad spread of 21-49 pairs. The ensembles' 34 (the centre of a 70-chain,"
             " where both ends act at once) is not explained by these orbits: the third held "
-            "position of a long chain is at 40.4 (dx = 0.3). Not measured: the oscillation of "
+            "position of a long chain is at 39.7-40.8 (dx = 0.3). Not measured: the oscillation of "
             "the end's tail itself (only its first overshoot), the orbits of a 70-chain, and the"
             " 100-chain at dx = 0.15.",
             ""]
