@@ -94,6 +94,7 @@ nav:
       - "Robustness: noise, disorder, asymmetry": robustness.md
       - Exact twisted states at finite coupling: finite-coupling.md
       - Chevrons of open chains as periodic orbits: chevrons.md
+      - "2D carpets: states, waves and the phase model": carpets.md
       - Benchmarks: benchmarks.md
       - Reliability and fault injection: reliability.md
   - Notebooks:
