@@ -714,7 +714,7 @@ def movie(batch: Batch, record: dict[str, Any], stem: Path, frames: int = 120,
     picks = np.unique(np.linspace(0, centres.size - 1, frames).round().astype(int))
     index = np.searchsorted(t, centres[picks])
     images = carpet_movie_frames(centres[picks], theta[picks], x[index], lat,
-                                 title=describe(batch), dpi=60)
+                                 title=describe(batch), dpi=50)
     return [write_gif(images, stem.with_suffix(".gif"), fps=12),
             write_mp4(images, stem.with_suffix(".mp4"), fps=12)]
 
@@ -743,6 +743,54 @@ def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> str:
             f"vectors) holds {classes[best]} plane waves, counts "
             + ", ".join(f"[{m}, {n}]: {waves.get((m, n), 0)}" for m, n in members)
             + f"; chi-square test of equal shares p = {p:.2f}.")
+
+
+def summary(batches: list[Batch], cache: Path, omega_iso: float) -> list[str]:
+    """The page's findings, each from the numbers of the sections below."""
+    from metachron.statistics import wilson_interval
+
+    out = ["## Summary", ""]
+    for b in batches:
+        rec = load_samples(cache, b)
+        if not rec:
+            continue
+        c = state_counts(rec)
+        n = len(rec)
+        out.append(f"* **{describe(b)}** ({n} samples): " + ", ".join(
+            f"{s} {c[s]}" for s in ("in-phase", "plane-wave", "defects", "unsynchronized")
+            if c[s]) + ".")
+    waves = {b.name: collections.Counter(tuple(r["wave_vector"]) for r in load_samples(cache, b)
+                                         if r["wave_vector"] not in (None, [0, 0]))
+             for b in batches}
+    for b in batches:
+        w = waves[b.name]
+        rec = load_samples(cache, b)
+        if not w:
+            continue
+        (top, top_n), = sorted(w.items(), key=lambda kv: (-kv[1], kv[0]))[:1]
+        zero = sum(r["wave_vector"] == [0, 0] for r in rec)
+        lo, hi = wilson_interval(zero, len(rec))
+        out.append(
+            f"* {describe(b)}: {sum(w.values())} plane waves over {len(w)} wave vectors; the "
+            f"most frequent, [{top[0]}, {top[1]}], holds {top_n} of them. The largest basin "
+            f"is the in-phase state's ({zero} of {len(rec)}, {100 * lo:.0f}-{100 * hi:.0f} "
+            "%).")
+    dev, sync = [], []
+    for b in batches:
+        for r in load_samples(cache, b):
+            if r["wave_vector"] is not None and r["converged"]:
+                k = (r["wave_vector"][0], r["wave_vector"][1])
+                dev.append(abs(r["omega"] / gain_omega(b, k, omega_iso) - 1))
+                if k == (0, 0):
+                    sync.append(r["omega"])
+    if dev:
+        out.append(f"* The measured beat frequency of every converged wave is within "
+                   f"{100 * max(dev):.2f} % of the gain formula `omega_iso / (1 - eps "
+                   "lambda_k)` (Wave vectors, below)"
+                   + (f"; the in-phase states beat at {min(sync):.4f}-{max(sync):.4f} against "
+                      f"the exact {5 * omega_iso:.4f}, the time error of sbdf2 at dt = {DT:g} "
+                      "that docs/theory.md measures on rings" if sync else "") + ".")
+    return [*out, ""]
 
 
 def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = False) -> Path:
@@ -795,6 +843,7 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
          "* Samples run (the cache holds every finished one; a rerun completes the rest): "
          + ", ".join(f"{describe(b)}: {counts[b.name]} of {b.samples}" for b in batches)
          + ".", ""]
+    L += summary(periodic, cache, omega_iso)
     L += ["## Final states", "",
           "Counts, share and 95 % Wilson interval (`metachron.statistics`); t in the model's "
           "time units (the in-phase beat period is 2 pi / (5 omega_iso) = "
@@ -875,14 +924,14 @@ def pictures(batches: tuple[Batch, ...], cache: Path, figures: Path, quick: bool
         ("plane_wave", "a plane wave",
          lambda r: r["state"] == "plane-wave" and r["bc"] == ["periodic", "periodic"]),
         ("defects", "a state with defects", lambda r: r["state"] == "defects"),
-        ("hex", "a hexagonal carpet",
+        ("hex", "a plane wave on a hexagonal carpet",
          lambda r: r["kind"] == "hex" and r["state"] == "plane-wave"),
     )
     movie_pick = None
     for stem, what, test in choices:
         found = _pick(batches, cache, order, test)
         if found is None:
-            L += [f"(No sample ends in {what}.)", ""]
+            L += [f"(No sample ends in {what}: no picture.)", ""]
             continue
         b, r = found
         path = figures / f"carpets_{stem}.png"
@@ -900,16 +949,16 @@ def pictures(batches: tuple[Batch, ...], cache: Path, figures: Path, quick: bool
         b, r = movie_pick
         stem = figures / "carpets_movie"
         if quick or not stem.with_suffix(".mp4").exists():
-            movie(b, r, stem, frames=8 if quick else 120)
+            movie(b, r, stem, frames=8 if quick else 72)
         sizes = {p.suffix: p.stat().st_size for p in (stem.with_suffix(".gif"),
                                                       stem.with_suffix(".mp4"))}
         L += [f"**Movie** ([mp4](figures/carpets_movie.mp4), {sizes['.mp4'] / 1e6:.2f} MB; "
               f"[gif](figures/carpets_movie.gif), {sizes['.gif'] / 1e6:.2f} MB): the same "
               f"{describe(b)} sample re-simulated from Eq. 4 to t = {r['t_end']:.1f}, "
               "the phase field and the free end seen from above. The phase is demodulated at "
-              "the final beat frequency, so in the first time units, while the amplitude "
-              "still grows from Eq. 4's 1e-4 scale, the whole field drifts; the pattern is "
-              "what matters.", "", "![movie](figures/carpets_movie.gif)", ""]
+              "the final beat frequency, so while the beat still grows from Eq. 4's small "
+              "amplitude (and beats at another frequency) the whole field drifts; the "
+              "pattern is what matters.", "", "![movie](figures/carpets_movie.gif)", ""]
     return L
 
 

@@ -108,7 +108,7 @@ def test_a_sample_equals_a_fresh_simulation_analysed_as_metachron_analyze(
 
 def test_phase_model_row_equals_a_direct_integration(
         report: tuple[ModuleType, Path, str]) -> None:
-    mod, out, text = report
+    mod, _, text = report
     gamma = CouplingFunction.sinusoidal(1.0, -0.3 * math.pi)
     for batch in mod.QUICK_BATCHES:
         lat = batch.lattice
