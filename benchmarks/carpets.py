@@ -94,8 +94,8 @@ BATCHES: tuple[Batch, ...] = (
     Batch("sq16", "square", (16, 16), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0),
     Batch("hex8", "hex", (8, 8), ("periodic", "periodic"), EPS_HEX, 50, 200.0),
     Batch("hex16", "hex", (16, 16), ("periodic", "periodic"), EPS_HEX, 50, 200.0),
-    Batch("open16", "square", (16, 16), ("open", "open"), EPS_SQUARE, 6, 200.0),
-    Batch("po16", "square", (16, 16), ("periodic", "open"), EPS_SQUARE, 4, 200.0),
+    Batch("open16", "square", (16, 16), ("open", "open"), EPS_SQUARE, 3, 200.0),
+    Batch("po16", "square", (16, 16), ("periodic", "open"), EPS_SQUARE, 2, 200.0),
     # the 32 x 32 phase model to 20000 would cost hours of the shared machine
     Batch("sq32", "square", (32, 32), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0, 5000.0),
 )
@@ -339,10 +339,9 @@ def phase_model_batch(batch: Batch, cache: Path, gamma: dict[str, Any],
 #: machine the 32 x 32 batch gets its first samples before the second half of the others.
 PLAN: tuple[tuple[str, int | str], ...] = (
     ("sq8", 50), ("hex8", 50), ("sq16", 50), ("sq32", 5), ("hex16", 25), ("open16", 3),
-    ("po16", 2),
+    ("po16", 2), ("sq32", 10), ("hex16", 50),
     ("sq8", "pm"), ("hex8", "pm"), ("sq16", "pm"), ("hex16", "pm"), ("open16", "pm"),
-    ("po16", "pm"), ("sq32", 10), ("hex16", 50), ("open16", 6), ("po16", 4), ("hex16", "pm"),
-    ("open16", "pm"), ("po16", "pm"), ("sq32", 50), ("sq32", "pm"),
+    ("po16", "pm"), ("sq32", 50), ("sq32", "pm"),
 )
 
 
@@ -579,7 +578,8 @@ def wave_vector_figure(batches: list[Batch], cache: Path, path: Path) -> bool:
         for (m, n), c in waves.items():
             grid[m + reach, n + reach] = c
         im = ax.imshow(np.where(grid > 0, grid, np.nan), origin="lower", cmap="viridis",
-                       extent=(-reach - 0.5, reach + 0.5, -reach - 0.5, reach + 0.5))
+                       extent=(-reach - 0.5, reach + 0.5, -reach - 0.5, reach + 0.5),
+                       vmin=0, vmax=max(waves.values()))
         for (m, n), c in waves.items():
             ax.text(n, m, str(c), ha="center", va="center", color="white", fontsize=8)
         ax.set(xlabel="n (along a row)", ylabel="m (down a column)", title=describe(b))
@@ -599,14 +599,15 @@ def convergence_figure(points: list[Any], path: Path) -> bool:
     for b, times in points:
         if b.bc != ("periodic", "periodic"):
             continue
-        n = b.shape[0] * b.shape[1]
-        jitter = np.exp(np.linspace(-0.08, 0.08, len(times)))
+        n = b.shape[0] * b.shape[1] * (1.15 if b.kind == "hex" else 1.0)  # side by side
+        jitter = np.exp(np.linspace(-0.05, 0.05, len(times)))
         label = None if b.kind in seen else b.kind
         seen.add(b.kind)
         ax.scatter(n * jitter, times, s=10, alpha=0.6, color=colours[b.kind], label=label)
         ax.scatter([n], [np.median(times)], marker="_", s=300, color="black")
     ax.set(xscale="log", yscale="log", xlabel="flagella N = rows x cols",
-           ylabel="t_converged", title="time to converge (converged samples; bar: median)")
+           ylabel="t_converged")
+    ax.set_title("converged samples (bar: median; hex shifted right)", fontsize=9)
     ax.legend()
     fig.savefig(path, dpi=100)
     return True
@@ -672,6 +673,24 @@ def open_figure(batch: Batch, records: list[dict[str, Any]], path: Path) -> None
     fig.savefig(path, dpi=80)
 
 
+def interface_shape(lines: FloatArray) -> str:
+    """What the sign changes of the delays along parallel lines of links draw (each row of
+    ``lines`` is one line): no interface, a straight one, a bent one, or two per line."""
+    flips = [np.flatnonzero(np.diff(np.sign(line)) != 0) + 1 for line in lines]
+    counts = np.array([len(f) for f in flips])
+    if np.mean(counts == 0) >= 0.8:
+        sign = "+" if np.mean(lines) > 0 else "-"
+        return f"no interface (tau {sign} on most links: one direction of travel)"
+    single = [int(f[0]) for f in flips if len(f) == 1]
+    if np.mean(counts == 1) >= 0.8:
+        spread = max(single) - min(single)
+        where = f"at site {min(single)}" + (f"-{max(single)}" if spread else "")
+        return ("a straight interface " if spread <= 2 else "a bent interface ") + where
+    if np.mean(counts == 2) >= 0.5:
+        return "two interfaces per line (a V, corner or closed interface)"
+    return f"irregular ({int(np.sum(counts))} sign changes over {len(flips)} lines)"
+
+
 def open_pattern(batch: Batch, record: dict[str, Any]) -> str:
     """Numbers of an open carpet's last frame: per direction the mean delay, the share of
     positive delays and where the delays change sign (the 1D chevron's interface) along
@@ -688,9 +707,10 @@ def open_pattern(batch: Batch, record: dict[str, Any]) -> str:
         ranked = ", ".join(f"{p}: {c}" for p, c in sorted(where.items(),
                                                          key=lambda kv: (-kv[1], kv[0]))[:4])
         parts.append(
-            f"tau_{d} ({name}): mean {np.mean(grid):+.4f}, {100 * np.mean(grid > 0):.0f} % "
+            f"tau_{d} ({name}): {interface_shape(grid)}; mean {np.mean(grid):+.4f}, "
+            f"{100 * np.mean(grid > 0):.0f} % "
             f"positive, {sum(len(f) > 0 for f in flips)} of {len(flips)} {lines} change "
-            f"sign ({sum(len(f) for f in flips)} changes; at link: count {ranked or '-'})")
+            f"sign ({sum(len(f) for f in flips)} changes; at site: count {ranked or '-'})")
     return "; ".join(parts)
 
 
@@ -743,6 +763,37 @@ def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> str:
             f"vectors) holds {classes[best]} plane waves, counts "
             + ", ".join(f"[{m}, {n}]: {waves.get((m, n), 0)}" for m, n in members)
             + f"; chi-square test of equal shares p = {p:.2f}.")
+
+
+def unconverged_lines(batches: list[Batch], cache: Path) -> list[str]:
+    """The samples that had not converged by t_max and have no defects: the wave vector
+    their last frame already has (within half a step on every link), if any."""
+    from metachron.observables.carpet import axis_windings, wave_vector
+
+    out = []
+    for b in batches:
+        for r in load_samples(cache, b):
+            if r["state"] != "unsynchronized":
+                continue
+            theta = np.asarray(r["theta_final"])
+            k = wave_vector(theta, b.lattice)
+            m, n = axis_windings(theta, b.lattice)
+            text = (f"* {describe(b)}, sample {r['sample']}: not converged at t = "
+                    f"{r['t_end']:.0f}, no defects; ")
+            if k is not None:
+                text += (f"its last frame is the plane wave [{k[0]}, {k[1]}] within half a "
+                         "step on every link (still drifting).")
+            elif np.unique(m).size == 1 and np.unique(n).size == 1:
+                text += (f"every column winds by m = {int(m.flat[0])} and every row by n = "
+                         f"{int(n.flat[0])}: topologically the twisted state "
+                         f"[{int(m.flat[0])}, {int(n.flat[0])}], but its phase differences "
+                         "are not yet all within half a step of the plane wave's.")
+            else:
+                text += "its columns and rows wind by different numbers."
+            out.append(text)
+    if not out:
+        return []
+    return ["Samples without defects that had not converged by t_max:", "", *out, ""]
 
 
 def summary(batches: list[Batch], cache: Path, omega_iso: float) -> list[str]:
@@ -862,6 +913,7 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
           "`2 cos(a - b)` on the hexagonal lattice; a = 2 pi m / rows, b = 2 pi n / cols): "
           "docs/theory.md's formula for rings carried over to the lattices, exact for the "
           "in-phase state.", ""]
+    L += unconverged_lines(periodic, cache)
     uniform = [class_uniformity(b, load_samples(cache, b)) for b in periodic]
     L += ["Symmetry partners within the most populated class:", ""]
     L += [f"* {u}" for u in uniform if u] or ["* (no plane waves other than in-phase)"]
@@ -969,8 +1021,8 @@ def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
          "docs/chevrons.md). Here `tau_col` is the delay to the right neighbour (along a "
          "row) and `tau_row` to the next row's (Eq. 5's convention: tau > 0 when the "
          "neighbour leads), from the last frame's phases; a sign change along a line of "
-         "links is that line's chevron interface, at the link index given (1-based: the "
-         "link between sites p - 1 and p of the line).", ""]
+         "links is that line's chevron interface, placed at the site `p` (0-based along "
+         "the line) whose two links have delays of opposite signs.", ""]
     for b in batches:
         rec = load_samples(cache, b)
         if not rec:
