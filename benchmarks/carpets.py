@@ -71,8 +71,9 @@ class Batch:
     eps: float
     samples: int
     t_max: float
-    #: ``t_max`` of the carpet phase model (its own time units).
-    pm_t_max: float = 20000.0
+    #: ``t_max`` of the carpet phase model (its own time units; to 20000 the 16 x 16 and
+    #: 32 x 32 phase models would cost hours of the shared machine).
+    pm_t_max: float = 5000.0
 
     @property
     def lattice(self) -> Lattice:
@@ -96,8 +97,7 @@ BATCHES: tuple[Batch, ...] = (
     Batch("hex16", "hex", (16, 16), ("periodic", "periodic"), EPS_HEX, 50, 200.0),
     Batch("open16", "square", (16, 16), ("open", "open"), EPS_SQUARE, 3, 200.0),
     Batch("po16", "square", (16, 16), ("periodic", "open"), EPS_SQUARE, 2, 200.0),
-    # the 32 x 32 phase model to 20000 would cost hours of the shared machine
-    Batch("sq32", "square", (32, 32), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0, 5000.0),
+    Batch("sq32", "square", (32, 32), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0),
 )
 
 
@@ -303,7 +303,7 @@ def phase_model_batch(batch: Batch, cache: Path, gamma: dict[str, Any],
     Cached per sample in ``CACHE/phase_model/<batch>.json``; only the samples missing there
     are integrated (a locked sample is frozen, so its result does not depend on its batch).
     """
-    from metachron.observables.carpet import classify_carpet
+    from metachron.observables.carpet import classify_carpet, wave_vector
     from metachron.phase.carpet import integrate_carpet, random_carpet_phases
 
     path = pm_path(cache, batch)
@@ -324,9 +324,11 @@ def phase_model_batch(batch: Batch, cache: Path, gamma: dict[str, Any],
     data["dt"] = run.dt
     for i, k in enumerate(todo):
         cls = classify_carpet(run.phi[i], lat, converged=bool(run.converged[i]))
+        heading = wave_vector(run.phi[i], lat) if lat.periodic else None
         data["samples"][str(k)] = {
             "state": cls.state, "n_defects": cls.n_defects,
             "wave_vector": None if cls.wave_vector is None else list(cls.wave_vector),
+            "heading": None if heading is None else list(heading),
             "converged": bool(run.converged[i]), "t": float(run.t[i]),
             "phi_final": _rounded(run.phi[i], 5)}
     _write_json(path, data)
@@ -339,9 +341,10 @@ def phase_model_batch(batch: Batch, cache: Path, gamma: dict[str, Any],
 #: machine the 32 x 32 batch gets its first samples before the second half of the others.
 PLAN: tuple[tuple[str, int | str], ...] = (
     ("sq8", 50), ("hex8", 50), ("sq16", 50), ("sq32", 5), ("hex16", 25), ("open16", 3),
-    ("po16", 2), ("sq32", 10), ("hex16", 50),
+    ("po16", 2), ("sq32", 10),
     ("sq8", "pm"), ("hex8", "pm"), ("sq16", "pm"), ("hex16", "pm"), ("open16", "pm"),
-    ("po16", "pm"), ("sq32", 50), ("sq32", "pm"),
+    ("po16", "pm"), ("sq32", "pm"), ("hex16", 50), ("hex16", "pm"), ("sq32", 50),
+    ("sq32", "pm"),
 )
 
 
@@ -502,14 +505,14 @@ def _class_name(batch: Batch, cls: tuple[int, int]) -> str:
 def pm_rows(batches: list[Batch], cache: Path) -> list[str]:
     """The phase model's predictions from the same initial phases, against the simulations."""
     out = ["| carpet | samples | phase model: in-phase | plane-wave | defects | "
-           "unsynchronized | locked by its t_max | its median t_lock | same state as the "
-           "simulation | same wave vector |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "unsynchronized | locked by its t_max | its median t_lock | last frame a plane "
+           "wave | same state as the simulation | same wave vector |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for b in batches:
         rec = {r["sample"]: r for r in load_samples(cache, b)}
         pm = load_pm(cache, b)
         if pm is None:
-            out.append(f"| {describe(b)} | 0 | not run | | | | | | | |")
+            out.append(f"| {describe(b)} | 0 | not run | | | | | | | | |")
             continue
         both = [k for k in rec if str(k) in pm["samples"]]
         p = [pm["samples"][str(k)] for k in both]
@@ -517,13 +520,14 @@ def pm_rows(batches: list[Batch], cache: Path) -> list[str]:
         n = len(p)
         same = sum(pm["samples"][str(k)]["state"] == rec[k]["state"] for k in both)
         waves = [k for k in both if rec[k]["wave_vector"] is not None]
-        same_k = sum(pm["samples"][str(k)]["wave_vector"] == rec[k]["wave_vector"]
+        same_k = sum(pm["samples"][str(k)]["heading"] == rec[k]["wave_vector"]
                      for k in waves)
         locked = [q["t"] for q in p if q["converged"]]
         out.append(f"| {describe(b)} | {n} | "
                    + " | ".join(share(c[s], n) for s in ("in-phase", "plane-wave", "defects",
                                                           "unsynchronized"))
                    + f" | {len(locked)} (t_max {pm['t_max']:g}) | {_median(locked)} | "
+                   f"{sum(q.get('heading') is not None for q in p)} | "
                    f"{share(same, n)} | {same_k} of {len(waves)} |")
     return out
 
@@ -940,7 +944,9 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
           f"A = {gamma['A']:.4f}, alpha / pi = {gamma['alpha'] / math.pi:.4f}; harmonics whose "
           f"coefficients are all below {GAMMA_DROP:g} are dropped (the even ones, 1e-28, "
           "and m >= 5). `same state` compares the final states, `same wave vector` the "
-          "wave vectors of the samples whose simulation ends in a plane wave or in phase. "
+          "wave vector of each sample whose simulation ends in a plane wave or in phase with "
+          "the phase model's last frame's (its wave vector when every link is within half "
+          "a step of a plane wave's, locked or not). "
           "The phase model's time is its own (its coupling is `eps omega Gamma`, the first "
           "order of the full model's), so its t_lock is not comparable with t_converged; "
           "in the full model the coupling multiplies every harmonic's rate by the gain "
