@@ -743,9 +743,10 @@ def movie(batch: Batch, record: dict[str, Any], stem: Path, frames: int = 120,
             write_mp4(images, stem.with_suffix(".mp4"), fps=12)]
 
 
-def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> str:
+def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> tuple[str, float | None]:
     """Whether the plane waves of the most populated non-zero class spread evenly over the
-    class's wave vectors (the lattice's symmetry makes them equivalent): chi-square p."""
+    class's wave vectors (the lattice's symmetry makes them equivalent): a sentence and the
+    chi-square p (``("", None)`` without plane waves to test)."""
     from scipy.stats import chisquare
 
     from metachron.phase.carpet import wave_vectors
@@ -753,7 +754,7 @@ def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> str:
     waves = collections.Counter(tuple(r["wave_vector"]) for r in records
                                 if r["wave_vector"] not in (None, [0, 0]))
     if not waves:
-        return ""
+        return "", None
     classes: collections.Counter[tuple[int, int]] = collections.Counter()
     for k, c in waves.items():
         classes[shell_of(batch, k)] += c
@@ -761,12 +762,14 @@ def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> str:
     members = [k for k in wave_vectors(batch.lattice) if shell_of(batch, k) == best]
     counts = [waves.get(k, 0) for k in members]
     if len(members) < 2:
-        return ""
+        return "", None
     p = float(chisquare(counts).pvalue)
     return (f"{describe(batch)}: the class {_class_name(batch, best)} ({len(members)} wave "
             f"vectors) holds {classes[best]} plane waves, counts "
             + ", ".join(f"[{m}, {n}]: {waves.get((m, n), 0)}" for m, n in members)
-            + f"; chi-square test of equal shares p = {p:.2f}.")
+            + f"; chi-square test of equal shares p = {p:.2f}"
+            + (" (fewer than 5 expected per wave vector: a rough test)."
+               if classes[best] < 5 * len(members) else ".")), p
 
 
 def unconverged_lines(batches: list[Batch], cache: Path) -> list[str]:
@@ -825,11 +828,49 @@ def summary(batches: list[Batch], cache: Path, omega_iso: float) -> list[str]:
         (top, top_n), = sorted(w.items(), key=lambda kv: (-kv[1], kv[0]))[:1]
         zero = sum(r["wave_vector"] == [0, 0] for r in rec)
         lo, hi = wilson_interval(zero, len(rec))
+        larger = ("larger than" if zero > top_n else "smaller than" if zero < top_n
+                  else "as large as")
         out.append(
             f"* {describe(b)}: {sum(w.values())} plane waves over {len(w)} wave vectors; the "
-            f"most frequent, [{top[0]}, {top[1]}], holds {top_n} of them. The largest basin "
-            f"is the in-phase state's ({zero} of {len(rec)}, {100 * lo:.0f}-{100 * hi:.0f} "
-            "%).")
+            f"most frequent, [{top[0]}, {top[1]}], holds {top_n} of them. The in-phase "
+            f"state's basin, {zero} of {len(rec)} ({100 * lo:.0f}-{100 * hi:.0f} %), is "
+            f"{larger} that.")
+    tests = [(b, class_uniformity(b, load_samples(cache, b))[1]) for b in batches]
+    tests = [(b, pv) for b, pv in tests if pv is not None]
+    if tests:
+        even = all(pv > 0.05 for _, pv in tests)
+        out.append(
+            "* Does one wave dominate (Solovev & Friedrich 2022 find one dominant wave in "
+            "their carpets)? Within the most populated class of non-zero wave vectors, "
+            "equal shares of the symmetry partners give chi-square p = "
+            + ", ".join(f"{pv:.2f} ({describe(b)})" for b, pv in tests)
+            + (": no wave dominates its symmetry partners. In this model the carpet's axes "
+               "are equivalent (the same nearest-neighbour coupling along both, and a "
+               "flagellum has no direction in the carpet's plane), so a dominant wave "
+               "could only come from the initial phases; a carpet whose cilia beat along a "
+               "common direction is not symmetric in that way." if even else
+               ": the partners are not equally frequent (see the counts below)."))
+    conv_line = []
+    for b in batches:
+        rec = load_samples(cache, b)
+        if rec:
+            t = [r["t_converged"] for r in rec if r["converged"]]
+            conv_line.append(f"{describe(b)} {len(t)} of {len(rec)}"
+                             + (f" (median t_conv {np.median(t):.1f})" if t else ""))
+    if conv_line:
+        out.append("* Converged by t_max: " + "; ".join(conv_line) + ".")
+    agree = []
+    for b in batches:
+        rec = {r["sample"]: r for r in load_samples(cache, b)}
+        pm = load_pm(cache, b)
+        if pm is None or not rec:
+            continue
+        both = [k for k in rec if str(k) in pm["samples"]]
+        same = sum(pm["samples"][str(k)]["state"] == rec[k]["state"] for k in both)
+        agree.append(f"{describe(b)} {same} of {len(both)}")
+    if agree:
+        out.append("* The phase model from the same initial phases ends in the same state "
+                   "as the simulation in: " + "; ".join(agree) + ".")
     dev, sync = [], []
     for b in batches:
         for r in load_samples(cache, b):
@@ -918,7 +959,7 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
           "docs/theory.md's formula for rings carried over to the lattices, exact for the "
           "in-phase state.", ""]
     L += unconverged_lines(periodic, cache)
-    uniform = [class_uniformity(b, load_samples(cache, b)) for b in periodic]
+    uniform = [class_uniformity(b, load_samples(cache, b))[0] for b in periodic]
     L += ["Symmetry partners within the most populated class:", ""]
     L += [f"* {u}" for u in uniform if u] or ["* (no plane waves other than in-phase)"]
     L += [""]
