@@ -885,7 +885,7 @@ def summary(batches: list[Batch], cache: Path, omega_iso: float) -> list[str]:
                    "lambda_k)` (Wave vectors, below)"
                    + (f"; the in-phase states beat at {min(sync):.4f}-{max(sync):.4f} against "
                       f"the exact {5 * omega_iso:.4f}, the time error of sbdf2 at dt = {DT:g} "
-                      "that docs/theory.md measures on rings" if sync else "") + ".")
+                      "that [docs/theory.md](theory.md) measures on rings" if sync else "") + ".")
     return [*out, ""]
 
 
@@ -956,7 +956,8 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
           "The gain formula is `omega_iso / (1 - eps lambda_k)` with `lambda_k` the "
           "adjacency's eigenvalue of the wave vector (`2 cos a + 2 cos b`, plus "
           "`2 cos(a - b)` on the hexagonal lattice; a = 2 pi m / rows, b = 2 pi n / cols): "
-          "docs/theory.md's formula for rings carried over to the lattices, exact for the "
+          "the formula of [docs/theory.md](theory.md) for rings carried over to the "
+          "lattices, exact for the "
           "in-phase state.", ""]
     L += unconverged_lines(periodic, cache)
     uniform = [class_uniformity(b, load_samples(cache, b))[0] for b in periodic]
@@ -1065,7 +1066,8 @@ def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
     """Open carpets: states, delays and where they change sign, with the figures."""
     L = ["## Open carpets: do the chevrons become 2D patterns?", "",
          "On an open chain the delays change sign at one interface (a chevron, "
-         "docs/chevrons.md). Here `tau_col` is the delay to the right neighbour (along a "
+         "[docs/chevrons.md](chevrons.md)). Here `tau_col` is the delay to the right "
+         "neighbour (along a "
          "row) and `tau_row` to the next row's (Eq. 5's convention: tau > 0 when the "
          "neighbour leads), from the last frame's phases; a sign change along a line of "
          "links is that line's chevron interface, placed at the site `p` (0-based along "
