@@ -95,8 +95,8 @@ BATCHES: tuple[Batch, ...] = (
     Batch("sq16", "square", (16, 16), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0),
     Batch("hex8", "hex", (8, 8), ("periodic", "periodic"), EPS_HEX, 50, 200.0),
     Batch("hex16", "hex", (16, 16), ("periodic", "periodic"), EPS_HEX, 50, 200.0),
-    Batch("open16", "square", (16, 16), ("open", "open"), EPS_SQUARE, 3, 200.0),
-    Batch("po16", "square", (16, 16), ("periodic", "open"), EPS_SQUARE, 2, 200.0),
+    Batch("open16", "square", (16, 16), ("open", "open"), EPS_SQUARE, 2, 200.0),
+    Batch("po16", "square", (16, 16), ("periodic", "open"), EPS_SQUARE, 1, 200.0),
     Batch("sq32", "square", (32, 32), ("periodic", "periodic"), EPS_SQUARE, 50, 200.0),
 )
 
@@ -340,11 +340,10 @@ def phase_model_batch(batch: Batch, cache: Path, gamma: dict[str, Any],
 #: model of the batch's simulated samples (those missing from its cache). On the shared
 #: machine the 32 x 32 batch gets its first samples before the second half of the others.
 PLAN: tuple[tuple[str, int | str], ...] = (
-    ("sq8", 50), ("hex8", 50), ("sq16", 50), ("sq32", 5), ("hex16", 25), ("open16", 3),
-    ("po16", 2), ("sq32", 10),
+    ("sq8", 50), ("hex8", 50), ("sq16", 50), ("sq32", 5), ("hex16", 25), ("open16", 2),
+    ("po16", 1), ("hex16", 50), ("sq32", 10),
     ("sq8", "pm"), ("hex8", "pm"), ("sq16", "pm"), ("hex16", "pm"), ("open16", "pm"),
-    ("po16", "pm"), ("sq32", "pm"), ("hex16", 50), ("hex16", "pm"), ("sq32", 50),
-    ("sq32", "pm"),
+    ("po16", "pm"), ("sq32", "pm"), ("sq32", 50), ("sq32", "pm"),
 )
 
 
