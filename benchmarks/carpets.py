@@ -1077,16 +1077,41 @@ def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
             L += [f"{describe(b)}: not run.", ""]
             continue
         L += [f"### {describe(b)}, eps = {b.eps:g}", "",
-              "| sample | state | defects | converged | t_end | omega | tau_s_col | tau_s_row |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| sample | state | defects | net charge | defects at (row, col): charge | "
+              "converged | t_end | omega | tau_s_col | tau_s_row |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        centre = ((b.shape[0] - 1) / 2, (b.shape[1] - 1) / 2)
         for r in rec:
-            L.append(f"| {r['sample']} | {r['state']} | {r['n_defects']} | {r['converged']} | "
-                     f"{r['t_end']:.1f} | {r['omega']:.4f} | {r['tau_s_col']:+.4f} | "
-                     f"{r['tau_s_row']:+.4f} |")
+            where = ", ".join(f"({d['row']:g}, {d['col']:g}): {d['charge']:+d}"
+                              for d in r["defects"]) or "-"
+            L.append(f"| {r['sample']} | {r['state']} | {r['n_defects']} | "
+                     f"{sum(d['charge'] for d in r['defects']):+d} | {where} | "
+                     f"{r['converged']} | {r['t_end']:.1f} | {r['omega']:.4f} | "
+                     f"{r['tau_s_col']:+.4f} | {r['tau_s_row']:+.4f} |")
+        L += ["", f"(The carpet's centre is at (row, col) = ({centre[0]:g}, {centre[1]:g}); on "
+              "an open carpet the charges need not cancel: their sum is the phase's winding "
+              "around the carpet's edge. A single defect is the centre of a rotating, "
+              "spiral-like wave.)"]
         L += [""] + [f"* sample {r['sample']}: {open_pattern(b, r)}" for r in rec] + [""]
         path = figures / f"carpets_open_{b.name}.png"
         open_figure(b, rec, path)
         L += [f"![{describe(b)}](figures/{path.name})", ""]
+    everything = [r for b in batches for r in load_samples(cache, b)]
+    if everything:
+        c = state_counts(everything)
+        lines = sum("straight interface" in open_pattern(b, r)
+                    for b in batches for r in load_samples(cache, b))
+        L += ["**Answer, from these samples:** of "
+              f"{len(everything)} open or half-open 16 x 16 carpets, "
+              + ", ".join(f"{c[s]} end {s}" for s in ("in-phase", "plane-wave", "defects",
+                                                       "unsynchronized") if c[s])
+              + f" at t_max; {lines} show a straight interface line along either axis. "
+              + ("Where the field holds defects, the 1D chevron's single interface does not "
+                 "carry over as a line: the delays change sign many times along the rows and "
+                 "columns (counts above), around the defects' rotating waves. "
+                 if c["defects"] else "")
+              + "Few samples: this says what these runs show, not how often each pattern "
+              "occurs.", ""]
     return L
 
 
