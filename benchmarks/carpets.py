@@ -991,7 +991,17 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
           "The phase model's time is its own (its coupling is `eps omega Gamma`, the first "
           "order of the full model's), so its t_lock is not comparable with t_converged; "
           "in the full model the coupling multiplies every harmonic's rate by the gain "
-          "`1/(1 - eps lambda_k)`, up to 5 here.", "", *pm_rows(list(batches), cache), ""]
+          "`1/(1 - eps lambda_k)`, up to 5 here.", "", *pm_rows(list(batches), cache), "",
+          "Why the two can differ sample by sample: the simulation starts from Eq. 4's tiny "
+          "amplitude, and while the beat grows the carpet's mode `k` grows at "
+          "`lambda / (1 - eps lambda_k)` (`lambda` the isolated flagellum's unstable "
+          "eigenvalue), five times faster for the in-phase mode than alone. This linear stage "
+          "filters the random phases toward the in-phase state before the phase dynamics "
+          "starts; the phase model from Eq. 4's phases does not see it. On rings "
+          "[docs/theory.md](theory.md) shows that the phase model started from the phases the "
+          "linear stage leaves (`metachron.phase.linear_stage`) reproduces the simulations' "
+          "statistics where the plain one does not. That start is not computed here for the "
+          "carpets (the module's transform is the ring's).", ""]
     L += pictures(batches, cache, figures, quick)
     L += open_section(open_, cache, figures)
     out = docs / "carpets.md"
