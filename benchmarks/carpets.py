@@ -531,13 +531,17 @@ def pm_rows(batches: list[Batch], cache: Path) -> list[str]:
     return out
 
 
+#: Converged samples a size needs for its median to enter a growth exponent.
+MIN_CONVERGED = 5
+
+
 def convergence_lines(batches: list[Batch], cache: Path) -> tuple[list[str], list[Any]]:
     """Median convergence time per size (converged samples) and the growth exponent between
     successive sizes of one lattice kind, ``log(t2 / t1) / log(N2 / N1)``."""
     out = ["| carpet | flagella N | converged | median t_conv | median t_conv in beats | "
            "growth exponent from the previous size |", "|---|---|---|---|---|---|"]
     points = []
-    previous: dict[tuple[str, tuple[str, str]], tuple[int, float]] = {}
+    previous: dict[tuple[str, tuple[str, str]], tuple[int, float, int]] = {}
     for b in batches:
         rec = load_samples(cache, b)
         conv = [r for r in rec if r["converged"]]
@@ -550,9 +554,11 @@ def convergence_lines(batches: list[Batch], cache: Path) -> tuple[list[str], lis
         key = (b.kind, b.bc)
         slope = "-"
         if key in previous:
-            n0, t0 = previous[key]
-            slope = f"{math.log(t / t0) / math.log(n_sites / n0):.2f}"
-        previous[key] = (n_sites, t)
+            n0, t0, c0 = previous[key]
+            slope = (f"{math.log(t / t0) / math.log(n_sites / n0):.2f}"
+                     if min(c0, len(conv)) >= MIN_CONVERGED else
+                     f"- (fewer than {MIN_CONVERGED} converged)")
+        previous[key] = (n_sites, t, len(conv))
         points.append((b, [r["t_converged"] for r in conv]))
         out.append(f"| {describe(b)} | {n_sites} | {len(conv)} of {len(rec)} | {t:.1f} | "
                    f"{beats:.1f} | {slope} |")
@@ -764,7 +770,7 @@ def class_uniformity(batch: Batch, records: list[dict[str, Any]]) -> tuple[str, 
         return "", None
     p = float(chisquare(counts).pvalue)
     return (f"{describe(batch)}: the class {_class_name(batch, best)} ({len(members)} wave "
-            f"vectors) holds {classes[best]} plane waves, counts "
+            f"vectors) holds {classes[best]} plane wave(s), counts "
             + ", ".join(f"[{m}, {n}]: {waves.get((m, n), 0)}" for m, n in members)
             + f"; chi-square test of equal shares p = {p:.2f}"
             + (" (fewer than 5 expected per wave vector: a rough test)."
@@ -830,8 +836,8 @@ def summary(batches: list[Batch], cache: Path, omega_iso: float) -> list[str]:
         larger = ("larger than" if zero > top_n else "smaller than" if zero < top_n
                   else "as large as")
         out.append(
-            f"* {describe(b)}: {sum(w.values())} plane waves over {len(w)} wave vectors; the "
-            f"most frequent, [{top[0]}, {top[1]}], holds {top_n} of them. The in-phase "
+            f"* {describe(b)}: {sum(w.values())} plane wave(s) over {len(w)} wave "
+            f"vector(s); the most frequent, [{top[0]}, {top[1]}], holds {top_n}. The in-phase "
             f"state's basin, {zero} of {len(rec)} ({100 * lo:.0f}-{100 * hi:.0f} %), is "
             f"{larger} that.")
     tests = [(b, class_uniformity(b, load_samples(cache, b))[1]) for b in batches]
@@ -1113,8 +1119,8 @@ def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
                     for b in batches for r in load_samples(cache, b))
         L += ["**Answer, from these samples:** of "
               f"{len(everything)} open or half-open 16 x 16 carpets, "
-              + ", ".join(f"{c[s]} end {s}" for s in ("in-phase", "plane-wave", "defects",
-                                                       "unsynchronized") if c[s])
+              + ", ".join(f"{c[s]} end in the state {s}" for s in (
+                  "in-phase", "plane-wave", "defects", "unsynchronized") if c[s])
               + f" at t_max; {lines} show a straight interface line along either axis. "
               + ("Where the field holds defects, the 1D chevron's single interface does not "
                  "carry over as a line: the delays change sign many times along the rows and "
