@@ -625,16 +625,18 @@ def convergence_figure(points: list[Any], path: Path) -> bool:
 def snapshot_figure(batch: Batch, record: dict[str, Any], path: Path) -> None:
     """Phase field (defects marked) and the waveform seen from above, ``h_j(L)`` and
     ``h_j(L/2)``, of one sample's last frame."""
+    from metachron.observables.carpet import find_defects
     from metachron.plotting.carpet import plot_lattice_field, plot_phase_field
 
     lat = batch.lattice
     fig = _figure(12.0, 3.6)
     a1, a2, a3 = fig.subplots(1, 3)
-    plot_phase_field(a1, np.asarray(record["theta_final"]), lat)
+    theta = np.asarray(record["theta_final"])
+    plot_phase_field(a1, theta, lat)
     k = record["wave_vector"]
     a1.set_title(f"phase at t = {record['t_theta_final']:.1f}: {record['state']}"
                  + (f" [{k[0]}, {k[1]}]" if k is not None else "")
-                 + f", {record['n_defects']} defects", fontsize=9)
+                 + f"; {len(find_defects(theta, lat))} defects in this frame", fontsize=9)
     plot_lattice_field(a2, np.asarray(record["h_end_final"]), lat, label=r"$h_j(L)$")
     a2.set_title(f"free end h_j(L) at t = {record['t_final']:.1f}", fontsize=9)
     plot_lattice_field(a3, np.asarray(record["h_mid_final"]), lat,
@@ -664,6 +666,7 @@ def delay_fields(batch: Batch, record: dict[str, Any]) -> dict[str, FloatArray]:
 
 def open_figure(batch: Batch, records: list[dict[str, Any]], path: Path) -> None:
     """Open carpets: the phase field and the delay fields along rows and columns per sample."""
+    from metachron.observables.carpet import find_defects
     from metachron.plotting.carpet import plot_lattice_field, plot_phase_field
 
     lat = batch.lattice
@@ -671,8 +674,9 @@ def open_figure(batch: Batch, records: list[dict[str, Any]], path: Path) -> None
     axes = np.atleast_2d(fig.subplots(len(records), 3))
     for row, r in zip(axes, records, strict=True):
         plot_phase_field(row[0], np.asarray(r["theta_final"]), lat)
-        row[0].set_title(f"sample {r['sample']}: {r['state']}, {r['n_defects']} defects",
-                         fontsize=9)
+        theta = np.asarray(r["theta_final"])
+        row[0].set_title(f"sample {r['sample']}: {r['state']}; "
+                         f"{len(find_defects(theta, lat))} defects in this frame", fontsize=9)
         fields = delay_fields(batch, r)
         limit = max(float(np.nanmax(np.abs(f))) for f in fields.values()) or 1.0
         for ax, d in zip(row[1:], ("col", "row"), strict=True):
@@ -1033,7 +1037,13 @@ def pictures(batches: tuple[Batch, ...], cache: Path, figures: Path, quick: bool
          "Left: the phase field of the last frame (colour = phase mod 2 pi on a cyclic map; "
          "`o` a +1 defect, `x` a -1 defect, at the plaquette's centre). Middle and right: the "
          "waveform seen from above at the last recorded frame, the displacement of every "
-         "flagellum's free end `h_j(L)` and at mid-length `h_j(L/2)` over the lattice.", ""]
+         "flagellum's free end `h_j(L)` and at mid-length `h_j(L/2)` over the lattice. The "
+         "snapshot's phases are demodulated at the analysis' fitted mean frequency, whose "
+         "two-period window differs a little from the one the analysis itself used (the "
+         "beat frequency of 16 free ends), so the snapshot's last frame lies a few frames "
+         "from the analysis' last frame: for a converged field they agree; in a field whose "
+         "defects still drift the defects' number and places can differ a little between "
+         "the tables (analysis) and the pictures (snapshot).", ""]
     order = ("sq16", "hex16", "sq32", "sq8", "hex8")
     choices = (
         ("plane_wave", "a plane wave",
@@ -1079,6 +1089,8 @@ def pictures(batches: tuple[Batch, ...], cache: Path, figures: Path, quick: bool
 
 def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
     """Open carpets: states, delays and where they change sign, with the figures."""
+    from metachron.observables.carpet import find_defects
+
     L = ["## Open carpets: do the chevrons become 2D patterns?", "",
          "On an open chain the delays change sign at one interface (a chevron, "
          "[docs/chevrons.md](chevrons.md)). Here `tau_col` is the delay to the right "
@@ -1093,15 +1105,16 @@ def open_section(batches: list[Batch], cache: Path, figures: Path) -> list[str]:
             L += [f"{describe(b)}: not run.", ""]
             continue
         L += [f"### {describe(b)}, eps = {b.eps:g}", "",
-              "| sample | state | defects | net charge | defects at (row, col): charge | "
-              "converged | t_end | omega | tau_s_col | tau_s_row |",
+              "| sample | state | defects (analysis) | net charge (snapshot) | defects in the "
+              "snapshot at (row, col): charge | converged | t_end | omega | tau_s_col | "
+              "tau_s_row |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         centre = ((b.shape[0] - 1) / 2, (b.shape[1] - 1) / 2)
         for r in rec:
-            where = ", ".join(f"({d['row']:g}, {d['col']:g}): {d['charge']:+d}"
-                              for d in r["defects"]) or "-"
+            found = find_defects(np.asarray(r["theta_final"]), b.lattice)
+            where = ", ".join(f"({d.row:g}, {d.col:g}): {d.charge:+d}" for d in found) or "-"
             L.append(f"| {r['sample']} | {r['state']} | {r['n_defects']} | "
-                     f"{sum(d['charge'] for d in r['defects']):+d} | {where} | "
+                     f"{sum(d.charge for d in found):+d} | {where} | "
                      f"{r['converged']} | {r['t_end']:.1f} | {r['omega']:.4f} | "
                      f"{r['tau_s_col']:+.4f} | {r['tau_s_row']:+.4f} |")
         L += ["", f"(The carpet's centre is at (row, col) = ({centre[0]:g}, {centre[1]:g}); on "
