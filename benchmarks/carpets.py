@@ -2,10 +2,12 @@
 
 Run from the repository root (one process; hours on the shared 2-core machine)::
 
-    PYTHONPATH=src python benchmarks/carpets.py                  # every batch, then the page
-    PYTHONPATH=src python benchmarks/carpets.py --only 8x8       # one batch (see BATCHES)
+    PYTHONPATH=src python benchmarks/carpets.py                  # the PLAN, then the page
+    PYTHONPATH=src python benchmarks/carpets.py --until UNIX_TIME  # no new sample after it
     PYTHONPATH=src python benchmarks/carpets.py --render         # the page from the cache only
     PYTHONPATH=src python benchmarks/carpets.py --quick OUT      # tiny smoke run into OUT
+
+The work goes in the order of :data:`PLAN` over the carpets of :data:`BATCHES`.
 
 Every sample is one simulation of Eq. 1 on a carpet (``metachron.simulate``, sbdf2, dt =
 4e-3, the ensemble's), from the initial condition of Eq. 4 with the seed of
