@@ -909,8 +909,9 @@ def render(batches: tuple[Batch, ...], cache: Path, docs: Path, quick: bool = Fa
     periodic = [b for b in batches if b.bc == ("periodic", "periodic")]
     open_ = [b for b in batches if b.bc != ("periodic", "periodic")]
     counts = {b.name: len(simulated(cache, b)) for b in batches}
-    machine = ("the shared 2-core development VM (one process at nice 10, beside up to "
-               "seven other jobs; load average 3-10)") if not quick else "the test machine"
+    machine = ("the shared 2-core development VM (one process at nice 10; samples 25-49 of "
+               "32 x 32 two processes side by side; beside up to seven other jobs; load "
+               "average 3-10)") if not quick else "the test machine"
     command = ("PYTHONPATH=src python benchmarks/carpets.py" if not quick
                else "python benchmarks/carpets.py --quick OUT")
     L = ["# 2D carpets: states, waves, convergence and the phase model", "",
