@@ -100,6 +100,25 @@ def omega_columns(n_flagella: int, n_xi: int) -> tuple[IntArray, IntArray]:
     return flagella.astype(np.intp), points.astype(np.intp)
 
 
+def refined_omega(frames: FloatArray, record_every: float,
+                  previous: list[float]) -> float | None:
+    """``omega`` of buffered ``frames`` for an online analysis (None if they show no beating).
+
+    Refined from the last of the ``previous`` analyses' ``omega`` where there is one (the
+    ``start`` of :func:`~metachron.observables.beat_frequency`: the least-squares optimum to
+    about ``1e-13`` relative, a few fits instead of a Brent search). Shared by the 1D and the
+    carpet online analyses, so a one-row carpet measures the ring's ``omega``.
+    """
+    if frames.shape[0] < 16 or not np.any(frames):
+        return None
+    start = previous[-1] if previous else None
+    try:
+        omega = beat_frequency(frames, record_every, start=start)
+    except MetachronError:
+        return None
+    return omega if math.isfinite(omega) and omega > 0 else None
+
+
 class OnlineAnalysis(Observer):
     """Ring buffer of recent frames, tracked ``tau_j(t)`` history and the convergence check.
 
@@ -206,14 +225,7 @@ class OnlineAnalysis(Observer):
         ``1e-13`` relative, a few fits instead of a Brent search).
         """
         frames = self._window(self.signals, self._oldest(), self.frames_seen)
-        if frames.shape[0] < 16 or not np.any(frames):
-            return None
-        start = self.omegas[-1] if self.omegas else None
-        try:
-            omega = beat_frequency(frames, self.settings.record_every, start=start)
-        except MetachronError:
-            return None
-        return omega if math.isfinite(omega) and omega > 0 else None
+        return refined_omega(frames, self.settings.record_every, self.omegas)
 
     def analyze(self, run: RunContext | None) -> None:
         """Extend ``tau_j(t)`` to the newest measurable time; check convergence."""

@@ -37,11 +37,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from metachron.ensemble.online import omega_columns
+from metachron.ensemble.online import omega_columns, refined_omega
 from metachron.ensemble.spec import AnalysisSettings
-from metachron.errors import MetachronError
 from metachron.lattice import Lattice
-from metachron.observables import beat_frequency
 from metachron.observables.carpet import CarpetState, classify_carpet, phase_differences
 from metachron.observables.carpet_run import free_end_phases
 from metachron.observables.states import Convergence, convergence
@@ -126,22 +124,10 @@ class CarpetOnlineAnalysis(Observer):
         self.last_state = np.array(run.stepper.h)
 
     def current_omega(self) -> float | None:
-        """``omega`` of the last ``buffer_time`` of frames (None if they show no beating).
-
-        Refined from the previous analysis's ``omega`` where there is one, as the 1D online
-        analysis does (:meth:`metachron.ensemble.online.OnlineAnalysis.current_omega`), so a
-        one-row carpet measures the ring's ``omega``.
-        """
+        """``omega`` of the last ``buffer_time`` of frames (:func:`refined_omega`)."""
         first = max(0, self.count - self.capacity)
         frames = self.signals[first : self.count].reshape(-1, *self.signal_shape)
-        if frames.shape[0] < 16 or not np.any(frames):
-            return None
-        start = self.omegas[-1] if self.omegas else None
-        try:
-            omega = beat_frequency(frames, self.settings.record_every, start=start)
-        except MetachronError:
-            return None
-        return omega if math.isfinite(omega) and omega > 0 else None
+        return refined_omega(frames, self.settings.record_every, self.omegas)
 
     # -- analysis -----------------------------------------------------------------------
 
