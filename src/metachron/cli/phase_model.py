@@ -91,19 +91,7 @@ def _check(args: argparse.Namespace) -> None:
     bad = [n for n in args.n_flagella if not 2 <= n <= MAX_FLAGELLA]
     if bad:
         raise ParameterError("--n-flagella", bad[0], f"every N_c must be in [2, {MAX_FLAGELLA}]")
-    if not 1 <= args.samples <= MAX_SAMPLES:
-        raise ParameterError("--samples", args.samples, f"must be in [1, {MAX_SAMPLES}]")
-    if not 0 <= args.seed < 2**63:
-        raise ParameterError("--seed", args.seed, "must be an integer in [0, 2**63)")
-    if not (math.isfinite(args.t_max) and args.t_max > 0):
-        raise ParameterError("--t-max", args.t_max, "must be a finite number > 0")
-    if not (math.isfinite(args.tol) and args.tol > 0):
-        raise ParameterError("--tol", args.tol, "must be a finite number > 0")
-    check_coupling_options(args)
-    check_robustness_options(args)
-    if args.out is not None:
-        check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
-        check_writable(args.out)
+    _check_run_options(args, robustness=True)
 
 
 def _check_carpet(args: argparse.Namespace) -> None:
@@ -122,6 +110,12 @@ def _check_carpet(args: argparse.Namespace) -> None:
     for shape in parse_shape_list(args.shape):  # each carpet, and eps below its limit
         lattice_from_args(argparse.Namespace(**{**vars(args), "shape": f"{shape[0]}x{shape[1]}"}),
                           None)
+    _check_run_options(args, robustness=False)
+
+
+def _check_run_options(args: argparse.Namespace, *, robustness: bool) -> None:
+    """The options of a run shared by 1D arrays and carpets: samples, seed, times, coupling,
+    (1D only) noise/disorder/asymmetry, and the output file."""
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise ParameterError("--samples", args.samples, f"must be in [1, {MAX_SAMPLES}]")
     if not 0 <= args.seed < 2**63:
@@ -131,6 +125,8 @@ def _check_carpet(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.tol) and args.tol > 0):
         raise ParameterError("--tol", args.tol, "must be a finite number > 0")
     check_coupling_options(args)
+    if robustness:
+        check_robustness_options(args)
     if args.out is not None:
         check_distinct("--out", args.out, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.out)

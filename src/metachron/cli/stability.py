@@ -7,6 +7,7 @@ import argparse
 import math
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -174,18 +175,28 @@ def _run_carpet(args: argparse.Namespace, lattice: Lattice) -> int:
     from metachron.phase.carpet import carpet_stability
 
     res = carpet_stability(lattice, gamma, args.eps, args.omega)
-    if args.json:
+
+    def report() -> dict[str, Any]:
         A, alpha = gamma.first_harmonic()
-        print_json({**res.to_dict(), "has_stable_state": bool(res.stable_wave_vectors),
-                    "parameters": {"lattice": lattice.kind, "shape": list(lattice.shape),
-                                   "bc": list(lattice.bc), "eps": args.eps,
-                                   "omega": args.omega, "gamma": args.gamma,
-                                   "gamma_cos": list(gamma.cos_coeffs),
-                                   "gamma_sin": list(gamma.sin_coeffs),
-                                   "first_harmonic_A": A, "first_harmonic_alpha": alpha}})
+        return {**res.to_dict(), "has_stable_state": bool(res.stable_wave_vectors),
+                "parameters": {"lattice": lattice.kind, "shape": list(lattice.shape),
+                               "bc": list(lattice.bc), "eps": args.eps,
+                               "omega": args.omega, "gamma": args.gamma,
+                               "gamma_cos": list(gamma.cos_coeffs),
+                               "gamma_sin": list(gamma.sin_coeffs),
+                               "first_harmonic_A": A, "first_harmonic_alpha": alpha}}
+
+    return _answer(args, report, lambda: _carpet_table(res), bool(res.stable_wave_vectors))
+
+
+def _answer(args: argparse.Namespace, report: Callable[[], dict[str, Any]],
+            table: Callable[[], str], stable: bool) -> int:
+    """Print the JSON report or the table; 1 (with a line on stderr) if nothing is stable."""
+    if args.json:
+        print_json(report())
     else:
-        print(_carpet_table(res))
-    if not res.stable_wave_vectors:
+        print(table())
+    if not stable:
         print("metachron stability: no twisted state is linearly stable for this Gamma",
               file=sys.stderr)
         return 1
@@ -212,12 +223,5 @@ def run(args: argparse.Namespace) -> int:
     res = twisted_state_stability(gamma, args.n_flagella, args.eps, args.omega)
     if args.plot is not None:
         _save_plot(res, args.plot)
-    if args.json:
-        print_json(_report(res, gamma, args))
-    else:
-        print(_table(res))
-    if not res.has_stable_state:
-        print("metachron stability: no twisted state is linearly stable for this Gamma",
-              file=sys.stderr)
-        return 1
-    return 0
+    return _answer(args, lambda: _report(res, gamma, args), lambda: _table(res),
+                   bool(res.has_stable_state))
