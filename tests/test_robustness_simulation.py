@@ -12,9 +12,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _script() -> ModuleType:
-    path = ROOT / "benchmarks" / "robustness_simulation.py"
-    spec = importlib.util.spec_from_file_location("robustness_simulation", path)
+def _script(name: str = "robustness_simulation") -> ModuleType:
+    path = ROOT / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None
     assert spec.loader is not None
     module = importlib.util.module_from_spec(spec)
@@ -71,12 +71,7 @@ def test_quick_run_writes_both_blocks_and_figures(tmp_path: Path) -> None:
 
 def test_the_phase_model_generator_keeps_the_other_generators_blocks() -> None:
     """benchmarks/robustness.py rewrites the page; the blocks of the other two survive it."""
-    path = ROOT / "benchmarks" / "robustness.py"
-    spec = importlib.util.spec_from_file_location("robustness", path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script("robustness")
     page = (ROOT / "docs" / "robustness.md").read_text()
     for name in module.KEPT_BLOCKS.values():
         block = module.kept_block(page, name)
