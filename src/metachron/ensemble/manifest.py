@@ -64,18 +64,22 @@ def spec_from_manifest(data: Mapping[str, Any]) -> EnsembleSpec:
         raise MetachronError(f"ensemble manifest is incomplete or malformed: {exc}") from exc
 
 
-def read_manifest(out_dir: str | Path) -> EnsembleSpec:
-    """The spec of the ensemble in ``out_dir`` (from ``DIR/ensemble.json``)."""
-    path = Path(out_dir) / MANIFEST_NAME
+def read_manifest_data(out_dir: str | Path, name: str = MANIFEST_NAME,
+                       kind: str = "ensemble") -> Any:
+    """The parsed JSON of the manifest ``DIR/name`` of a resumable folder (an ensemble's or a
+    sweep's), or a one-line :class:`~metachron.errors.MetachronError`."""
+    path = Path(out_dir) / name
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except FileNotFoundError:
-        raise MetachronError(
-            f"{str(out_dir)!r} holds no ensemble ({MANIFEST_NAME} missing)"
-        ) from None
+        raise MetachronError(f"{str(out_dir)!r} holds no {kind} ({name} missing)") from None
     except (OSError, ValueError) as exc:
         raise MetachronError(f"cannot read {str(path)!r}: {exc}") from exc
-    return spec_from_manifest(data)
+
+
+def read_manifest(out_dir: str | Path) -> EnsembleSpec:
+    """The spec of the ensemble in ``out_dir`` (from ``DIR/ensemble.json``)."""
+    return spec_from_manifest(read_manifest_data(out_dir))
 
 
 def _differences(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list[str]:

@@ -297,15 +297,9 @@ class SweepSpec:
 
 def read_sweep_manifest(out_dir: str | Path) -> SweepSpec:
     """The spec of the sweep in ``out_dir`` (from ``DIR/sweep.json``)."""
-    path = Path(out_dir) / SWEEP_MANIFEST_NAME
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise MetachronError(f"{str(out_dir)!r} holds no sweep ({SWEEP_MANIFEST_NAME} missing)"
-                             ) from None
-    except (OSError, ValueError) as exc:
-        raise MetachronError(f"cannot read {str(path)!r}: {exc}") from exc
-    return SweepSpec.from_manifest(data)
+    from metachron.ensemble.manifest import read_manifest_data
+
+    return SweepSpec.from_manifest(read_manifest_data(out_dir, SWEEP_MANIFEST_NAME, "sweep"))
 
 
 def prepare_sweep_directory(spec: SweepSpec, out_dir: str | Path) -> None:
