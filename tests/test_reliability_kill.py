@@ -272,6 +272,22 @@ def _alive(pids: list[int]) -> list[int]:
     return alive
 
 
+def _check_stopped(proc: subprocess.Popen[bytes], stderr: bytes, code: int, word: str,
+                   out: Path, n_samples: int) -> list[Path]:
+    """The stopped ensemble's exit status and one line; its finished samples, each whole."""
+    lines = stderr.decode().strip().splitlines()
+    assert proc.returncode == code, stderr.decode()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"metachron ensemble: {word}"), lines
+    spec = read_manifest(out)
+    by_name = {s.path(out).name: s for s in spec.sample_specs()}
+    finished = sorted((out / "samples").glob("*.nc"))
+    assert 1 <= len(finished) < n_samples
+    for path in finished:  # every finished sample is whole and kept
+        assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
+    return finished
+
+
 @pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
                                                       (signal.SIGINT, 130, "interrupted")])
 def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
@@ -299,16 +315,7 @@ def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
         for pid in _alive(workers):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
-    lines = stderr.decode().strip().splitlines()
-    assert proc.returncode == code, stderr.decode()
-    assert len(lines) == 1, lines
-    assert lines[0].startswith(f"metachron ensemble: {word}"), lines
-    spec = read_manifest(out)
-    by_name = {s.path(out).name: s for s in spec.sample_specs()}
-    finished = sorted((out / "samples").glob("*.nc"))
-    assert 1 <= len(finished) < N_SAMPLES
-    for path in finished:  # every finished sample is whole and kept
-        assert read_sample(path, by_name[path.name]).attrs["status"] == "done"
+    finished = _check_stopped(proc, stderr, code, word, out, N_SAMPLES)
     assert not (out / "summary.csv").exists()
     # the samples in progress, and those finished in a worker whose file the parent had not
     # written yet (their checkpoint is at the last step: a rerun only writes them)
@@ -425,3 +432,32 @@ def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: 
         skip = {"wall_seconds", "checksum"}
         assert {k: v for k, v in other.attrs.items() if k not in skip} == {
             k: v for k, v in whole.attrs.items() if k not in skip}
+
+
+@pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
+                                                      (signal.SIGINT, 130, "interrupted")])
+def test_ensemble_in_one_process_stops_at_a_signal_without_failing_its_sample(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: int, code: int, word: str
+) -> None:
+    # --workers 1 runs the samples in the main process: the running sample stops at the
+    # signal and checkpoints; it was recorded as a failed sample and the run went on
+    out = tmp_path / "ens"
+    args = ["ensemble", "--n-flagella", "6", "--samples", "3", "--t-max", "300", "--no-stop",
+            "--seed", "3", "--no-progress"]  # about a second a sample
+    proc = start([*args, "--workers", "1", "--out", str(out)], tmp_path)
+    try:
+        _wait_for_samples(proc, out / "samples", 1)
+        time.sleep(0.2)
+        os.kill(proc.pid, signum)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    finished = _check_stopped(proc, stderr, code, word, out, 3)
+    (partial,) = sorted((out / "partial").glob("*.checkpoint.npz"))  # the sample it stopped
+    assert read_checkpoint(partial)[0]["step"] > 0
+    capsys.readouterr()
+    assert main([*args, "--workers", "1", "--json", "--out", str(out)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["skipped"], report["computed"], report["failed"]) == (
+        len(finished), 3 - len(finished), 0)

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from metachron.errors import MetachronError, RunFileError
+from metachron.interrupts import deferred_signals
 from metachron.runfile import validate_run_dataset
 
 if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
@@ -156,8 +157,8 @@ def write_dataset(ds: xr.Dataset, path: str | os.PathLike[str]) -> Path:
         if var.ndim and var.size and var.dtype.kind in "fiuc":
             var.encoding = {k: v for k, v in var.encoding.items() if k != "contiguous"}
             var.encoding["fletcher32"] = True
-    try:
-        with atomic_path(path) as tmp:
+    try:  # a Ctrl-C inside the write would leave its HDF5 lock held: the write then hangs
+        with deferred_signals(), atomic_path(path) as tmp:
             ds.to_netcdf(tmp, engine=NETCDF_ENGINE)
     except RuntimeError as exc:  # netCDF4/HDF5 report a full disk as "NetCDF: HDF error"
         raise MetachronError(
@@ -180,7 +181,7 @@ def open_dataset(path: str | os.PathLike[str], what: str = "file") -> xr.Dataset
     import xarray as xr
 
     try:
-        with xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
+        with deferred_signals(), xr.open_dataset(p, engine=NETCDF_ENGINE) as ds:
             return ds.load()
     except (OSError, ValueError, KeyError, TypeError, RuntimeError, AttributeError) as exc:
         # netCDF4 reports damaged HDF5 data or attributes as RuntimeError / AttributeError

@@ -269,7 +269,9 @@ def _stop_on_signals(run: RunContext, enabled: bool) -> Iterator[None]:
     def stop(signum: int, frame: object) -> None:
         run.interrupted = signum
 
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # a signal the process ignores (a pool worker's SIGINT, a background job's) stays ignored
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) not in (signal.SIG_IGN, None)}
     try:
         yield
     finally:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,7 +25,7 @@ from metachron.cli.phase_model_robust import (
 from metachron.cli.stability import add_gamma_arguments, check_coupling_options, gamma_from_args
 from metachron.config import MAX_SAMPLES
 from metachron.errors import ParameterError
-from metachron.io import check_distinct, check_writable
+from metachron.io import check_distinct, check_writable, write_dataset
 from metachron.params import MAX_FLAGELLA
 
 if TYPE_CHECKING:
@@ -211,12 +210,9 @@ def _combined(ensembles: dict[int, Arrays], bc: str) -> xr.Dataset:
 
 
 def _write(ds: xr.Dataset, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        ds.to_netcdf(tmp)
-        os.replace(tmp, path)
+        write_dataset(ds, path)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise ParameterError("--out", str(path), f"cannot write: {exc}") from exc
 
 

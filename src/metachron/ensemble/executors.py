@@ -11,7 +11,10 @@ Interrupts: local workers are started with SIGINT blocked (a Ctrl-C reaches the 
 terminal's process group, but only the parent acts on it: :func:`_signals_deferred`); when
 the parent stops early (Ctrl-C, SIGTERM through :func:`sigterm_raises`, any exception), it
 sets its workers' stop event: each checkpoints its running sample and exits
-(:mod:`metachron.ensemble.sample`); it waits for them: no worker outlives the ensemble.
+(:mod:`metachron.ensemble.sample`); it waits for them: no worker outlives the ensemble. The
+parent waits for results with signals held back (:func:`_next_finished`), so a signal is raised
+between two samples, never inside a lock of the pool. Run in this process (``workers = 1``), a
+sample stops at a signal, checkpoints, and the run stops as a pool's does.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import queue
 import signal
 import socket
 import threading
@@ -35,7 +39,8 @@ from metachron.config import DEFAULT_CONNECT_TIMEOUT
 from metachron.ensemble.sample import compute_sample, set_stop_event
 from metachron.ensemble.samplefile import failed_dataset
 from metachron.ensemble.spec import SampleSpec
-from metachron.errors import MetachronError, ParameterError
+from metachron.errors import Interrupted, MetachronError, ParameterError
+from metachron.interrupts import deferred_signals
 
 #: Times a sample whose worker process died is run again in a new local pool.
 MAX_TASK_RETRIES = 3
@@ -47,8 +52,8 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 STOP_GRACE = 30.0
 #: Exit status of ``metachron ensemble`` stopped by SIGTERM (128 + 15, the shell's convention).
 SIGTERM_EXIT = 128 + signal.SIGTERM
-#: Signals held back while worker processes start (:func:`_signals_deferred`).
-_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+#: Seconds between two looks for a signal while the parent waits for its workers.
+_POLL_SECONDS = 0.1
 
 
 class Terminated(KeyboardInterrupt):
@@ -88,25 +93,32 @@ def _signals_deferred() -> Iterator[None]:
     SIGINT is blocked in this thread, so that a process started meanwhile inherits the mask
     (its SIGINT stays blocked for good: a terminal's Ctrl-C reaches the whole process group,
     and only the parent acts on it, through :func:`_stop_pool`; SIGTERM is left deliverable,
-    for a straggler). In the main thread the Python handlers of both are also deferred (another
-    thread may take the signal): one that arrived is raised on leaving, so that no
-    KeyboardInterrupt cuts a worker's start in half (the worker then printed an ``EOFError``
-    traceback) nor leaves the pool's lock held.
+    for a straggler). The Python handlers of both are deferred too
+    (:func:`~metachron.interrupts.deferred_signals`), so that no KeyboardInterrupt cuts a
+    worker's start in half (the worker then printed an ``EOFError`` traceback) nor leaves the
+    pool's lock held.
     """
-    caught: list[int] = []
-    handlers: dict[int, Any] = {}
-    if threading.current_thread() is threading.main_thread():
-        for signum in _DEFERRED:
-            handlers[signum] = signal.signal(signum, lambda n, frame: caught.append(n))
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        for deferred, handler in handlers.items():
-            signal.signal(deferred, handler)
-        if caught:
-            signal.raise_signal(caught[0])
+    with deferred_signals():
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _next_finished(finished: queue.SimpleQueue[cf.Future[Any]]) -> cf.Future[Any] | None:
+    """The next future the pool finished, or None if a signal came first and did not raise.
+
+    The wait polls a queue fed by the futures' done-callbacks, with signals held back
+    (:func:`~metachron.interrupts.deferred_signals`): a Ctrl-C or SIGTERM is raised here, on
+    leaving, never inside the locks of ``concurrent.futures`` (an interrupt there could leave a
+    future's lock held, and the pool's manager thread waiting for it for good).
+    """
+    with deferred_signals() as deferral:
+        while not deferral.caught:
+            with contextlib.suppress(queue.Empty):
+                return finished.get(timeout=_POLL_SECONDS)
+    return None
 
 
 def _stop_pool(pool: cf.ProcessPoolExecutor, stop: Any) -> None:
@@ -117,21 +129,22 @@ def _stop_pool(pool: cf.ProcessPoolExecutor, stop: Any) -> None:
     cut in half on the pipe (a worker killed while sending one hangs the pool). One still
     alive after :data:`STOP_GRACE` seconds is terminated, then killed.
     """
-    stop.set()
-    processes = list(getattr(pool, "_processes", {}).values())  # private since Python 3.2
-    pool.shutdown(wait=False, cancel_futures=True)
-    deadline = time.monotonic() + STOP_GRACE
-    for proc in processes:
-        with contextlib.suppress(Exception):
-            proc.join(max(0.0, deadline - time.monotonic()))
-    for proc in processes:
-        with contextlib.suppress(Exception):
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(5.0)
+    with deferred_signals():  # a second Ctrl-C waits for the stop (bounded by STOP_GRACE)
+        stop.set()
+        processes = list(getattr(pool, "_processes", {}).values())  # private since Python 3.2
+        pool.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + STOP_GRACE
+        for proc in processes:
+            with contextlib.suppress(Exception):
+                proc.join(max(0.0, deadline - time.monotonic()))
+        for proc in processes:
+            with contextlib.suppress(Exception):
                 if proc.is_alive():
-                    proc.kill()
+                    proc.terminate()
                     proc.join(5.0)
+                    if proc.is_alive():
+                        proc.kill()
+                        proc.join(5.0)
 
 
 def _failed(spec: SampleSpec, exc: BaseException) -> xr.Dataset:
@@ -173,7 +186,12 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
 
     if n == 1 or len(specs) <= 1:
         for spec in specs:
-            yield spec, compute_sample(spec, path(spec))
+            try:
+                dataset = compute_sample(spec, path(spec))
+            except Interrupted as exc:  # the sample stopped at a signal and wrote its checkpoint
+                raise (Terminated() if exc.signum == signal.SIGTERM else KeyboardInterrupt()) \
+                    from None
+            yield spec, dataset
         return
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in _THREAD_VARS:
@@ -190,8 +208,13 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                 with _signals_deferred():  # the workers start with SIGINT blocked
                     futures = {pool.submit(compute_sample, specs[i], path(specs[i])): i
                                for i in pending}
+                finished: queue.SimpleQueue[cf.Future[Any]] = queue.SimpleQueue()
+                for submitted in futures:
+                    submitted.add_done_callback(finished.put)
                 try:
-                    for fut in cf.as_completed(futures):
+                    for _ in range(len(futures)):
+                        while (fut := _next_finished(finished)) is None:
+                            pass  # a signal whose handler did not raise: wait on
                         i = futures[fut]
                         try:
                             dataset = fut.result()

@@ -49,6 +49,7 @@ from metachron.ensemble.summary import (
     write_summary,
 )
 from metachron.errors import MetachronError, RunFileError
+from metachron.interrupts import deferred_signals
 from metachron.model import ArrayModel
 from metachron.observables import classify_state
 from metachron.preflight import check_initial_state
@@ -288,14 +289,15 @@ def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: s
                           checkpoint=lambda s: checkpoint_path(out, s))
         with contextlib.closing(samples):  # closed at once on an interrupt: workers stop
             for s, ds in samples:
-                write_sample(ds, s.path(out))
-                _remove_checkpoint(checkpoint_path(out, s))
-                if ds.attrs.get("status") == "failed":
-                    failed_now += 1
-                else:
-                    done += 1
-                bar.update(1)
-                bar.set_postfix(done=done, failed=failed_now)
+                with deferred_signals():  # a signal waits until the sample's file is whole
+                    write_sample(ds, s.path(out))
+                    _remove_checkpoint(checkpoint_path(out, s))
+                    if ds.attrs.get("status") == "failed":
+                        failed_now += 1
+                    else:
+                        done += 1
+                    bar.update(1)
+                    bar.set_postfix(done=done, failed=failed_now)
     with contextlib.suppress(OSError):  # empty once every sample has its file
         (out / PARTIAL_DIRNAME).rmdir()
     summary = collect_summary(out, spec)

@@ -42,7 +42,7 @@ from metachron.ensemble.samplefile import (
     write_sample,
 )
 from metachron.ensemble.spec import SampleSpec
-from metachron.errors import MetachronError, RunFileError
+from metachron.errors import Interrupted, MetachronError, RunFileError
 from metachron.observers import Observer, RunContext
 from metachron.provenance import git_commit
 from metachron.simulate import SimulationResult, simulate
@@ -314,6 +314,9 @@ def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Datas
     ------
     SampleInterrupted
         If the parent process stopped it (:func:`set_stop_event`), after its checkpoint.
+    Interrupted
+        If, run in this process with ``checkpoint``, it stopped at SIGINT or SIGTERM, after its
+        checkpoint.
     """
     if _STOP is not None and _STOP.is_set():  # queued before the stop: do not start it
         raise SampleInterrupted(f"sample {spec.key} not started: its worker is stopping")
@@ -327,6 +330,8 @@ def compute_sample(spec: SampleSpec, checkpoint: Path | None = None) -> xr.Datas
             except RunFileError:  # damaged or foreign: start afresh
                 checkpoint.unlink(missing_ok=True)
                 outcome = simulate_sample(spec, checkpoint=checkpoint)
+    except Interrupted:  # run in this process, stopped by a signal: not a failure of the sample
+        raise
     except (MetachronError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         text = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, MetachronError):

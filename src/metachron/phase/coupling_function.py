@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from metachron.errors import ParameterError, RunFileError
+from metachron.interrupts import deferred_signals
 from metachron.types import FloatArray
 
 if TYPE_CHECKING:  # xarray (with pandas) is imported where a file is read or written
@@ -156,7 +157,7 @@ class CouplingFunction:
         import xarray as xr
 
         try:
-            with xr.open_dataset(p, engine="netcdf4") as ds:  # one-line errors for any file
+            with deferred_signals(), xr.open_dataset(p, engine="netcdf4") as ds:  # one-line errors
                 return cls.from_dataset(ds.load(), source=str(p))
         except RunFileError:
             raise
