@@ -461,3 +461,22 @@ def test_ensemble_in_one_process_stops_at_a_signal_without_failing_its_sample(
     report = json.loads(capsys.readouterr().out)
     assert (report["skipped"], report["computed"], report["failed"]) == (
         len(finished), 3 - len(finished), 0)
+
+
+@pytest.mark.slow
+def test_ensemble_stops_at_a_sigint_sent_at_any_moment(tmp_path: Path) -> None:
+    # a SIGINT that landed inside xarray's netCDF write (or the pool's locks) hung the ensemble
+    # for good, in about one of three tries at random moments after the first sample
+    moments = random.Random(21).sample(range(0, 300, 10), 12)  # ms after the first sample
+    for k, ms in enumerate(moments):
+        out = tmp_path / f"ens{k}"
+        proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+        try:
+            _wait_for_samples(proc, out / "samples", 1)
+            time.sleep(ms / 1000)
+            os.kill(proc.pid, signal.SIGINT)
+            proc.communicate(timeout=60)
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+        assert proc.returncode in (0, 130), (ms, proc.returncode)  # 0: it had finished
