@@ -267,6 +267,10 @@ class SBDF2(_TwoStep):
         self, model: ArrayModel, dt: float, h0: FloatArray, *, embed: bool = True
     ) -> None:
         self._ring: PhysicalSBDF2 | None = None
+        #: ``h`` of the modal state as the fused kernel left it (see :attr:`h`); valid only
+        #: while ``_frame_valid``.
+        self._frame: FloatArray | None = None
+        self._frame_valid = False
         super().__init__(model, dt, h0)
         basis = model.basis
         # the fused kernels and the embedded ring know only the paper's terms
@@ -291,22 +295,37 @@ class SBDF2(_TwoStep):
 
     @property
     def u(self) -> FloatArray:
-        """Modal state ``u = P h`` (computed from ``h`` on the embedded path)."""
+        """Modal state ``u = P h`` (computed from ``h`` on the embedded path).
+
+        In the mode basis this is the live state array: a caller may write to it, so reading
+        it drops the physical frame the fused kernel left (:attr:`h` then transforms ``u``).
+        """
         if self._started_ring() is not None:
             return self.model.basis.to_modes(self.h)
+        self._frame_valid = False
         return self._u
 
     @u.setter
     def u(self, value: FloatArray) -> None:
         if self._ring is not None:
             self._ring.clear()
+        self._frame_valid = False
         self._u = value
 
     @property
     def h(self) -> FloatArray:
+        """Current physical state ``h = P^{-1} u``, an array the caller may keep.
+
+        After :meth:`advance` in the mode basis, a copy of the ``h`` that the fused kernel
+        computed from the final ``u`` (the same transform, so bit for bit
+        :meth:`~metachron.coupling.ModeBasis.from_modes` of :attr:`u`); otherwise the
+        transform of ``u``, or the embedded path's state.
+        """
         if (ring := self._started_ring()) is not None:
             return ring.h
-        return super().h
+        if self._frame_valid and self._frame is not None:
+            return self._frame.copy()
+        return self.model.basis.from_modes(self._u)
 
     def _enter_physical(self) -> None:
         """Hand the modal state after the start-up step to the embedded path."""
@@ -321,6 +340,7 @@ class SBDF2(_TwoStep):
         # the modal state and start-up factors are not used on the embedded path: freed
         self.u_prev = self.n_prev = self._start = None
         self._u = np.empty((*self._u.shape[:-1], 0))
+        self._frame, self._frame_valid = None, False
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
@@ -341,7 +361,7 @@ class SBDF2(_TwoStep):
     def is_finite(self) -> bool:
         if (ring := self._started_ring()) is not None:
             return ring.is_finite()
-        return super().is_finite()
+        return bool(np.isfinite(self._u).all())  # reads the state without handing it out
 
     # -- stepping --------------------------------------------------------------------------
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
@@ -381,7 +401,8 @@ class SBDF2(_TwoStep):
         The kernel applies the basis's own mode transform (dense or folded product, or FFT, see
         :attr:`metachron.coupling.MatrixBasis.transform_code`), or on the embedded path
         the ring solve, so it is bit-identical to :meth:`step`, which it uses for the first
-        (start-up) step.
+        (start-up) step. The kernel leaves ``h`` of the final state in :attr:`h`'s frame,
+        where the next call starts from it (one transform per step, as before).
         """
         if n_steps > 0 and self.u_prev is None and self._started_ring() is None:
             self.step()
@@ -401,6 +422,8 @@ class SBDF2(_TwoStep):
         u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
         u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))
         n_prev = np.ascontiguousarray(self.n_prev.reshape(u.shape))
+        if self._frame is None or self._frame.shape != shape:
+            self._frame, self._frame_valid = np.empty(shape), False
         sbdf2_advance(
             u,
             u_prev,
@@ -411,12 +434,15 @@ class SBDF2(_TwoStep):
             self.dt,
             1.0 / self.model.grid.dx**2,
             n_steps,
+            self._frame.reshape(u.shape),
+            self._frame_valid,
         )
         self._u, self.u_prev, self.n_prev = (
             u.reshape(shape),
             u_prev.reshape(shape),
             n_prev.reshape(shape),
         )
+        self._frame_valid = True
 
 
 @register("sbdf3")

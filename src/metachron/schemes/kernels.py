@@ -209,6 +209,18 @@ def sbdf2_rhs(u: FloatArray, u_prev: FloatArray, n_hat: FloatArray, n_prev: Floa
                                            n_prev[s, k, i], g2)
 
 
+@numba.njit(inline="always")
+def physical_rows(transform: int, first: FloatArray, second: FloatArray, u: FloatArray,
+                  h: FloatArray) -> None:
+    """``h = P^{-1} u`` for one state ``u`` of shape ``(K, n)``: the basis's transform by its
+    code (:func:`metachron.transforms.transform_rows`), or for ``DENSE`` the product with
+    ``second = Q``, as :meth:`metachron.coupling.ModeBasis.from_modes` computes it."""
+    if transform == DENSE:  # a general dense basis (chains with R > 1, short chains)
+        np.dot(second, u, h)
+    else:
+        transform_rows(transform, first, second, u, h)
+
+
 @numba.njit(cache=True, nogil=True)
 def sbdf2_advance(
     u: FloatArray,
@@ -222,6 +234,8 @@ def sbdf2_advance(
     dt: float,
     inv_dx2: float,
     n_steps: int,
+    h_out: FloatArray,
+    h_ready: bool,
 ) -> None:
     """Advance SBDF2 by ``n_steps`` steps in place, fused into one compiled loop.
 
@@ -234,19 +248,24 @@ def sbdf2_advance(
     folded halves or nothing.
     ``bands_t`` holds the LU factors of ``3 I - 2 dt g_k L``, interleaved
     (:func:`interleave_bands`).
+
+    ``h_out`` (shape ``(S, K, n)``) hands out the physical state ``h = P^{-1} u`` that every
+    step computes for its cubic term: on return it holds ``h`` of the final ``u``, the same
+    transform on the same ``u`` as the next step's (and as
+    :meth:`metachron.coupling.ModeBasis.from_modes`). With ``h_ready`` it already holds ``h``
+    of ``u`` on entry (the previous call's), and the first step reuses it: the transforms per
+    step stay one, and a recorded frame costs no transform of its own.
     """
     S, K, n = u.shape
-    h = np.empty((K, n))
     cubic = np.empty((K, n))
     n_hat = np.empty((K, n))
     rhs_t = np.empty((n, K))
     new_t = np.empty((n, K))
-    for _ in range(n_steps):
+    for step in range(n_steps):
         for s in range(S):
-            if transform == DENSE:  # inline: a general dense basis (chains with R > 1)
-                np.dot(second, u[s], h)
-            else:
-                transform_rows(transform, first, second, u[s], h)
+            h = h_out[s]
+            if step > 0 or not h_ready:
+                physical_rows(transform, first, second, u[s], h)
             cubic_rows(h, inv_dx2, cubic)
             if transform == DENSE:
                 np.dot(first, cubic, n_hat)
@@ -263,6 +282,9 @@ def sbdf2_advance(
                     u_prev[s, k, i] = u[s, k, i]
                     u[s, k, i] = new_t[i, k]
                     n_prev[s, k, i] = n_hat[k, i]
+    if n_steps > 0 or not h_ready:  # the final state's h, for the caller and the next call
+        for s in range(S):
+            physical_rows(transform, first, second, u[s], h_out[s])
 
 
 @numba.njit(cache=True, nogil=True)
