@@ -50,20 +50,6 @@ WINDOW_PERIODS = 10.0
 AVERAGE_PASSES = 2
 
 
-def _moving_average(data: FloatArray, frames: int) -> FloatArray:
-    """One centred moving average over ``frames`` samples; NaN where any sample is missing."""
-    valid = np.isfinite(data)
-    zero = np.zeros((1, *data.shape[1:]))
-    total = np.cumsum(np.concatenate([zero, np.where(valid, data, 0.0)]), axis=0)
-    count = np.cumsum(np.concatenate([zero, valid.astype(float)]), axis=0)
-    window_sum = total[frames:] - total[:-frames]
-    complete = (count[frames:] - count[:-frames]) == frames
-    out = np.full_like(data, np.nan)
-    lead = frames // 2
-    out[lead : lead + window_sum.shape[0]] = np.where(complete, window_sum / frames, np.nan)
-    return out
-
-
 def period_average(tau: ArrayLike, frames: int, passes: int = 1) -> FloatArray:
     """Centred moving average of ``tau`` over ``frames`` samples along axis 0.
 
@@ -87,9 +73,14 @@ def period_average(tau: ArrayLike, frames: int, passes: int = 1) -> FloatArray:
     data = np.asarray(tau, dtype=float)
     if frames <= 1 or data.shape[0] < frames:
         return data.copy() if frames <= 1 else np.full_like(data, np.nan)
-    for _ in range(passes):
-        data = _moving_average(data, frames)
-    return data
+    if passes < 1:
+        return data
+    from metachron.observables._convergence_kernel import moving_averages  # loads numba
+
+    columns = np.ascontiguousarray(data.reshape(data.shape[0], -1))
+    out = np.empty_like(columns)
+    moving_averages(columns, frames, passes, out)
+    return out.reshape(data.shape)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,16 +131,25 @@ def convergence(
     Returns
     -------
     Convergence
+
+    Notes
+    -----
+    The averages and the band widths of every suffix are compiled loops
+    (:mod:`metachron.observables._convergence_kernel`) that do the arithmetic of the numpy
+    expressions of the criterion in the same order: the same numbers to the bit.
     """
     t = np.asarray(times, dtype=float)
     if not window > 0 or not tol > 0:
         raise ParameterError("window, tol", (window, tol), "both positive")
-    smooth = period_average(tau, average_frames, average_passes).reshape(t.size, -1)
-    suffix_max = np.fmax.accumulate(smooth[::-1], axis=0)[::-1]
-    suffix_min = np.fmin.accumulate(smooth[::-1], axis=0)[::-1]
-    with np.errstate(invalid="ignore"):
-        spread_from = np.max(suffix_max - suffix_min, axis=1)  # nonincreasing in t
-    valid = np.isfinite(smooth).any(axis=1)
+    from metachron.observables._convergence_kernel import suffix_spread  # loads numba
+
+    smooth = np.ascontiguousarray(
+        period_average(tau, average_frames, average_passes).reshape(t.size, -1))
+    if smooth.shape[1] == 0:
+        raise ParameterError("shape of tau", np.shape(tau), "at least one pair")
+    spread_from = np.empty(t.size)  # max_j (max - min of tau_bar_j from t on): nonincreasing
+    valid = np.empty(t.size, dtype=bool)  # any finite tau_bar_j at t
+    suffix_spread(smooth, spread_from, valid)
     last = t[valid][-1] if valid.any() else t[-1]
     in_window = valid & (t >= last - window)
     enough = valid.any() and t[valid][0] <= last - window
