@@ -148,6 +148,7 @@ def _history(t_c: float, t_end: float, gap: tuple[float, float] | None = None):
     (150.0, 160.0, None),  # not converged yet
     (400.0, 200.0, None),  # never settles
     (60.0, 120.0, (100.0, 101.0)),  # converged, then a gap: the stretch after it
+    (60.0, 120.0, (80.0, 120.0)),  # nothing measured at the end: lengthened to the stretch
 ])
 def test_verdict_on_the_end_is_the_whole_historys(t_c: float, t_end: float,
                                                   gap: tuple[float, float] | None) -> None:
@@ -167,6 +168,15 @@ def test_verdict_on_the_end_is_the_whole_historys(t_c: float, t_end: float,
     assert got.spread == pytest.approx(want.spread, rel=1e-9, nan_ok=True)
     np.testing.assert_allclose(got.steady_delays, want.steady_delays, rtol=1e-12)
     assert want.converged == (t_c < t_end - 12)
+
+
+def test_no_verdict_without_a_measured_row() -> None:
+    obs = OnlineAnalysis(ModelParams(n_flagella=4, bc="open"), SETTINGS)
+    assert obs.verdict(OMEGA) is None
+    times, tau = _history(5.0, 60.0, (0.0, 60.0))
+    tau[100, 1] = 0.1  # one delay, but no row with every pair's
+    obs._append(times, tau)
+    assert obs.verdict(OMEGA) is None
 
 
 def test_no_verdict_before_the_delays_span_the_window(monkeypatch: pytest.MonkeyPatch) -> None:

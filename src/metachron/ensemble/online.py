@@ -361,16 +361,16 @@ class OnlineAnalysis(Observer):
         """
         s = self.settings
         times, tau = self.delays()
-        valid: NDArray[np.bool_] = np.asarray(np.isfinite(tau).all(axis=1), dtype=bool)
-        if not valid.any():
-            return None
         period = 2.0 * math.pi / omega
         window = s.window_periods * period
         frames = max(1, round(period / s.tau_every))
         edge = AVERAGE_PASSES * frames + 1  # rows of the end before its first complete average
         size = min(times.size, math.ceil(window / s.tau_every) + 2 * edge + self.analysis_frames)
         while True:
-            end = valid[-size:]
+            # the measured rows of the end only: the whole history's grow with the run
+            end: NDArray[np.bool_] = np.isfinite(tau[times.size - size :]).all(axis=1)
+            if not end.any() and size == times.size:
+                return None  # no row of the history is measured
             if end.any():
                 verdict = steady_state(times[-size:], tau[-size:], omega, self.params.bc,
                                        step=s.tau_every, window=window,
