@@ -368,7 +368,8 @@ class OnlineAnalysis(Observer):
         size = min(times.size, math.ceil(window / s.tau_every) + 2 * edge + self.analysis_frames)
         while True:
             # the measured rows of the end only: the whole history's grow with the run
-            end: NDArray[np.bool_] = np.isfinite(tau[times.size - size :]).all(axis=1)
+            end: NDArray[np.bool_] = np.asarray(
+                np.isfinite(tau[times.size - size :]).all(axis=1), dtype=bool)
             if not end.any() and size == times.size:
                 return None  # no row of the history is measured
             if end.any():
