@@ -5,11 +5,12 @@ this code's :class:`metachron.ensemble.online.OnlineAnalysis` and with the forme
 from git at ``--reference`` (by default the commit before the compiled delay search and the
 warm-started omega; ``edd4438`` is the one before the tracked search), and compares their
 results: state, winding number, chevron index, step count, ``tau_s``, ``omega``,
-``t_converged`` and the stored ``tau_j(t)``. It also splits each sample's CPU time
-(``time.process_time``, so that other processes on a loaded machine do not count) into the
-online analysis (everything the observer does: the physical state it asks for, buffering,
-omega, delays, verdict) and the rest (stepping), and this code's online analysis into omega,
-delays, verdict and the per-frame rest.
+``t_converged`` and the stored ``tau_j(t)`` (the former analysis takes its verdict with the
+former ``steady_state`` of ``observables/states.py``, read from ``--reference`` as well). It
+also splits each sample's CPU time (``time.process_time``, so that other processes on a
+loaded machine do not count) into the online analysis (everything the observer does: the
+physical state it asks for, buffering, omega, delays, verdict) and the rest (stepping), and
+this code's online analysis into omega, delays, verdict and the per-frame rest.
 
 Usage: ``python benchmarks/bench_online.py [--samples 10:periodic:0,1 ...] [--reference REV]``
 (``N:BC:k,k,...``; the default is the 25 samples of docs/benchmarks.md).
@@ -40,13 +41,28 @@ DEFAULT_SAMPLES = (
 REFERENCE = "42a0ced"
 
 
-def reference_class(rev: str) -> type:
-    """The former ``OnlineAnalysis``, from ``src/metachron/ensemble/online.py`` at ``rev``."""
+def _module_at(rev: str, path: str, name: str) -> types.ModuleType:
+    """The module of file ``path`` as it was at ``rev`` (imports resolve to this code)."""
     root = Path(__file__).resolve().parents[1]
-    text = subprocess.run(["git", "show", f"{rev}:src/metachron/ensemble/online.py"],
+    text = subprocess.run(["git", "show", f"{rev}:{path}"],
                           cwd=root, check=True, capture_output=True, text=True).stdout
-    module = types.ModuleType("metachron.ensemble._online_reference")
-    exec(compile(text, f"{rev}:online.py", "exec"), module.__dict__)
+    module = types.ModuleType(name)
+    sys.modules[name] = module  # dataclasses look their module up there
+    exec(compile(text, f"{rev}:{path}", "exec"), module.__dict__)
+    return module
+
+
+def reference_class(rev: str) -> type:
+    """The former ``OnlineAnalysis``, from ``src/metachron/ensemble/online.py`` at ``rev``.
+
+    Its verdict is the former one too: ``steady_state`` from
+    ``src/metachron/observables/states.py`` at ``rev``.
+    """
+    states = _module_at(rev, "src/metachron/observables/states.py",
+                        "metachron.observables._states_reference")
+    module = _module_at(rev, "src/metachron/ensemble/online.py",
+                        "metachron.ensemble._online_reference")
+    module.steady_state = states.steady_state
     cls: type = module.OnlineAnalysis
     return cls
 
