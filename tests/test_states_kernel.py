@@ -95,9 +95,14 @@ def test_period_average_edge_cases() -> None:
         for passes in (1, 2):
             _bitwise_equal(period_average(data, frames, passes),
                            period_average_ref(data, frames, passes))
-    # a non-contiguous view and no pass at all (the input back, as before)
+    # a non-contiguous view, a read-only and a big-endian array, and no pass at all (the
+    # input back, as before)
     view = tau[::-1, ::2]
     _bitwise_equal(period_average(view, 6, 2), period_average_ref(view, 6, 2))
+    frozen = tau.copy()
+    frozen.flags.writeable = False
+    _bitwise_equal(period_average(frozen, 6, 2), period_average_ref(tau, 6, 2))
+    _bitwise_equal(period_average(tau.astype(">f8"), 6, 2), period_average_ref(tau, 6, 2))
     assert period_average(tau, 5, passes=0) is tau
 
 

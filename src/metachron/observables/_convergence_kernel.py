@@ -29,39 +29,41 @@ from metachron.types import FloatArray
 
 
 @numba.njit(cache=True, nogil=True)
-def _feed(first: int, row: FloatArray, frames: int, received: NDArray[np.int64],
-          sums: FloatArray, last_gap: NDArray[np.int64], means: FloatArray,
-          out: FloatArray) -> None:
-    """Give pass ``first`` its next input row, and each pass after it the row it completes.
+def _feed(first: int, frames: int, received: NDArray[np.int64], sums: FloatArray,
+          last_gap: NDArray[np.int64], rows: FloatArray, out: FloatArray) -> None:
+    """Give pass ``first`` its next input, ``rows[first]``, and each later pass what that completes.
 
     Pass ``p`` keeps the running sums of its finite inputs, ``sums[p, k % (frames + 1)]``
-    after ``k`` rows, and the last row in which each column was not finite,
-    ``last_gap[p]``; its ``k``-th input completes the window of rows ``k - frames + 1 ..
-    k``, whose mean (NaN if that holds a gap) is its output row ``frames // 2 + k - frames +
-    1``: the next pass's input, or, from the last pass, a row of ``out``.
+    after ``k`` of them, and the last input in which each column was not finite,
+    ``last_gap[p]``. Its ``k``-th input completes the window of inputs ``k - frames + 1 ..
+    k``, whose mean (NaN if the window holds a gap) is its output ``frames // 2 + k - frames
+    + 1``: the next pass's input ``rows[p + 1]``, or, from the last pass, that row of ``out``.
     """
     passes, ring, m = sums.shape
-    p = first
-    while True:
+    lead = frames // 2
+    for p in range(first, passes):
         k = received[p]
         received[p] = k + 1
-        before, after, gap = sums[p, k % ring], sums[p, (k + 1) % ring], last_gap[p]
+        old, new = k % ring, (k + 1) % ring
         for j in range(m):
-            v = row[j]
+            v = rows[p, j]
             finite = v - v == 0.0
-            after[j] = before[j] + (v if finite else 0.0)
-            gap[j] = gap[j] if finite else k
+            sums[p, new, j] = sums[p, old, j] + (v if finite else 0.0)
+            if not finite:
+                last_gap[p, j] = k
         start = k + 1 - frames
         if start < 0:
             return
-        first_sum = sums[p, start % ring]
-        mean = out[frames // 2 + start] if p == passes - 1 else means[p]
-        for j in range(m):
-            mean[j] = (after[j] - first_sum[j]) / frames if gap[j] < start else np.nan
+        f = start % ring
         if p == passes - 1:
-            return
-        row = means[p]
-        p += 1
+            r = lead + start
+            for j in range(m):
+                out[r, j] = ((sums[p, new, j] - sums[p, f, j]) / frames
+                             if last_gap[p, j] < start else np.nan)
+        else:
+            for j in range(m):
+                rows[p + 1, j] = ((sums[p, new, j] - sums[p, f, j]) / frames
+                                  if last_gap[p, j] < start else np.nan)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -79,17 +81,20 @@ def moving_averages(data: FloatArray, frames: int, passes: int, out: FloatArray)
     sums = np.zeros((passes, frames + 1, m))
     last_gap = np.full((passes, m), -1, dtype=np.int64)
     received = np.zeros(passes, dtype=np.int64)
-    means = np.empty((passes, m))
-    missing = np.full(m, np.nan)
+    rows = np.empty((passes, m))
     out[:lead] = np.nan
     for p in range(1, passes):
         for _ in range(lead):
-            _feed(p, missing, frames, received, sums, last_gap, means, out)
+            rows[p] = np.nan
+            _feed(p, frames, received, sums, last_gap, rows, out)
     for i in range(n):
-        _feed(0, data[i], frames, received, sums, last_gap, means, out)
+        for j in range(m):
+            rows[0, j] = data[i, j]
+        _feed(0, frames, received, sums, last_gap, rows, out)
     for p in range(1, passes):
         for _ in range(tail):
-            _feed(p, missing, frames, received, sums, last_gap, means, out)
+            rows[p] = np.nan
+            _feed(p, frames, received, sums, last_gap, rows, out)
     out[n - tail :] = np.nan
 
 
