@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -105,3 +106,47 @@ def test_ctrl_c_and_sigterm_stop_the_pool_workers(tmp_path: Path) -> None:
             orphan.kill()
         assert alive == [], f"{sig.name}: workers left running: {alive}"
         assert not (out / "sweep.nc").exists()
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_stops_a_sweep_at_once_and_its_samples_resume(tmp_path: Path,
+                                                             workers: str) -> None:
+    """Ctrl-C (SIGINT to the parent) stops a sweep within seconds, with one line, exit 130.
+
+    The pool's workers stop their running samples at the pool's SIGTERM (checkpointed) and exit;
+    before, each went on with its points (so the parent's ``terminate`` waited for them, more
+    than 120 s here) and recorded the stopped samples as failed; in one process the stopped
+    sample was recorded as failed and the sweep went on.
+    """
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "PYTHONWARNINGS": "ignore"}
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "metachron.cli.main", "sweep", "--n-flagella", "6",
+           "--eps", "0.2,0.3", "--samples", "3", "--t-max", "300", "--no-stop", "--seed", "3",
+           "--no-progress", "--workers", workers, "--out", str(out)]  # about 1 s a sample
+    log = tmp_path / "err.txt"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(cmd, env=env, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=fh)
+    try:
+        deadline = time.monotonic() + 240
+        while not list(out.glob("points/*/samples/*.nc")):
+            assert proc.poll() is None, log.read_text()
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGINT)
+        stopped = time.monotonic()
+        proc.wait(timeout=60)
+        assert time.monotonic() - stopped < 30
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    assert log.read_text().strip().splitlines() == ["metachron sweep: interrupted"]
+    for path in out.glob("points/*/samples/*.nc"):
+        assert xr.open_dataset(path).attrs["status"] == "done", path
+    assert list(out.glob("points/*/partial/*.checkpoint.npz"))  # the stopped samples' work
+    again = subprocess.run([*cmd[:-4], "--workers", "1", "--out", str(out)], env=env,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert (read_sweep(out)["status"] == "done").all()

@@ -113,6 +113,21 @@ def _run_point(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None
     run_ensemble(ensemble, folder, workers=1, progress=False, retry_failed=retry_failed)
 
 
+def _run_point_in_worker(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None:
+    """:func:`_run_point` in a pool worker, which a SIGTERM ends once its sample checkpointed.
+
+    The pool's ``terminate`` (the parent's Ctrl-C or error) sends SIGTERM; the time loop turns
+    it into a stop of the running sample, which writes its checkpoint (the ensemble's
+    in-process stop). The worker then exits (status 143, no traceback) instead of taking the
+    next point: a worker that went on kept the parent's ``terminate`` waiting until its
+    points were done.
+    """
+    try:
+        _run_point(ensemble, folder, retry_failed)
+    except KeyboardInterrupt:  # executors.Terminated (SIGTERM), or SIGINT
+        raise SystemExit(128 + signal.SIGTERM) from None
+
+
 def _watch_parent(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(1.0)
@@ -131,7 +146,7 @@ def _run_pool(jobs: Sequence[tuple[EnsembleSpec, Path, bool]], workers: int) -> 
     pool = ctx.Pool(processes=min(workers, len(jobs)), initializer=_init_worker,
                     initargs=(os.getpid(),))
     try:
-        results = [pool.apply_async(_run_point, job) for job in jobs]
+        results = [pool.apply_async(_run_point_in_worker, job) for job in jobs]
         for res in results:
             res.get()
             yield 1
