@@ -21,12 +21,22 @@ PERIOD = 2 * np.pi / OMEGA
 SETTINGS = AnalysisSettings(stop_on_convergence=False)
 
 
+class _Frames:
+    """A stepper that hands out the frame it is given (:attr:`h`, as a scheme's own)."""
+
+    def __init__(self) -> None:
+        self.h: np.ndarray | None = None
+
+    def physical_view(self) -> tuple[np.ndarray | None, bool]:
+        return self.h, False
+
+
 def _observe(n: int, bc: str, offsets: np.ndarray, t_end: float,
              settings: AnalysisSettings = SETTINGS) -> OnlineAnalysis:
     """An online analysis fed the frames ``beat(xi, t + offsets_j(t))`` every record_every."""
     ds = make_run(offsets, t_end=t_end, record_every=settings.record_every, bc=bc)
     obs = OnlineAnalysis(ModelParams(n_flagella=n, bc=bc), settings)  # type: ignore[arg-type]
-    stepper = types.SimpleNamespace(h=None)
+    stepper = _Frames()
     run = types.SimpleNamespace(stepper=stepper, request_stop=lambda reason: None)
     for frame in ds["h"].values:
         stepper.h = np.ascontiguousarray(frame)
@@ -222,8 +232,7 @@ def test_norms_missing_from_an_older_checkpoint_are_restored() -> None:
     delays = np.array([0.05, -0.12, 0.31, -0.4])
     ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=0.02, bc="open")
     frames = ds["h"].values
-    run = types.SimpleNamespace(stepper=types.SimpleNamespace(h=None),
-                                request_stop=lambda reason: None)
+    run = types.SimpleNamespace(stepper=_Frames(), request_stop=lambda reason: None)
 
     def feed(obs: OnlineAnalysis, chunk: np.ndarray) -> None:
         for frame in chunk:

@@ -89,7 +89,7 @@ class Recorder(Observer):
 
     def observe(self, run: RunContext) -> None:
         self.times.append(run.t)
-        self.frames.append(run.stepper.h.copy())
+        self.frames.append(run.stepper.h)  # a new array for every scheme (Stepper.h)
 
     def get_state(self) -> dict[str, NDArray[Any]]:
         if not self.frames:

@@ -11,7 +11,8 @@ stencil beyond the searched shifts, not a fixed ``q`` on each side); optionally 
 over the whole period window) whether ``I`` has a rival minimum there.
 :func:`refine_stencils` is the polynomial sub-frame refinement of
 :func:`metachron.observables.delays.refine_minimum` in one compiled loop; :func:`store_frame`
-puts a frame, its norms and the beat frequency's columns into the buffers. The frames are
+(or :func:`store_frame_flagella_last`, from a frame held transposed) puts a frame, its norms
+and the beat frequency's columns into the buffers. The frames are
 the quadrature-weighted ones, so the inner product is a plain dot product over the grid
 points.
 
@@ -202,3 +203,27 @@ def store_frame(h: FloatArray, sqrt_weights: FloatArray, frame: FloatArray, norm
     for i in range(signal_index.size):
         k = signal_index[i]
         signals[i] = h[k // n_xi, k % n_xi]
+
+
+@numba.njit(cache=True, nogil=True)
+def store_frame_flagella_last(h_t: FloatArray, sqrt_weights: FloatArray, frame: FloatArray,
+                              norms: FloatArray, signals: FloatArray,
+                              signal_index: IntArray) -> None:
+    """:func:`store_frame` of a frame held flagella last, ``h_t = h.T`` (shape ``(n, N_c)``).
+
+    The physical SBDF2 path stores its state so
+    (:meth:`metachron.schemes.embedding.PhysicalSBDF2.flagella_last`); reading it here saves
+    the transposed copy. The same products and the same sums of :func:`store_frame`, so the
+    buffers are bit for bit the ones it fills from ``h``; ``signal_index`` still indexes
+    ``h.flat``.
+    """
+    n_xi, n_fl = h_t.shape
+    for j in range(frame.shape[0]):
+        col = j % n_fl
+        dst = frame[j]
+        for x in range(n_xi):
+            dst[x] = h_t[x, col] * sqrt_weights[x]
+        norms[j] = vector_dot(dst, dst)
+    for i in range(signal_index.size):
+        k = signal_index[i]
+        signals[i] = h_t[k % n_xi, k // n_xi]

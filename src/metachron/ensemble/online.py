@@ -48,6 +48,7 @@ from metachron.ensemble.delay_search import (
     inverse_vandermonde,
     refine_stencils,
     store_frame,
+    store_frame_flagella_last,
 )
 from metachron.ensemble.spec import AnalysisSettings
 from metachron.errors import MetachronError
@@ -203,9 +204,10 @@ class OnlineAnalysis(Observer):
 
     def observe(self, run: RunContext) -> None:
         slot = self.frames_seen % self.capacity
-        store_frame(np.ascontiguousarray(run.stepper.h, dtype=np.float64), self.sqrt_weights,
-                    self.buffer[slot], self.norms[slot], self.signals[slot].reshape(-1),
-                    self.signal_index)
+        h, flagella_last = run.stepper.physical_view()  # read here, not kept
+        store = store_frame_flagella_last if flagella_last else store_frame
+        store(np.ascontiguousarray(h, dtype=np.float64), self.sqrt_weights, self.buffer[slot],
+              self.norms[slot], self.signals[slot].reshape(-1), self.signal_index)
         self.frames_seen += 1
         if self.frames_synced == self.frames_seen - 1:  # else a gap to restore (_restore_norms)
             self.frames_synced = self.frames_seen

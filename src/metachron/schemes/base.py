@@ -129,8 +129,19 @@ class Stepper(abc.ABC):
     # -- the state -------------------------------------------------------------------------
     @property
     def h(self) -> FloatArray:
-        """Current physical state, shape ``(..., N_c, n)``."""
+        """Current physical state, shape ``(..., N_c, n)``: a new array the caller may keep
+        (so it is for every scheme)."""
         return self.model.basis.from_modes(self.u)
+
+    def physical_view(self) -> tuple[FloatArray, bool]:
+        """``h^n`` for a reader that does not keep it, and whether it is held flagella last.
+
+        ``(h, False)``: ``h`` has the state's shape ``(..., N_c, n)``; ``(h_t, True)``: an
+        unbatched state's transpose, shape ``(n, N_c)``. A scheme that stores ``h`` hands out
+        a read-only view of it (no copy), valid until the state next changes; this default
+        is :attr:`h`.
+        """
+        return self.h, False
 
     def get_state(self) -> dict[str, FloatArray]:
         """Every array the scheme needs to continue bit-identically (for checkpoints)."""

@@ -254,6 +254,9 @@ class PhysicalSBDF2:
     arithmetic step after step.
     """
 
+    #: The read-only view of ``h^n`` that :meth:`flagella_last` hands out.
+    _view: FloatArray | None = None
+
     def __init__(self, model: ArrayModel, dt: float) -> None:
         params = model.params
         self.embedding = ring_embedding(params.n_flagella, params.bc, model.linear, params.eps,
@@ -272,12 +275,14 @@ class PhysicalSBDF2:
     def clear(self) -> None:
         """Drop the state (the stepper went back to modal)."""
         self._arrays = {}
+        self._view = None
 
     def set(self, arrays: dict[str, FloatArray]) -> None:
         """Set the state from :data:`STATE_KEYS` arrays of one shape ``(..., N_c, n)``
         (copied)."""
         self.shape = np.shape(arrays[STATE_KEYS[0]])
         self._arrays = {}  # one at a time, so that a large state is not held twice over
+        self._view = None
         for key in STATE_KEYS:
             value = np.asarray(arrays[key], dtype=float).reshape(-1, *self.shape[-2:])
             self._arrays[key] = np.array(value.transpose(0, 2, 1), order="C")  # a copy
@@ -294,6 +299,20 @@ class PhysicalSBDF2:
     def h(self) -> FloatArray:
         """A copy of ``h^n``."""
         return self._physical("h")
+
+    def flagella_last(self) -> FloatArray | None:
+        """``h^n`` of an unbatched state in its own layout, shape ``(n, N_c)``: a read-only
+        view (no copy; made once per state, the steps write in place), valid until the state
+        next changes; None for a batch."""
+        if len(self.shape) != 2:
+            return None
+        h = self._arrays["h"]
+        view = self._view
+        if view is None or view.base is not h:
+            view = h[0]
+            view.flags.writeable = False
+            self._view = view
+        return view
 
     def is_finite(self) -> bool:
         """Whether the state holds no NaN or infinity."""

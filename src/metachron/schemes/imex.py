@@ -270,6 +270,7 @@ class SBDF2(_TwoStep):
         #: ``h`` of the modal state as the fused kernel left it (see :attr:`h`); valid only
         #: while ``_frame_valid``.
         self._frame: FloatArray | None = None
+        self._frame_view: FloatArray | None = None  # a read-only view of it
         self._frame_valid = False
         super().__init__(model, dt, h0)
         basis = model.basis
@@ -327,6 +328,18 @@ class SBDF2(_TwoStep):
             return self._frame.copy()
         return self.model.basis.from_modes(self._u)
 
+    def physical_view(self) -> tuple[FloatArray, bool]:
+        """:attr:`h` without its copy: on the physical paths a read-only view of their
+        flagella-last ``h^n`` (an unbatched state), after :meth:`advance` in the mode basis
+        one of the fused kernel's frame
+        (:meth:`metachron.schemes.base.Stepper.physical_view`)."""
+        if (ring := self._started_ring()) is not None:
+            view = ring.flagella_last()
+            return (view, True) if view is not None else (ring.h, False)
+        if self._frame_valid and self._frame_view is not None:
+            return self._frame_view, False
+        return self.h, False
+
     def _enter_physical(self) -> None:
         """Hand the modal state after the start-up step to the embedded path."""
         assert self._ring is not None
@@ -340,7 +353,7 @@ class SBDF2(_TwoStep):
         # the modal state and start-up factors are not used on the embedded path: freed
         self.u_prev = self.n_prev = self._start = None
         self._u = np.empty((*self._u.shape[:-1], 0))
-        self._frame, self._frame_valid = None, False
+        self._frame, self._frame_view, self._frame_valid = None, None, False
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
@@ -424,6 +437,8 @@ class SBDF2(_TwoStep):
         n_prev = np.ascontiguousarray(self.n_prev.reshape(u.shape))
         if self._frame is None or self._frame.shape != shape:
             self._frame, self._frame_valid = np.empty(shape), False
+            self._frame_view = self._frame.view()
+            self._frame_view.flags.writeable = False
         sbdf2_advance(
             u,
             u_prev,
