@@ -24,6 +24,7 @@ from metachron.observers import Recorder
 from metachron.params import ModelParams
 from metachron.schemes import embedding, get_scheme, scheme_names, torus
 from metachron.schemes.base import Stepper
+from metachron.schemes.imex import SBDF2
 from metachron.simulate import initial_phases
 
 DT = 4e-3
@@ -178,3 +179,81 @@ def test_recorder_frames_are_distinct_arrays() -> None:
     np.testing.assert_array_equal(frames, np.stack(expected))
     assert not any(np.shares_memory(a, b) for i, a in enumerate(recorder.frames)
                    for b in recorder.frames[i + 1:])
+
+
+# -- the fused kernel's call: its arguments kept between calls (item 2) ---------------------
+
+MODAL = [p for p in PATHS if not _physical(p) and p.shape is None]
+
+
+def _uncached(monkeypatch: pytest.MonkeyPatch) -> None:
+    """SBDF2.advance as before: the kernel's arguments made anew at every call."""
+    original = SBDF2.advance
+
+    def advance(self: SBDF2, n_steps: int) -> None:
+        self._fused = None
+        original(self, n_steps)
+
+    monkeypatch.setattr(SBDF2, "advance", advance)
+
+
+@pytest.mark.parametrize("params", MODAL, ids=_label)
+def test_kept_arguments_give_the_trajectory_of_fresh_ones(monkeypatch: pytest.MonkeyPatch,
+                                                          params: ModelParams) -> None:
+    """Advance calls mixed with everything that replaces the state arrays: a single Python
+    step, ``set_state`` (a checkpoint restore), an assignment to ``u``, a write through
+    ``u``; the trajectory is bit for bit that of a stepper that builds the arguments anew
+    at every call (and of the step-by-step Python path)."""
+
+    def run(stepper: SBDF2, reference: SBDF2) -> list[np.ndarray]:
+        frames = []
+        for i, n in enumerate((1, 5, 3, 1, 7, 2, 5, 4, 6)):
+            if i == 2:
+                stepper.step()
+            if i == 4:
+                stepper.set_state(reference.get_state())
+            if i == 5:
+                stepper.u = stepper.u * (1.0 + 1e-3)
+            if i == 7:
+                stepper.u[0, 1] += 1e-4
+            stepper.advance(n)
+            frames += [stepper.h, stepper.get_state()["u"], stepper.get_state()["u_prev"]]
+        return frames
+
+    def stepper() -> SBDF2:
+        made = _stepper(params)
+        assert isinstance(made, SBDF2)
+        return made
+
+    donor = stepper()
+    donor.advance(9)
+    kept = run(stepper(), donor)
+    _uncached(monkeypatch)
+    fresh = run(stepper(), donor)
+    assert len(kept) == len(fresh) == 27
+    for a, b in zip(kept, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+    monkeypatch.setattr(SBDF2, "advance", Stepper.advance)  # step by step in Python
+    stepwise = run(stepper(), donor)
+    for a, b in zip(kept, stepwise, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_call_reuses_the_arguments_until_the_state_is_replaced() -> None:
+    stepper = _stepper(ModelParams(n_flagella=10, bc="open"))
+    assert isinstance(stepper, SBDF2)
+    stepper.advance(3)
+    kept = stepper._fused
+    assert kept is not None
+    stepper.advance(2)
+    stepper.h  # noqa: B018  (reads change nothing)
+    stepper.advance(4)
+    assert stepper._fused is kept
+    assert kept[0] is stepper._u
+    state = stepper.get_state()
+    stepper.set_state(state)
+    assert stepper._fused is None
+    stepper.advance(1)
+    assert stepper._fused is not kept
+    assert stepper._fused is not None
+    assert stepper._fused[0] is stepper._u

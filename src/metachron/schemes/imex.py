@@ -233,6 +233,15 @@ class _TwoStep(_IMEXStepper):
             self.u_prev = self.n_prev = None
 
 
+#: What :meth:`SBDF2.advance` keeps between calls: the state arrays ``u, u_prev, n_prev``
+#: (the objects, to tell that they are still the state), their ``(S, K, n)`` views that the
+#: kernel advances in place, its fixed arguments (transform, factors, gains, ``dt``,
+#: ``1/dx^2``) and the frame's ``(S, K, n)`` view.
+_FusedCall = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+                   tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, float, float],
+                   FloatArray]
+
+
 @register("sbdf2")
 class SBDF2(_TwoStep):
     """Second-order semi-implicit BDF (IMEX BDF2), the default scheme.
@@ -272,6 +281,8 @@ class SBDF2(_TwoStep):
         self._frame: FloatArray | None = None
         self._frame_view: FloatArray | None = None  # a read-only view of it
         self._frame_valid = False
+        #: The fused kernel's arguments for the current state arrays (:meth:`_fused_arguments`).
+        self._fused: _FusedCall | None = None
         super().__init__(model, dt, h0)
         basis = model.basis
         # the fused kernels and the embedded ring know only the paper's terms
@@ -311,6 +322,7 @@ class SBDF2(_TwoStep):
         if self._ring is not None:
             self._ring.clear()
         self._frame_valid = False
+        self._fused = None  # (the next advance would find it stale; dropped here)
         self._u = value
 
     @property
@@ -354,6 +366,7 @@ class SBDF2(_TwoStep):
         self.u_prev = self.n_prev = self._start = None
         self._u = np.empty((*self._u.shape[:-1], 0))
         self._frame, self._frame_view, self._frame_valid = None, None, False
+        self._fused = None
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
@@ -428,8 +441,24 @@ class SBDF2(_TwoStep):
         if self._transform is None:
             super().advance(n_steps)
             return
+        call = self._fused
+        if call is None or not (call[0] is self._u and call[1] is self.u_prev
+                                and call[2] is self.n_prev):
+            call = self._fused_arguments()
+        sbdf2_advance(call[3], call[4], call[5], *call[6], n_steps, call[7], self._frame_valid)
+        self._frame_valid = True
+
+    def _fused_arguments(self) -> _FusedCall:
+        """The arguments of :func:`~metachron.schemes.kernels.sbdf2_advance` for the state
+        arrays as they are, made once and kept in :attr:`_fused` (:data:`_FusedCall`).
+
+        The kernel works in place, so the state arrays stay the same objects from call to
+        call and the next call reuses these; whatever replaces one of them (:meth:`step`,
+        :meth:`set_state`, an assignment to :attr:`u`) makes the next call build them anew.
+        """
         assert self.u_prev is not None
         assert self.n_prev is not None
+        assert self._transform is not None
         assert isinstance(self._solver, _ModalSolver)
         shape = self._u.shape
         u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
@@ -439,25 +468,16 @@ class SBDF2(_TwoStep):
             self._frame, self._frame_valid = np.empty(shape), False
             self._frame_view = self._frame.view()
             self._frame_view.flags.writeable = False
-        sbdf2_advance(
-            u,
-            u_prev,
-            n_prev,
-            *self._transform,
-            self._solver.bands_t,
-            self.model.gains,
-            self.dt,
-            1.0 / self.model.grid.dx**2,
-            n_steps,
-            self._frame.reshape(u.shape),
-            self._frame_valid,
-        )
         self._u, self.u_prev, self.n_prev = (
             u.reshape(shape),
             u_prev.reshape(shape),
             n_prev.reshape(shape),
         )
-        self._frame_valid = True
+        fixed = (*self._transform, self._solver.bands_t, self.model.gains, self.dt,
+                 1.0 / self.model.grid.dx**2)
+        self._fused = (self._u, self.u_prev, self.n_prev, u, u_prev, n_prev, fixed,
+                       self._frame.reshape(u.shape))
+        return self._fused
 
 
 @register("sbdf3")
