@@ -235,17 +235,18 @@ def test_cli_killed_at_a_random_moment_resumes_bit_identically(tmp_path: Path) -
 
 # -- SIGINT / SIGTERM: a checkpoint is written before exiting (issue 19, item 7) ------------
 
-# 1.5 million steps (a few seconds even on an idle machine, where t_end = 150 ran in 0.2 s
-# and ended before the signal), recorded every 1.0 so the files stay small
-SIGNAL_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", "3000",
-               "--record-every", "1.0", "--checkpoint-every", "10000"]
+# 1.5 million steps (seconds even on an idle machine, where t_end = 150 ran in 0.2 s and
+# ended before the signal), recorded every 1.0 so the files stay small
+SIGNAL_T_END = 3000
+SIGNAL_ARGS = ["simulate", "--n-flagella", "3", "--bc", "open", "--t-end", str(SIGNAL_T_END),
+               "--record-every", "1.0", "--checkpoint-every", str(10 * SIGNAL_T_END)]
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_signal_writes_a_checkpoint_and_the_resume_is_byte_identical(
     signum: int, tmp_path: Path
 ) -> None:
-    # --checkpoint-every 10000 > t_end: no periodic checkpoint is due, so a checkpoint exists
+    # --checkpoint-every > t_end: no periodic checkpoint is due, so a checkpoint exists
     # only if the signal wrote one; the progress bar (stderr) says the time loop has started
     out = tmp_path / "run.nc"
     ckpt = checkpoint_path_for(out)
@@ -254,7 +255,7 @@ def test_signal_writes_a_checkpoint_and_the_resume_is_byte_identical(
         assert proc.stderr is not None
         first = proc.stderr.read(1)  # blocks until tqdm draws its first bar
         assert first, proc.communicate()
-        time.sleep(0.3)
+        time.sleep(0.05)
         assert proc.poll() is None, "the run finished before the signal"
         proc.send_signal(signum)
         _, rest = proc.communicate(timeout=120)
@@ -270,7 +271,7 @@ def test_signal_writes_a_checkpoint_and_the_resume_is_byte_identical(
     assert signal.Signals(signum).name in message[0]
     assert not out.exists()
     header, _ = read_checkpoint(ckpt)
-    assert 0 < header["step"] < 1_500_000
+    assert 0 < header["step"] < round(SIGNAL_T_END / 2e-3)
     assert frame_log_path_for(ckpt).stat().st_size == header["frames"] * 3 * 80 * 8
     resumed = cli([*SIGNAL_ARGS, "--no-progress", "--resume", "--json", "--out", str(out)],
                   tmp_path)
