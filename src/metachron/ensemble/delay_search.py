@@ -205,25 +205,14 @@ def store_frame(h: FloatArray, sqrt_weights: FloatArray, frame: FloatArray, norm
         signals[i] = h[k // n_xi, k % n_xi]
 
 
-@numba.njit(cache=True, nogil=True)
 def store_frame_flagella_last(h_t: FloatArray, sqrt_weights: FloatArray, frame: FloatArray,
                               norms: FloatArray, signals: FloatArray,
                               signal_index: IntArray) -> None:
     """:func:`store_frame` of a frame held flagella last, ``h_t = h.T`` (shape ``(n, N_c)``).
 
     The physical SBDF2 path stores its state so
-    (:meth:`metachron.schemes.embedding.PhysicalSBDF2.flagella_last`); reading it here saves
-    the transposed copy. The same products and the same sums of :func:`store_frame`, so the
-    buffers are bit for bit the ones it fills from ``h``; ``signal_index`` still indexes
-    ``h.flat``.
+    (:meth:`metachron.schemes.embedding.PhysicalSBDF2.flagella_last`); :func:`store_frame`
+    reads it through the transposed view, so no transposed copy is made and the buffers are
+    bit for bit the ones it fills from ``h``.
     """
-    n_xi, n_fl = h_t.shape
-    for j in range(frame.shape[0]):
-        col = j % n_fl
-        dst = frame[j]
-        for x in range(n_xi):
-            dst[x] = h_t[x, col] * sqrt_weights[x]
-        norms[j] = vector_dot(dst, dst)
-    for i in range(signal_index.size):
-        k = signal_index[i]
-        signals[i] = h_t[k % n_xi, k // n_xi]
+    store_frame(h_t.T, sqrt_weights, frame, norms, signals, signal_index)
