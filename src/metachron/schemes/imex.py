@@ -8,7 +8,7 @@ distinct gain and applied as one batched matrix product per step.
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -233,13 +233,21 @@ class _TwoStep(_IMEXStepper):
             self.u_prev = self.n_prev = None
 
 
-#: What :meth:`SBDF2.advance` keeps between calls: the state arrays ``u, u_prev, n_prev``
-#: (the objects, to tell that they are still the state), their ``(S, K, n)`` views that the
-#: kernel advances in place, its fixed arguments (transform, factors, gains, ``dt``,
-#: ``1/dx^2``) and the frame's ``(S, K, n)`` view.
-_FusedCall = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
-                   tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, float, float],
-                   FloatArray]
+class _FusedCall(NamedTuple):
+    """What :meth:`SBDF2.advance` keeps between calls for the current state arrays."""
+
+    #: ``u, u_prev, n_prev`` themselves, to tell that they are still the state.
+    u: FloatArray
+    u_prev: FloatArray
+    n_prev: FloatArray
+    #: Their ``(S, K, n)`` views, which the kernel advances in place.
+    u_kernel: FloatArray
+    u_prev_kernel: FloatArray
+    n_prev_kernel: FloatArray
+    #: The kernel's fixed arguments: transform, factors, gains, ``dt``, ``1/dx^2``.
+    fixed: tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, float, float]
+    #: The frame's ``(S, K, n)`` view.
+    frame: FloatArray
 
 
 @register("sbdf2")
@@ -442,15 +450,16 @@ class SBDF2(_TwoStep):
             super().advance(n_steps)
             return
         call = self._fused
-        if call is None or not (call[0] is self._u and call[1] is self.u_prev
-                                and call[2] is self.n_prev):
+        if call is None or not (call.u is self._u and call.u_prev is self.u_prev
+                                and call.n_prev is self.n_prev):
             call = self._fused_arguments()
-        sbdf2_advance(call[3], call[4], call[5], *call[6], n_steps, call[7], self._frame_valid)
+        _, _, _, u, u_prev, n_prev, fixed, frame = call  # unpacked: cheaper than attributes
+        sbdf2_advance(u, u_prev, n_prev, *fixed, n_steps, frame, self._frame_valid)
         self._frame_valid = True
 
     def _fused_arguments(self) -> _FusedCall:
         """The arguments of :func:`~metachron.schemes.kernels.sbdf2_advance` for the state
-        arrays as they are, made once and kept in :attr:`_fused` (:data:`_FusedCall`).
+        arrays as they are, made once and kept in :attr:`_fused` (:class:`_FusedCall`).
 
         The kernel works in place, so the state arrays stay the same objects from call to
         call and the next call reuses these; whatever replaces one of them (:meth:`step`,
@@ -475,8 +484,8 @@ class SBDF2(_TwoStep):
         )
         fixed = (*self._transform, self._solver.bands_t, self.model.gains, self.dt,
                  1.0 / self.model.grid.dx**2)
-        self._fused = (self._u, self.u_prev, self.n_prev, u, u_prev, n_prev, fixed,
-                       self._frame.reshape(u.shape))
+        self._fused = _FusedCall(self._u, self.u_prev, self.n_prev, u, u_prev, n_prev, fixed,
+                                 self._frame.reshape(u.shape))
         return self._fused
 
 
