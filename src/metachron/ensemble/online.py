@@ -370,11 +370,11 @@ class OnlineAnalysis(Observer):
         size = min(times.size, math.ceil(window / s.tau_every) + 2 * edge + self.analysis_frames)
         while True:
             # the measured rows of the end only: the whole history's grow with the run
-            end: NDArray[np.bool_] = np.asarray(
-                np.isfinite(tau[times.size - size :]).all(axis=1), dtype=bool)
-            if not end.any() and size == times.size:
-                return None  # no row of the history is measured
-            if end.any():
+            end: NDArray[np.bool_] = np.asarray(np.isfinite(tau[-size:]).all(axis=1), dtype=bool)
+            if not end.any():
+                if size == times.size:
+                    return None  # no row of the history is measured
+            else:
                 verdict = steady_state(times[-size:], tau[-size:], omega, self.params.bc,
                                        step=s.tau_every, window=window,
                                        tol=s.tol_period_fraction * period,
