@@ -12,7 +12,6 @@ import contextlib
 import dataclasses
 import hashlib
 import signal
-import threading
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -24,6 +23,7 @@ from threadpoolctl import threadpool_limits
 
 from metachron import __version__
 from metachron.errors import Interrupted, ParameterError, RunFileError
+from metachron.interrupts import signals_caught
 from metachron.io import frame_log_path_for, read_checkpoint, read_frames
 from metachron.model import ArrayModel
 from metachron.observers import (
@@ -260,23 +260,18 @@ def _stop_on_signals(run: RunContext, enabled: bool) -> Iterator[None]:
     at its next observation, where the state is consistent) instead of killing the process.
 
     Only in the main thread (the only one that may install signal handlers); the previous
-    handlers are restored on exit, so a second Ctrl-C after the loop acts as usual.
+    handlers are restored on exit, so a second Ctrl-C after the loop acts as usual
+    (:func:`metachron.interrupts.signals_caught`).
     """
-    if not enabled or threading.current_thread() is not threading.main_thread():
+    if not enabled:
         yield
         return
 
     def stop(signum: int, frame: object) -> None:
         run.interrupted = signum
 
-    # a signal the process ignores (a pool worker's SIGINT, a background job's) stays ignored
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)
-                if signal.getsignal(s) not in (signal.SIG_IGN, None)}
-    try:
+    with signals_caught(stop):  # an ignored signal stays ignored (a pool worker's SIGINT)
         yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
 
 
 def simulate(
