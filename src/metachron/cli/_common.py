@@ -205,6 +205,19 @@ def lattice_from_args(args: argparse.Namespace, n_flagella: Any) -> Lattice | No
 
 #: Version of the ``--json`` output of every command (docs/guide/cli.md); a key that changes
 #: meaning or goes away raises it.
+#: Figure files that ``stability --plot`` and ``twisted --plot`` write, by suffix.
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def figure_format(flag: str, path: Path) -> str:
+    """The format (``png``, ...) of figure file ``path``; refuses another suffix, naming
+    ``flag`` (before any work, so that a long computation does not end in a traceback)."""
+    suffix = path.suffix.lower()
+    if suffix not in FIGURE_SUFFIXES:
+        raise ParameterError(flag, str(path), f"a file name ending in {', '.join(FIGURE_SUFFIXES)}")
+    return suffix[1:]
+
+
 JSON_FORMAT_VERSION = 1
 
 

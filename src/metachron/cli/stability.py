@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -13,12 +12,13 @@ from typing import TYPE_CHECKING, Any
 
 from metachron.cli._common import (
     add_lattice_arguments,
+    figure_format,
     lattice_from_args,
     output_file,
     print_json,
 )
 from metachron.errors import ParameterError
-from metachron.io import check_distinct, check_writable
+from metachron.io import atomic_path, check_distinct, check_writable
 from metachron.params import MAX_FLAGELLA
 
 if TYPE_CHECKING:
@@ -44,8 +44,6 @@ max Re lambda over the Bloch waves (k1, k2) != (0, 0), and "stable_wave_vectors"
 none is (the analysis is still printed, with "stable_winding_numbers": [] or
 "stable_wave_vectors": []); 2 for bad input."""
 #: Image formats --plot writes.
-PLOT_FORMATS = (".png", ".pdf", ".svg")
-
 #: One-line summary in ``metachron --help``.
 HELP = "linear stability of twisted (metachronal-wave) states"
 
@@ -149,13 +147,12 @@ def _save_plot(res: StabilityAnalysis, path: Path) -> None:
     from metachron.plotting.theory import plot_growth_rates
 
     fig = plot_growth_rates(res)
-    tmp = path.with_name(f".{path.name}.tmp")
     try:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise ParameterError("--plot", str(path), f"cannot write: {exc.strerror}") from exc
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=figure_format("--plot", path), dpi=120)
+    except OSError as exc:  # atomic_path names the file; the reason is its cause's
+        reason = exc.__cause__ if isinstance(exc.__cause__, OSError) else exc
+        raise ParameterError("--plot", str(path), f"cannot write: {reason.strerror}") from exc
 
 
 def _carpet_table(res: CarpetStability) -> str:
@@ -212,9 +209,7 @@ def run(args: argparse.Namespace) -> int:
     if not 2 <= args.n_flagella <= MAX_FLAGELLA:
         raise ParameterError("--n-flagella", args.n_flagella, f"must be in [2, {MAX_FLAGELLA}]")
     if args.plot is not None:
-        if args.plot.suffix.lower() not in PLOT_FORMATS:
-            raise ParameterError("--plot", str(args.plot),
-                                 f"a file name ending in {', '.join(PLOT_FORMATS)}")
+        figure_format("--plot", args.plot)
         check_distinct("--plot", args.plot, None if args.gamma == "sinusoidal" else args.gamma)
         check_writable(args.plot)
     gamma = gamma_from_args(args)

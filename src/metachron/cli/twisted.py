@@ -19,7 +19,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from metachron.cli._common import plain_text
+from metachron.cli._common import figure_format, plain_text
 from metachron.errors import ParameterError
 
 #: One-line summary in ``metachron --help``.
@@ -188,13 +188,13 @@ def _branches(args: argparse.Namespace, windings: list[int], eps: list[float],
 
 def _plot(windings: list[int], eps: Any, omega: Any, stable: Any, n_flagella: int,
           path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    from metachron.io import atomic_path
+
+    fig = Figure(figsize=(6, 4))  # no pyplot: no global figure or backend is touched
+    ax = fig.add_subplot()
     for i, n in enumerate(windings):
         line = ax.plot(eps, omega[i], ":", lw=1)[0]
         solid = np.where(stable[i], omega[i], np.nan)
@@ -204,10 +204,8 @@ def _plot(windings: list[int], eps: Any, omega: Any, stable: Any, n_flagella: in
     ax.set_title(f"twisted states, ring of N_c = {n_flagella} (solid: stable)")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
-    tmp.replace(path)
-    plt.close(fig)
+    with atomic_path(path) as tmp:  # removed if the write fails; never a partial figure
+        fig.savefig(tmp, format=figure_format("--plot", path), dpi=120)
 
 
 def _command(args: argparse.Namespace) -> str:
@@ -231,6 +229,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None and single:
         raise ParameterError("--plot", str(args.plot), "only with a branch (--winding A:B or "
                              "--eps A:B:STEPS)")
+    if args.plot is not None:
+        figure_format("--plot", args.plot)
     for path in (args.out, args.plot):
         if path is not None:
             check_writable(path)

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
 from metachron.errors import ParameterError
+from metachron.io import atomic_path
 from metachron.lattice import Lattice
 from metachron.observables.carpet import Defect, find_defects
 from metachron.types import FloatArray
@@ -150,7 +151,9 @@ def save_phase_field(path: str | Path, theta: ArrayLike, lattice: Lattice, *,
                      width: float = 5.0, height: float = 4.0, dpi: int = 100) -> Path:
     """Write the snapshot as an image (format from the suffix); returns the path."""
     out = Path(path)
-    phase_field_figure(theta, lattice, width=width, height=height).savefig(out, dpi=dpi)
+    fig = phase_field_figure(theta, lattice, width=width, height=height)
+    with atomic_path(out) as tmp:  # format from the final name: the temporary one ends .tmp
+        fig.savefig(tmp, format=out.suffix.lstrip(".").lower() or "png", dpi=dpi)
     return out
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from metachron.io import atomic_path
 from metachron.phase.coupling_function import CouplingFunction
 from metachron.phase.reduction import PhaseReduction
 
@@ -91,6 +92,7 @@ def save_reduction_plots(red: PhaseReduction, directory: str | Path) -> list[Pat
         ("gamma.png", plot_gamma(red)),
     ):
         path = out / name
-        fig.savefig(path, dpi=110)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
         paths.append(path)
     return paths
