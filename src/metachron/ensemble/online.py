@@ -215,7 +215,7 @@ class OnlineAnalysis(Observer):
             self.analyze(run)
 
     def finish(self, run: RunContext) -> None:
-        self.last_state = np.array(run.stepper.h)
+        self.last_state = run.stepper.h  # a new array (Stepper.h)
 
     # -- analysis -----------------------------------------------------------------------
 

@@ -121,7 +121,7 @@ class CarpetOnlineAnalysis(Observer):
             self.analyze(run)
 
     def finish(self, run: RunContext) -> None:
-        self.last_state = np.array(run.stepper.h)
+        self.last_state = run.stepper.h  # a new array (Stepper.h)
 
     def current_omega(self) -> float | None:
         """``omega`` of the last ``buffer_time`` of frames (:func:`refined_omega`)."""

@@ -78,10 +78,10 @@ class FlowMap:
             stepper.advance(self.steps)
             result: FloatArray = stepper.h
             return result
-        frames = [stepper.h.copy()]
+        frames = [stepper.h]
         for _ in range(self.steps):
             stepper.advance(1)
-            frames.append(stepper.h.copy())
+            frames.append(stepper.h)
         return np.asarray(frames)
 
     def velocity(self, h: FloatArray) -> FloatArray:
