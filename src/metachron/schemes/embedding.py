@@ -45,6 +45,7 @@ from metachron.schemes.kernels import (
     inverse_modes,
     sbdf2_physical_advance,
 )
+from metachron.schemes.sbdf3_kernels import SBDF3_A, SBDF3_B, sbdf3_physical_advance
 from metachron.types import FloatArray
 
 IntArray = NDArray[np.int64]
@@ -124,7 +125,7 @@ class RingEmbedding:
         """Factorise the ring's mode systems and form the capacitance correction ``T``.
 
         ``linear`` is ``L`` (``n x n``), ``a`` and ``b`` the scheme's coefficients (SBDF2:
-        ``a = 3``, ``b = 2 dt``).
+        ``a = 3``, ``b = 2 dt``; SBDF3: ``a = 11``, ``b = 6 dt``).
         """
         if bc == "open" and not 0.0 <= eps <= MAX_EPS:
             raise ValueError(f"ring embedding of a chain needs 0 <= eps <= {MAX_EPS}, got {eps}")
@@ -225,10 +226,13 @@ MIN_RING_CORRECTED = 200
 
 #: Names of the physical state arrays of :class:`PhysicalSBDF2` (its checkpoint keys).
 STATE_KEYS = ("h", "h_prev", "cubic_prev")
+#: Names of the physical state arrays of :class:`PhysicalSBDF3` (its checkpoint keys).
+SBDF3_STATE_KEYS = ("h", "h_prev", "h_prev2", "cubic_prev", "cubic_prev2")
 
 
 def applies(model: ArrayModel) -> bool:
-    """Whether SBDF2 on ``model`` runs as :class:`PhysicalSBDF2`: a nearest-neighbour array
+    """Whether SBDF2 (SBDF3) on ``model`` runs as :class:`PhysicalSBDF2`
+    (:class:`PhysicalSBDF3`): a nearest-neighbour array
     (Hartley or sine basis, coupling range 1) that is a chain of at least :data:`MIN_CHAIN`
     flagella with ``eps <= MAX_EPS``, or a ring of at least :data:`MIN_RING` flagella if its
     length is 7-smooth and :data:`MIN_RING_CORRECTED` otherwise.
@@ -245,22 +249,26 @@ def applies(model: ArrayModel) -> bool:
                                                          else MIN_RING_CORRECTED)
 
 
-class PhysicalSBDF2:
-    """SBDF2 in physical space, each implicit solve done inside a ring (:class:`RingEmbedding`).
+class PhysicalState:
+    """A physical state held flagella-last by key, stepped inside a ring (:class:`RingEmbedding`).
 
-    Holds ``h^n``, ``h^{n-1}`` and the cubic term ``N^{n-1}`` (:data:`STATE_KEYS`), each of
-    the state's shape ``(..., N_c, n)``, and advances them with the compiled
-    :func:`metachron.schemes.kernels.sbdf2_physical_advance`, whatever the chunking the same
-    arithmetic step after step.
+    Holds the arrays named by :attr:`keys` (its checkpoint keys, the first ``h^n``), each of
+    the state's shape ``(..., N_c, n)``, stored as ``(S, n, N_c)`` so that every stencil and
+    substitution runs along contiguous flagella; a subclass builds :attr:`embedding` and
+    advances the arrays with its compiled kernel.
     """
 
+    #: Names of the state arrays (the checkpoint keys); the first is ``h^n``.
+    keys: tuple[str, ...] = ()
+    #: The key of ``h^n``, the first of every physical state's (and of no modal state's).
+    state_key = "h"
     #: The read-only view of ``h^n`` that :meth:`flagella_last` hands out.
     _view: FloatArray | None = None
 
-    def __init__(self, model: ArrayModel, dt: float) -> None:
+    def __init__(self, model: ArrayModel, dt: float, a: float, b: float) -> None:
         params = model.params
         self.embedding = ring_embedding(params.n_flagella, params.bc, model.linear, params.eps,
-                                        SBDF2_A, SBDF2_B * dt)
+                                        a, b)
         self.eps = float(params.eps)
         self.dt = float(dt)
         self.inv_dx2 = 1.0 / model.grid.dx**2
@@ -278,12 +286,11 @@ class PhysicalSBDF2:
         self._view = None
 
     def set(self, arrays: dict[str, FloatArray]) -> None:
-        """Set the state from :data:`STATE_KEYS` arrays of one shape ``(..., N_c, n)``
-        (copied)."""
-        self.shape = np.shape(arrays[STATE_KEYS[0]])
+        """Set the state from :attr:`keys` arrays of one shape ``(..., N_c, n)`` (copied)."""
+        self.shape = np.shape(arrays[self.state_key])
         self._arrays = {}  # one at a time, so that a large state is not held twice over
         self._view = None
-        for key in STATE_KEYS:
+        for key in self.keys:
             value = np.asarray(arrays[key], dtype=float).reshape(-1, *self.shape[-2:])
             self._arrays[key] = np.array(value.transpose(0, 2, 1), order="C")  # a copy
 
@@ -293,12 +300,12 @@ class PhysicalSBDF2:
 
     def get(self) -> dict[str, FloatArray]:
         """Copies of the state arrays, in the state's shape."""
-        return {key: self._physical(key) for key in STATE_KEYS}
+        return {key: self._physical(key) for key in self.keys}
 
     @property
     def h(self) -> FloatArray:
         """A copy of ``h^n``."""
-        return self._physical("h")
+        return self._physical(self.state_key)
 
     def flagella_last(self) -> FloatArray | None:
         """``h^n`` of an unbatched state in its own layout, shape ``(n, N_c)``: a read-only
@@ -306,7 +313,7 @@ class PhysicalSBDF2:
         next changes; None for a batch."""
         if len(self.shape) != 2:
             return None
-        h = self._arrays["h"]
+        h = self._arrays[self.state_key]
         view = self._view
         if view is None or view.base is not h:
             view = h[0]
@@ -319,9 +326,51 @@ class PhysicalSBDF2:
         return all(bool(np.isfinite(v).all()) for v in self._arrays.values())
 
     def advance(self, n_steps: int) -> None:
+        """Advance the state by ``n_steps`` steps of the scheme."""
+        raise NotImplementedError
+
+
+class PhysicalSBDF2(PhysicalState):
+    """SBDF2 in physical space, each implicit solve done inside a ring (:class:`RingEmbedding`).
+
+    Holds ``h^n``, ``h^{n-1}`` and the cubic term ``N^{n-1}`` (:data:`STATE_KEYS`), each of
+    the state's shape ``(..., N_c, n)``, and advances them with the compiled
+    :func:`metachron.schemes.kernels.sbdf2_physical_advance`, whatever the chunking the same
+    arithmetic step after step.
+    """
+
+    keys = STATE_KEYS
+
+    def __init__(self, model: ArrayModel, dt: float) -> None:
+        super().__init__(model, dt, SBDF2_A, SBDF2_B * dt)
+
+    def advance(self, n_steps: int) -> None:
         """Advance the state by ``n_steps`` SBDF2 steps."""
         emb = self.embedding
         a = self._arrays
         sbdf2_physical_advance(a["h"], a["h_prev"], a["cubic_prev"], self.eps, emb.periodic,
                                emb.ring, emb.bands_t, emb.cas_cut, emb.correction, self.dt,
                                self.inv_dx2, n_steps)
+
+
+class PhysicalSBDF3(PhysicalState):
+    """SBDF3 in physical space, each implicit solve done inside a ring (:class:`RingEmbedding`
+    with ``a = 11``, ``b = 6 dt``).
+
+    Holds ``h^n, h^{n-1}, h^{n-2}`` and the cubic terms ``N^{n-1}, N^{n-2}``
+    (:data:`SBDF3_STATE_KEYS`), advanced by the compiled
+    :func:`metachron.schemes.sbdf3_kernels.sbdf3_physical_advance`.
+    """
+
+    keys = SBDF3_STATE_KEYS
+
+    def __init__(self, model: ArrayModel, dt: float) -> None:
+        super().__init__(model, dt, SBDF3_A, SBDF3_B * dt)
+
+    def advance(self, n_steps: int) -> None:
+        """Advance the state by ``n_steps`` SBDF3 steps."""
+        emb = self.embedding
+        a = self._arrays
+        sbdf3_physical_advance(a["h"], a["h_prev"], a["h_prev2"], a["cubic_prev"],
+                               a["cubic_prev2"], self.eps, emb.periodic, emb.ring, emb.bands_t,
+                               emb.cas_cut, emb.correction, self.dt, self.inv_dx2, n_steps)

@@ -19,7 +19,7 @@ from metachron.model import ArrayModel
 from metachron.noise import NoiseSource, stream_key
 from metachron.schemes import embedding, torus
 from metachron.schemes.base import Stepper, register
-from metachron.schemes.embedding import PhysicalSBDF2
+from metachron.schemes.embedding import PhysicalSBDF2, PhysicalSBDF3, PhysicalState
 from metachron.schemes.kernels import (
     SBDF2_A,
     SBDF2_B,
@@ -29,6 +29,7 @@ from metachron.schemes.kernels import (
     sbdf2_advance,
     sbdf2_rhs,
 )
+from metachron.schemes.sbdf3_kernels import SBDF3_A, SBDF3_B, sbdf3_advance, sbdf3_rhs
 from metachron.schemes.torus import PhysicalTorusSBDF2
 from metachron.types import FloatArray
 
@@ -191,7 +192,145 @@ class IMEXEuler(_IMEXStepper):
         self.u = self._solver.apply(self.u + self.dt * self._gains * n_hat)
 
 
-class _TwoStep(_IMEXStepper):
+class _PathsStepper(_IMEXStepper):
+    """Base of SBDF2 and SBDF3: the state in the mode basis, or on a physical path.
+
+    In the mode basis the state ``u`` is :attr:`_u`, and after a fused :meth:`advance` the
+    kernel's physical frame ``h`` of it is kept (:attr:`_frame`, valid while
+    :attr:`_frame_valid`), so that :attr:`h` and :meth:`physical_view` cost no transform. On
+    a physical path (:attr:`_ring`, a :class:`metachron.schemes.embedding.PhysicalState` or
+    a carpet's torus) the state is the path's, once it is started (after the start-up steps).
+    """
+
+    #: The fused kernel's arguments for the current state arrays (the subclass's own tuple).
+    _fused: tuple[object, ...] | None
+
+    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+        self._ring: PhysicalState | None = None
+        #: ``h`` of the modal state as the fused kernel left it (see :attr:`h`); valid only
+        #: while ``_frame_valid``.
+        self._frame: FloatArray | None = None
+        self._frame_view: FloatArray | None = None  # a read-only view of it
+        self._frame_valid = False
+        self._fused = None
+        super().__init__(model, dt, h0)
+        basis = model.basis
+        #: Whether the step is the paper's (the fused kernels and the embedded ring know only
+        #: the paper's terms).
+        self._paper = not model.params.extended
+        self._transform = (
+            (basis.transform_code, *basis.transform_matrices)
+            if isinstance(basis, MatrixBasis) and self._paper else None
+        )
+
+    def _started_ring(self) -> PhysicalState | None:
+        """The physical path, once it holds the state (after the start-up steps)."""
+        ring = self._ring
+        return ring if ring is not None and ring.started else None
+
+    @property
+    def u(self) -> FloatArray:
+        """Modal state ``u = P h`` (computed from ``h`` on the physical path).
+
+        In the mode basis this is the live state array: a caller may write to it, so reading
+        it drops the physical frame the fused kernel left (:attr:`h` then transforms ``u``).
+        """
+        if self._started_ring() is not None:
+            return self.model.basis.to_modes(self.h)
+        self._frame_valid = False
+        return self._u
+
+    @u.setter
+    def u(self, value: FloatArray) -> None:
+        if self._ring is not None:
+            self._ring.clear()
+        self._frame_valid = False
+        self._fused = None  # (the next advance would find it stale; dropped here)
+        self._u = value
+
+    @property
+    def h(self) -> FloatArray:
+        """Current physical state ``h = P^{-1} u``, an array the caller may keep.
+
+        After :meth:`advance` in the mode basis, a copy of the ``h`` that the fused kernel
+        computed from the final ``u`` (the same transform, so bit for bit
+        :meth:`~metachron.coupling.ModeBasis.from_modes` of :attr:`u`); otherwise the
+        transform of ``u``, or the physical path's state.
+        """
+        if (ring := self._started_ring()) is not None:
+            return ring.h
+        if self._frame_valid and self._frame is not None:
+            return self._frame.copy()
+        return self.model.basis.from_modes(self._u)
+
+    def physical_view(self) -> tuple[FloatArray, bool]:
+        """:attr:`h` without its copy: on the physical paths a read-only view of their
+        flagella-last ``h^n`` (an unbatched state), after :meth:`advance` in the mode basis
+        one of the fused kernel's frame
+        (:meth:`metachron.schemes.base.Stepper.physical_view`)."""
+        if (ring := self._started_ring()) is not None:
+            view = ring.flagella_last()
+            return (view, True) if view is not None else (ring.h, False)
+        if self._frame_valid and self._frame_view is not None:
+            return self._frame_view, False
+        return self.h, False
+
+    def _kernel_frame(self, shape: tuple[int, ...]) -> FloatArray:
+        """The frame the fused kernel writes, of the state's ``shape`` (made anew, and marked
+        not valid, when the shape changes)."""
+        if self._frame is None or self._frame.shape != shape:
+            self._frame, self._frame_valid = np.empty(shape), False
+            self._frame_view = self._frame.view()
+            self._frame_view.flags.writeable = False
+        return self._frame
+
+    def _drop_modal(self) -> None:
+        """Free the modal state once the physical path holds the state."""
+        self._u = np.empty((*self._u.shape[:-1], 0))
+        self._frame, self._frame_view, self._frame_valid = None, None, False
+        self._fused = None
+
+    def advance(self, n_steps: int) -> None:
+        """The start-up steps by :meth:`step`, then the rest on the physical path, or by the
+        fused kernel (:meth:`_fused_advance`) where the basis has a matrix transform and the
+        terms are the paper's, else step by step."""
+        while n_steps > 0 and not self._started_up() and self._started_ring() is None:
+            self.step()
+            n_steps -= 1
+        if n_steps <= 0:
+            return
+        if self._ring is not None:
+            self._ring.advance(n_steps)
+        elif self._transform is None:
+            super().advance(n_steps)
+        else:
+            self._fused_advance(n_steps)
+
+    def _started_up(self) -> bool:
+        """Whether the start-up steps are done (in the mode basis)."""
+        raise NotImplementedError
+
+    def _fused_advance(self, n_steps: int) -> None:
+        """``n_steps`` steps of the fused compiled kernel in the mode basis."""
+        raise NotImplementedError
+
+    def _set_physical_state(self, state: dict[str, FloatArray]) -> bool:
+        """Set a checkpoint of the physical path (keyed ``h``, ...: :attr:`PhysicalState.keys`);
+        False for a modal one (keyed ``u``, ...), which the subclass sets."""
+        if PhysicalState.state_key not in state:
+            return False
+        if self._ring is None:
+            raise ValueError("the state is of the embedded path, which this run does not use")
+        self._ring.set(state)
+        return True
+
+    def is_finite(self) -> bool:
+        if (ring := self._started_ring()) is not None:
+            return ring.is_finite()
+        return bool(np.isfinite(self._u).all())  # reads the state without handing it out
+
+
+class _TwoStep(_PathsStepper):
     """A two-step IMEX scheme started by one IMEX-Euler step."""
 
     def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
@@ -280,26 +419,14 @@ class SBDF2(_TwoStep):
     reference: ClassVar[str] = "Ascher, Ruuth & Wetton, SIAM J. Numer. Anal. 32, 797 (1995)"
     stochastic: ClassVar[bool] = True
 
+    #: The fused kernel's arguments for the current state arrays (:meth:`_fused_arguments`).
+    _fused: _FusedCall | None
+
     def __init__(
         self, model: ArrayModel, dt: float, h0: FloatArray, *, embed: bool = True
     ) -> None:
-        self._ring: PhysicalSBDF2 | None = None
-        #: ``h`` of the modal state as the fused kernel left it (see :attr:`h`); valid only
-        #: while ``_frame_valid``.
-        self._frame: FloatArray | None = None
-        self._frame_view: FloatArray | None = None  # a read-only view of it
-        self._frame_valid = False
-        #: The fused kernel's arguments for the current state arrays (:meth:`_fused_arguments`).
-        self._fused: _FusedCall | None = None
         super().__init__(model, dt, h0)
-        basis = model.basis
-        # the fused kernels and the embedded ring know only the paper's terms
-        paper = not model.params.extended
-        self._transform = (
-            (basis.transform_code, *basis.transform_matrices)
-            if isinstance(basis, MatrixBasis) and paper else None
-        )
-        if embed and paper and embedding.applies(model):
+        if embed and self._paper and embedding.applies(model):
             self._ring = PhysicalSBDF2(model, self.dt)
         elif embed and torus.applies(model):  # a periodic carpet: its 2D Hartley solve
             self._ring = PhysicalTorusSBDF2(model, self.dt, self._noise)
@@ -308,58 +435,6 @@ class SBDF2(_TwoStep):
             model, SBDF2_A, SBDF2_B * self.dt)
 
     # -- the state: modal, or physical on the embedded path ----------------------------
-    def _started_ring(self) -> PhysicalSBDF2 | None:
-        """The embedded path, once it holds the state (after the start-up step)."""
-        ring = self._ring
-        return ring if ring is not None and ring.started else None
-
-    @property
-    def u(self) -> FloatArray:
-        """Modal state ``u = P h`` (computed from ``h`` on the embedded path).
-
-        In the mode basis this is the live state array: a caller may write to it, so reading
-        it drops the physical frame the fused kernel left (:attr:`h` then transforms ``u``).
-        """
-        if self._started_ring() is not None:
-            return self.model.basis.to_modes(self.h)
-        self._frame_valid = False
-        return self._u
-
-    @u.setter
-    def u(self, value: FloatArray) -> None:
-        if self._ring is not None:
-            self._ring.clear()
-        self._frame_valid = False
-        self._fused = None  # (the next advance would find it stale; dropped here)
-        self._u = value
-
-    @property
-    def h(self) -> FloatArray:
-        """Current physical state ``h = P^{-1} u``, an array the caller may keep.
-
-        After :meth:`advance` in the mode basis, a copy of the ``h`` that the fused kernel
-        computed from the final ``u`` (the same transform, so bit for bit
-        :meth:`~metachron.coupling.ModeBasis.from_modes` of :attr:`u`); otherwise the
-        transform of ``u``, or the embedded path's state.
-        """
-        if (ring := self._started_ring()) is not None:
-            return ring.h
-        if self._frame_valid and self._frame is not None:
-            return self._frame.copy()
-        return self.model.basis.from_modes(self._u)
-
-    def physical_view(self) -> tuple[FloatArray, bool]:
-        """:attr:`h` without its copy: on the physical paths a read-only view of their
-        flagella-last ``h^n`` (an unbatched state), after :meth:`advance` in the mode basis
-        one of the fused kernel's frame
-        (:meth:`metachron.schemes.base.Stepper.physical_view`)."""
-        if (ring := self._started_ring()) is not None:
-            view = ring.flagella_last()
-            return (view, True) if view is not None else (ring.h, False)
-        if self._frame_valid and self._frame_view is not None:
-            return self._frame_view, False
-        return self.h, False
-
     def _enter_physical(self) -> None:
         """Hand the modal state after the start-up step to the embedded path."""
         assert self._ring is not None
@@ -372,9 +447,7 @@ class SBDF2(_TwoStep):
             self._ring.noise_step = self.noise_step
         # the modal state and start-up factors are not used on the embedded path: freed
         self.u_prev = self.n_prev = self._start = None
-        self._u = np.empty((*self._u.shape[:-1], 0))
-        self._frame, self._frame_view, self._frame_valid = None, None, False
-        self._fused = None
+        self._drop_modal()
 
     def get_state(self) -> dict[str, FloatArray]:
         if (ring := self._started_ring()) is not None:
@@ -382,20 +455,11 @@ class SBDF2(_TwoStep):
         return super().get_state()
 
     def set_state(self, state: dict[str, FloatArray]) -> None:
-        if embedding.STATE_KEYS[0] in state:
-            if self._ring is None:
-                raise ValueError("the state is of the embedded path, which this run "
-                                 "does not use")
-            self._ring.set(state)
+        if self._set_physical_state(state):
             return
         super().set_state(state)
         if self._ring is not None and self.u_prev is not None:
             self._enter_physical()
-
-    def is_finite(self) -> bool:
-        if (ring := self._started_ring()) is not None:
-            return ring.is_finite()
-        return bool(np.isfinite(self._u).all())  # reads the state without handing it out
 
     # -- stepping --------------------------------------------------------------------------
     def _two_step(self, n_hat: FloatArray, u_prev: FloatArray, n_prev: FloatArray) -> FloatArray:
@@ -438,17 +502,12 @@ class SBDF2(_TwoStep):
         (start-up) step. The kernel leaves ``h`` of the final state in :attr:`h`'s frame,
         where the next call starts from it (one transform per step, as before).
         """
-        if n_steps > 0 and self.u_prev is None and self._started_ring() is None:
-            self.step()
-            n_steps -= 1
-        if n_steps <= 0:
-            return
-        if self._ring is not None:
-            self._ring.advance(n_steps)
-            return
-        if self._transform is None:
-            super().advance(n_steps)
-            return
+        super().advance(n_steps)
+
+    def _started_up(self) -> bool:
+        return self.u_prev is not None
+
+    def _fused_advance(self, n_steps: int) -> None:
         call = self._fused
         if call is None or not (call.u is self._u and call.u_prev is self.u_prev
                                 and call.n_prev is self.n_prev):
@@ -473,10 +532,7 @@ class SBDF2(_TwoStep):
         u = np.ascontiguousarray(self._u.reshape(-1, *shape[-2:]))
         u_prev = np.ascontiguousarray(self.u_prev.reshape(u.shape))
         n_prev = np.ascontiguousarray(self.n_prev.reshape(u.shape))
-        if self._frame is None or self._frame.shape != shape:
-            self._frame, self._frame_valid = np.empty(shape), False
-            self._frame_view = self._frame.view()
-            self._frame_view.flags.writeable = False
+        frame = self._kernel_frame(shape)
         self._u, self.u_prev, self.n_prev = (
             u.reshape(shape),
             u_prev.reshape(shape),
@@ -485,19 +541,52 @@ class SBDF2(_TwoStep):
         fixed = (*self._transform, self._solver.bands_t, self.model.gains, self.dt,
                  1.0 / self.model.grid.dx**2)
         self._fused = _FusedCall(self._u, self.u_prev, self.n_prev, u, u_prev, n_prev, fixed,
-                                 self._frame.reshape(u.shape))
+                                 frame.reshape(u.shape))
         return self._fused
 
 
+#: The five modal arrays of SBDF3 after its start-up (:meth:`SBDF3._modal_arrays`).
+_Five = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+class _FusedCall3(NamedTuple):
+    """What :meth:`SBDF3.advance` keeps between calls for the current state arrays."""
+
+    #: ``u, u_hist[0], u_hist[1], n_hist[0], n_hist[1]`` themselves, to tell that they are
+    #: still the state.
+    state: _Five
+    #: Their ``(S, K, n)`` views, which the kernel advances in place.
+    kernel: _Five
+    #: The kernel's fixed arguments: transform, factors, gains, ``dt``, ``1/dx^2``.
+    fixed: tuple[int, FloatArray, FloatArray, FloatArray, FloatArray, float, float]
+    #: The frame's ``(S, K, n)`` view.
+    frame: FloatArray
+
+
 @register("sbdf3")
-class SBDF3(_IMEXStepper):
-    """Third-order semi-implicit BDF, for cross-checks of SBDF2.
+class SBDF3(_PathsStepper):
+    """Third-order semi-implicit BDF: fewer steps than SBDF2 at equal or better accuracy.
 
     ``(11 u^{n+1} - 18 u^n + 9 u^{n-1} - 2 u^{n-2}) / (6 dt)
-    = g L u^{n+1} + g (3 N^n - 3 N^{n-1} + N^{n-2})``, started by one IMEX-Euler and one
-    SBDF2 step. (Crank-Nicolson/Adams-Bashforth was tried and rejected: CN barely damps the
-    stiff bending modes, and with the explicit cubic term it blows up in saturated beating at
-    every dt down to 5e-4.)
+    = g L u^{n+1} + g (3 N^n - 3 N^{n-1} + N^{n-2})``, started by two steps of
+    :attr:`startup_substeps` SBDF2 sub-steps each. (Crank-Nicolson/Adams-Bashforth was tried
+    and rejected: CN barely damps the stiff bending modes, and with the explicit cubic term it
+    blows up in saturated beating at every dt down to 5e-4.)
+
+    After the start-up, :meth:`advance` runs as SBDF2's does: in the mode basis one compiled
+    loop (:func:`metachron.schemes.sbdf3_kernels.sbdf3_advance`, bit-identical to
+    :meth:`step`) where the basis has a matrix transform; on a large nearest-neighbour array
+    (:func:`metachron.schemes.embedding.applies`) in physical space, each solve inside a ring
+    (:class:`metachron.schemes.embedding.PhysicalSBDF3`), whose state ``h, h_prev, h_prev2,
+    cubic_prev, cubic_prev2`` is then also the checkpoint's. Frequency disorder, a tilt and
+    carpets keep the step-by-step path.
+
+    Parameters
+    ----------
+    model, dt, h0
+        As for :class:`~metachron.schemes.base.Stepper`.
+    embed
+        Allow the physical path (``False`` keeps every step in the mode basis).
     """
 
     order: ClassVar[int] = 3
@@ -506,6 +595,9 @@ class SBDF3(_IMEXStepper):
 
     #: Fewest SBDF2 sub-steps per start-up step.
     min_startup_substeps: ClassVar[int] = 8
+
+    #: The fused kernel's arguments for the current state arrays (:meth:`_fused_arguments`).
+    _fused: _FusedCall3 | None
 
     @property
     def startup_substeps(self) -> int:
@@ -517,13 +609,58 @@ class SBDF3(_IMEXStepper):
         """
         return max(self.min_startup_substeps, math.ceil(self.dt**-0.5))
 
-    def __init__(self, model: ArrayModel, dt: float, h0: FloatArray) -> None:
+    def __init__(
+        self, model: ArrayModel, dt: float, h0: FloatArray, *, embed: bool = True
+    ) -> None:
         super().__init__(model, dt, h0)
-        self._solver = _ModalSolver(model, 11.0, 6.0 * self.dt)
         self.u_hist: list[FloatArray] = []  # u^{n-1}, u^{n-2}
         self.n_hist: list[FloatArray] = []  # N^{n-1}, N^{n-2}
         self._sub: SBDF2 | None = None
+        if embed and self._paper and embedding.applies(model):
+            self._ring = PhysicalSBDF3(model, self.dt)
+        # the mode-basis factors, which the physical path never uses
+        self._solver = None if self._ring is not None else _ModalSolver(
+            model, SBDF3_A, SBDF3_B * self.dt)
 
+    # -- the state: modal, or physical on the embedded path ----------------------------
+    def _enter_physical(self) -> None:
+        """Hand the modal state after the two start-up steps to the embedded path."""
+        assert self._ring is not None
+        basis = self.model.basis
+        arrays = (self._u, *self.u_hist, *self.n_hist)
+        self._ring.set({key: basis.from_modes(a)
+                        for key, a in zip(embedding.SBDF3_STATE_KEYS, arrays, strict=True)})
+        self.u_hist, self.n_hist = [], []
+        self._drop_modal()
+
+    def get_state(self) -> dict[str, FloatArray]:
+        if (ring := self._started_ring()) is not None:
+            return ring.get()
+        state = super().get_state()
+        for i, (uh, nh) in enumerate(zip(self.u_hist, self.n_hist, strict=True)):
+            state[f"u_hist{i}"] = uh.copy()
+            state[f"n_hist{i}"] = nh.copy()
+        if self._sub is not None:
+            state.update({f"sub.{k}": v for k, v in self._sub.get_state().items()})
+        return state
+
+    def set_state(self, state: dict[str, FloatArray]) -> None:
+        if self._set_physical_state(state):
+            self.u_hist, self.n_hist, self._sub = [], [], None
+            return
+        super().set_state(state)
+        count = sum(1 for k in state if k.startswith("u_hist"))
+        self.u_hist = [np.array(state[f"u_hist{i}"], dtype=float) for i in range(count)]
+        self.n_hist = [np.array(state[f"n_hist{i}"], dtype=float) for i in range(count)]
+        self._sub = None
+        if "sub.u" in state:
+            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
+                              embed=False)
+            self._sub.set_state({k[4:]: v for k, v in state.items() if k.startswith("sub.")})
+        if self._ring is not None and len(self.u_hist) == 2:
+            self._enter_physical()
+
+    # -- stepping --------------------------------------------------------------------------
     def _start_up_step(self) -> None:
         """One of the first two steps: ``startup_substeps`` SBDF2 sub-steps."""
         if self._sub is None:
@@ -536,36 +673,71 @@ class SBDF3(_IMEXStepper):
         self.u = self._sub.u.copy()
         if len(self.u_hist) == 2:
             self._sub = None
+            if self._ring is not None:
+                self._enter_physical()
 
     def step(self) -> None:
+        if (ring := self._started_ring()) is not None:
+            ring.advance(1)
+            return
         if len(self.u_hist) < 2:
             self._start_up_step()
             return
-        g_dt = self.dt * self._gains
+        assert self._solver is not None  # the embedded path never steps in the mode basis
         n_hat = self.model.modal_nonlinear(self.u)
-        u, uh, nh = self.u, self.u_hist, self.n_hist
-        rhs = 18.0 * u - 9.0 * uh[0] + 2.0 * uh[1]
-        rhs += 6.0 * g_dt * (3.0 * n_hat - 3.0 * nh[0] + nh[1])
-        self.u_hist = [u, uh[0]]
-        self.n_hist = [n_hat, nh[0]]
-        self.u = self._solver.apply(rhs)
+        u, (u1, u2), (n1, n2) = self.u, self.u_hist, self.n_hist
+        shape = u.shape
+        f = [np.ascontiguousarray(a.reshape(-1, *shape[-2:])) for a in (u, u1, u2, n_hat, n1, n2)]
+        rhs = np.empty_like(f[0])
+        sbdf3_rhs(f[0], f[1], f[2], f[3], f[4], f[5], self.model.gains, self.dt, rhs)
+        self.u_hist = [u, u1]
+        self.n_hist = [n_hat, n1]
+        self.u = self._solver.apply(rhs.reshape(shape))
 
-    def get_state(self) -> dict[str, FloatArray]:
-        state = super().get_state()
-        for i, (uh, nh) in enumerate(zip(self.u_hist, self.n_hist, strict=True)):
-            state[f"u_hist{i}"] = uh.copy()
-            state[f"n_hist{i}"] = nh.copy()
-        if self._sub is not None:
-            state.update({f"sub.{k}": v for k, v in self._sub.get_state().items()})
-        return state
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` steps, after the start-up steps (:meth:`step`) with the fused
+        compiled kernel in the mode basis or the embedded path's, as :meth:`SBDF2.advance`:
+        bit-identical to :meth:`step` in the mode basis, the frame ``h`` left for :attr:`h`."""
+        super().advance(n_steps)
 
-    def set_state(self, state: dict[str, FloatArray]) -> None:
-        super().set_state(state)
-        count = sum(1 for k in state if k.startswith("u_hist"))
-        self.u_hist = [np.array(state[f"u_hist{i}"], dtype=float) for i in range(count)]
-        self.n_hist = [np.array(state[f"n_hist{i}"], dtype=float) for i in range(count)]
-        self._sub = None
-        if "sub.u" in state:
-            self._sub = SBDF2(self.model, self.dt / self.startup_substeps, self.h,
-                              embed=False)
-            self._sub.set_state({k[4:]: v for k, v in state.items() if k.startswith("sub.")})
+    def _started_up(self) -> bool:
+        return len(self.u_hist) == 2
+
+    def _fused_advance(self, n_steps: int) -> None:
+        call = self._fused
+        if call is None or not all(a is b for a, b in zip(call.state, self._modal_arrays(),
+                                                          strict=True)):
+            call = self._fused_arguments()
+        u, u1, u2, n1, n2 = call.kernel
+        sbdf3_advance(u, u1, u2, n1, n2, *call.fixed, n_steps, call.frame, self._frame_valid)
+        self._frame_valid = True
+
+    def _modal_arrays(self) -> _Five:
+        """``u, u^{n-1}, u^{n-2}, N^{n-1}, N^{n-2}``: the modal state after the start-up."""
+        (u1, u2), (n1, n2) = self.u_hist, self.n_hist
+        return self._u, u1, u2, n1, n2
+
+    def _fused_arguments(self) -> _FusedCall3:
+        """The arguments of :func:`~metachron.schemes.sbdf3_kernels.sbdf3_advance` for the
+        state arrays as they are, kept in :attr:`_fused` until one of them is replaced (as
+        :meth:`SBDF2._fused_arguments`); an array that shares memory with another is copied,
+        as the kernel writes them in place."""
+        assert self._transform is not None
+        assert isinstance(self._solver, _ModalSolver)
+        shape = self._u.shape
+        kernel: list[FloatArray] = []
+        for a in self._modal_arrays():
+            flat = np.ascontiguousarray(a.reshape(-1, *shape[-2:]))
+            if any(np.may_share_memory(flat, b) for b in kernel):
+                flat = flat.copy()
+            kernel.append(flat)
+        frame = self._kernel_frame(shape)
+        k0, k1, k2, k3, k4 = kernel
+        state = (k0.reshape(shape), k1.reshape(shape), k2.reshape(shape), k3.reshape(shape),
+                 k4.reshape(shape))
+        self._u, self.u_hist, self.n_hist = state[0], [state[1], state[2]], [state[3], state[4]]
+        fixed = (*self._transform, self._solver.bands_t, self.model.gains, self.dt,
+                 1.0 / self.model.grid.dx**2)
+        self._fused = _FusedCall3(state, (k0, k1, k2, k3, k4), fixed,
+                                  frame.reshape(k0.shape))
+        return self._fused

@@ -221,6 +221,23 @@ def physical_rows(transform: int, first: FloatArray, second: FloatArray, u: Floa
         transform_rows(transform, first, second, u, h)
 
 
+@numba.njit(inline="always")
+def modal_explicit_term(transform: int, first: FloatArray, second: FloatArray, u: FloatArray,
+                        h: FloatArray, fresh: bool, inv_dx2: float, cubic: FloatArray,
+                        n_hat: FloatArray) -> None:
+    """``n_hat = P (h_xixi)^3`` of one modal state ``u`` (``(K, n)``) through its frame
+    ``h = P^{-1} u`` (:func:`physical_rows`), computed into ``h`` if ``fresh`` (else ``h``
+    holds it already): the mode-basis kernels' explicit term, as
+    :meth:`metachron.model.ArrayModel.modal_nonlinear` computes it."""
+    if fresh:
+        physical_rows(transform, first, second, u, h)
+    cubic_rows(h, inv_dx2, cubic)
+    if transform == DENSE:
+        np.dot(first, cubic, n_hat)
+    else:
+        transform_rows(transform, first, second, cubic, n_hat)
+
+
 @numba.njit(cache=True, nogil=True)
 def sbdf2_advance(
     u: FloatArray,
@@ -263,14 +280,8 @@ def sbdf2_advance(
     new_t = np.empty((n, K))
     for step in range(n_steps):
         for s in range(S):
-            h = h_out[s]
-            if step > 0 or not h_ready:
-                physical_rows(transform, first, second, u[s], h)
-            cubic_rows(h, inv_dx2, cubic)
-            if transform == DENSE:
-                np.dot(first, cubic, n_hat)
-            else:
-                transform_rows(transform, first, second, cubic, n_hat)
+            modal_explicit_term(transform, first, second, u[s], h_out[s],
+                                step > 0 or not h_ready, inv_dx2, cubic, n_hat)
             for k in range(K):
                 g2 = SBDF2_B * dt * gains[k]
                 for i in range(n):
@@ -324,11 +335,9 @@ def embedded_solve(
 
 
 @numba.njit(inline="always")
-def cubic_and_history_row(ht: FloatArray, hpt: FloatArray, i: int, inv_dx2: float,
-                          cubic: FloatArray, g: FloatArray) -> None:
-    """Row ``xi_i`` of a flagella-last state ``ht`` (``(n, N)``): the explicit term
-    ``cubic = (h_xixi)^3`` and the BDF2 history ``g = 4 h - h_prev``; ``hpt`` (``h_prev``)
-    then takes ``h``'s row (the physical paths' shared first stage of a step)."""
+def cubic_row(ht: FloatArray, i: int, inv_dx2: float, cubic: FloatArray) -> None:
+    """Row ``xi_i`` of the explicit term ``cubic = (h_xixi)^3`` of a flagella-last state
+    ``ht`` (``(n, N)``)."""
     n, N = ht.shape
     if i == 0:
         for j in range(N):
@@ -339,6 +348,17 @@ def cubic_and_history_row(ht: FloatArray, hpt: FloatArray, i: int, inv_dx2: floa
     else:
         for j in range(N):
             cubic[j] = curvature_cubed(ht[i - 1, j], ht[i, j], ht[i + 1, j], inv_dx2)
+
+
+@numba.njit(inline="always")
+def cubic_and_history_row(ht: FloatArray, hpt: FloatArray, i: int, inv_dx2: float,
+                          cubic: FloatArray, g: FloatArray) -> None:
+    """Row ``xi_i`` of a flagella-last state ``ht`` (``(n, N)``): the explicit term
+    ``cubic = (h_xixi)^3`` (:func:`cubic_row`) and the BDF2 history ``g = 4 h - h_prev``;
+    ``hpt`` (``h_prev``) then takes ``h``'s row (the physical paths' shared first stage of a
+    step)."""
+    N = ht.shape[1]
+    cubic_row(ht, i, inv_dx2, cubic)
     for j in range(N):
         g[j] = bdf2_history(ht[i, j], hpt[i, j])
         hpt[i, j] = ht[i, j]

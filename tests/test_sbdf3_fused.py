@@ -1,0 +1,207 @@
+"""The fused SBDF3: its compiled mode-basis loop against its step, and its physical path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from metachron import transforms
+from metachron.model import ArrayModel
+from metachron.params import ModelParams
+from metachron.schemes import embedding
+from metachron.schemes.imex import SBDF3
+from metachron.simulate import initial_phases
+
+DT = 1e-2
+
+
+def _stepper(params: ModelParams, *, embed: bool = False, batch: int = 0,
+             dt: float = DT) -> SBDF3:
+    model = ArrayModel(params)
+    h0 = model.initial_condition(initial_phases(params.seed, params.n_flagella))
+    if batch:
+        h0 = np.stack([h0 * (1.0 + 0.1 * b) for b in range(batch)])
+    return SBDF3(model, dt, h0, embed=embed)
+
+
+#: Arrays whose bases use each transform code of the fused kernel (with embed=False the
+#: rings of 64 and the chain of 131, which the physical path would take, stay modal).
+MODAL = [
+    (ModelParams(n_flagella=10, bc="open"), transforms.DENSE),
+    (ModelParams(n_flagella=30, bc="periodic"), transforms.DENSE),
+    (ModelParams(n_flagella=30, bc="open", coupling_range=2, eps=0.3), transforms.DENSE),
+    (ModelParams(n_flagella=64, bc="periodic"), transforms.HARTLEY),
+    (ModelParams(n_flagella=65, bc="periodic"), transforms.HARTLEY_FOLDED),
+    (ModelParams(n_flagella=100, bc="open"), transforms.DST1_FOLDED),
+    (ModelParams(n_flagella=131, bc="open"), transforms.DST1),
+]
+
+
+def _label(case: tuple[ModelParams, int]) -> str:
+    p = case[0]
+    return f"{p.n_flagella}-{p.bc}-R{p.coupling_range}"
+
+
+@pytest.mark.parametrize("case", MODAL, ids=_label)
+def test_advance_equals_steps_to_the_bit(case: tuple[ModelParams, int]) -> None:
+    params, code = case
+    fused, stepped = _stepper(params), _stepper(params)
+    assert fused.model.basis.transform_code == code
+    for chunk in (1, 2, 7, 5):  # the two start-up steps inside the first calls
+        fused.advance(chunk)
+        for _ in range(chunk):
+            stepped.step()
+        np.testing.assert_array_equal(fused.u, stepped.u)
+    assert fused._fused is not None  # (the compiled loop ran)
+    for key, value in stepped.get_state().items():
+        np.testing.assert_array_equal(fused.get_state()[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("case", MODAL[::3], ids=_label)
+def test_frame_is_the_transform_of_u(case: tuple[ModelParams, int]) -> None:
+    stepper = _stepper(case[0])
+    stepper.advance(9)
+    view, flagella_last = stepper.physical_view()
+    assert not flagella_last
+    assert not view.flags.writeable
+    expected = stepper.model.basis.from_modes(stepper._u)
+    np.testing.assert_array_equal(view, expected)
+    np.testing.assert_array_equal(stepper.h, expected)
+    stepper.advance(0)  # (no steps: the frame stays)
+    np.testing.assert_array_equal(stepper.physical_view()[0], expected)
+
+
+def test_batched_advance_equals_steps() -> None:
+    params = ModelParams(n_flagella=30, bc="open")
+    fused, stepped = _stepper(params, batch=2), _stepper(params, batch=2)
+    fused.advance(6)
+    for _ in range(6):
+        stepped.step()
+    assert fused.u.shape == (2, 30, fused.model.grid.n)
+    np.testing.assert_array_equal(fused.u, stepped.u)
+    np.testing.assert_array_equal(fused.h, stepped.model.basis.from_modes(stepped.u))
+
+
+@pytest.mark.parametrize("at", [1, 2, 8])
+def test_modal_resume_is_bit_identical(at: int) -> None:
+    """A checkpoint in the start-up (1), right after it (2) or mid-run (8) resumes as the
+    uninterrupted run, the rest done by the fused loop."""
+    params = ModelParams(n_flagella=50, bc="periodic")
+    run = _stepper(params)
+    run.advance(at)
+    saved = run.get_state()
+    run.advance(11)
+    resumed = _stepper(params)
+    resumed.advance(3)  # (a state of its own, replaced)
+    resumed.set_state(saved)
+    resumed.advance(11)
+    np.testing.assert_array_equal(resumed.u, run.u)
+    np.testing.assert_array_equal(resumed.h, run.h)
+
+
+def test_writing_u_drops_the_frame() -> None:
+    stepper = _stepper(ModelParams(n_flagella=10, bc="open"))
+    stepper.advance(6)
+    stepper.u[0, 3] += 1e-3  # the live modal state, written in place
+    np.testing.assert_array_equal(stepper.h, stepper.model.basis.from_modes(stepper.u))
+    other = _stepper(ModelParams(n_flagella=10, bc="open"))
+    other.set_state(stepper.get_state())
+    stepper.advance(4)
+    for _ in range(4):
+        other.step()
+    np.testing.assert_array_equal(stepper.u, other.u)
+
+
+def test_disorder_keeps_the_step_by_step_path() -> None:
+    stepper = _stepper(ModelParams(n_flagella=10, bc="open", freq_spread=0.05, seed=3))
+    assert stepper._transform is None
+    stepper.advance(5)
+    assert stepper._fused is None
+    assert stepper.is_finite()
+
+
+#: Arrays of the physical path: a ring of 7-smooth length, a corrected ring, two chains.
+PHYSICAL = [ModelParams(n_flagella=100, bc="periodic"),
+            ModelParams(n_flagella=201, bc="periodic"),
+            ModelParams(n_flagella=128, bc="open"),
+            ModelParams(n_flagella=200, bc="open")]
+
+
+def _saturated(params: ModelParams, *, embed: bool) -> SBDF3:
+    """A stepper started from the beat of ``params`` after 500 modal steps (t = 5: the
+    amplitude has grown from the initial condition's 4e-3 to its saturated ~3.5)."""
+    start = _stepper(params)
+    start.advance(500)
+    return SBDF3(start.model, DT, start.h, embed=embed)
+
+
+@pytest.mark.parametrize("params", PHYSICAL, ids=lambda p: f"{p.n_flagella}-{p.bc}")
+def test_physical_path_agrees_with_the_modal_path(params: ModelParams) -> None:
+    """Saturated beating, the ring solve against the mode transform: each step's solves
+    differ by round-off (after 10 steps measured 5-8e-13 of max|h|; a wrong coefficient would
+    show at O(dt)), which adds up about linearly in the number of steps, to 1.5-2.6e-11
+    after 400 steps (t = 4); SBDF2 at dt = 4e-3 measured 2-3e-13 after 10 steps, 0.8-1.4e-11
+    after 400 from the small initial beat."""
+    assert embedding.applies(ArrayModel(params))
+    physical, modal = _saturated(params, embed=True), _saturated(params, embed=False)
+    for steps, tol in ((10, 2e-12), (390, 1e-10)):
+        physical.advance(steps)
+        modal.advance(steps)
+        assert physical._started_ring() is not None
+        assert modal._started_ring() is None
+        h_modal = modal.h
+        scale = np.abs(h_modal).max()
+        assert scale > 2.5  # saturated beating
+        assert np.abs(physical.h - h_modal).max() <= tol * scale
+    u_modal = modal.u
+    assert np.abs(physical.u - u_modal).max() <= 1e-10 * np.abs(u_modal).max()
+    view, flagella_last = physical.physical_view()
+    assert flagella_last
+    assert not view.flags.writeable
+    np.testing.assert_array_equal(view, physical.h.T)
+
+
+def test_physical_resume_is_bit_identical() -> None:
+    params = ModelParams(n_flagella=201, bc="periodic")
+    run = _stepper(params, embed=True)
+    run.advance(7)
+    saved = run.get_state()
+    assert set(saved) == set(embedding.SBDF3_STATE_KEYS)
+    run.advance(9)
+    resumed = _stepper(params, embed=True)
+    resumed.set_state(saved)
+    resumed.advance(4)
+    for _ in range(5):
+        resumed.step()
+    np.testing.assert_array_equal(resumed.h, run.h)
+    assert resumed.is_finite()
+    with pytest.raises(ValueError, match="embedded path"):
+        _stepper(params).set_state(saved)
+
+
+@pytest.mark.parametrize("at", [1, 2])
+def test_physical_resume_from_a_modal_start_up_checkpoint(at: int) -> None:
+    """A checkpoint taken in the start-up (modal keys) enters the physical path as the
+    uninterrupted run does."""
+    params = ModelParams(n_flagella=128, bc="open")
+    run = _stepper(params, embed=True)
+    run.step()
+    saved = run.get_state() if at == 1 else None
+    run.step()
+    if saved is None:
+        saved = run.get_state()  # already physical after the second start-up step
+    run.advance(6)
+    resumed = _stepper(params, embed=True)
+    resumed.set_state(saved)
+    resumed.advance(6 + (2 - at))
+    np.testing.assert_array_equal(resumed.h, run.h)
+
+
+def test_physical_state_of_a_batch() -> None:
+    params = ModelParams(n_flagella=100, bc="periodic")
+    physical, modal = _stepper(params, embed=True, batch=2), _stepper(params, batch=2)
+    physical.advance(20)
+    modal.advance(20)
+    assert physical.physical_view()[1] is False  # a batch: the copy of h, not flagella last
+    scale = np.abs(modal.h).max()
+    assert np.abs(physical.h - modal.h).max() <= 3e-12 * scale
