@@ -5,7 +5,7 @@
 ``sbdf2`` (default)
     Second-order IMEX BDF: linear part implicit in the coupling's mode basis.
 ``sbdf3``
-    Third-order IMEX BDF, for cross-checks.
+    Third-order IMEX BDF: fewer steps than sbdf2 for the same accuracy, fused like it.
 ``imex-euler``
     First-order IMEX Euler.
 ``sbdf2-adaptive``
