@@ -15,13 +15,26 @@ from metachron.simulate import initial_phases
 DT = 1e-2
 
 
+_SATURATED: dict[ModelParams, np.ndarray] = {}
+
+
 def _stepper(params: ModelParams, *, embed: bool = False, batch: int = 0,
-             dt: float = DT) -> SBDF3:
+             saturated: bool = True) -> SBDF3:
+    """SBDF3 at dt = 1e-2 from the saturated beat of ``params``: the state after 500 modal
+    steps (t = 5) from the initial condition, whose amplitude has grown from 4e-3 to ~3.5,
+    so that the cubic term weighs in every step (from the small initial state it is ~1e-8
+    of the right-hand side, below its rounding)."""
     model = ArrayModel(params)
     h0 = model.initial_condition(initial_phases(params.seed, params.n_flagella))
+    if saturated:
+        if params not in _SATURATED:
+            start = SBDF3(model, DT, h0, embed=False)
+            start.advance(500)
+            _SATURATED[params] = start.h
+        h0 = _SATURATED[params]
     if batch:
         h0 = np.stack([h0 * (1.0 + 0.1 * b) for b in range(batch)])
-    return SBDF3(model, dt, h0, embed=embed)
+    return SBDF3(model, DT, h0, embed=embed)
 
 
 #: Arrays whose bases use each transform code of the fused kernel (with embed=False the
@@ -55,6 +68,23 @@ def test_advance_equals_steps_to_the_bit(case: tuple[ModelParams, int]) -> None:
     assert fused._fused is not None  # (the compiled loop ran)
     for key, value in stepped.get_state().items():
         np.testing.assert_array_equal(fused.get_state()[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("case", MODAL[::3], ids=_label)
+def test_step_is_the_numpy_rule_to_the_bit(case: tuple[ModelParams, int]) -> None:
+    """The compiled right-hand side rounds as the former numpy step did (so the fused loop,
+    equal to the step, reproduces the results of before it)."""
+    stepper = _stepper(case[0])
+    stepper.advance(4)
+    u, (u1, u2), (n1, n2) = stepper.u.copy(), stepper.u_hist, stepper.n_hist
+    g_dt = stepper.dt * stepper.model.gains[:, None]
+    n_hat = stepper.model.modal_nonlinear(u)
+    rhs = 18.0 * u - 9.0 * u1 + 2.0 * u2
+    rhs += 6.0 * g_dt * (3.0 * n_hat - 3.0 * n1 + n2)
+    assert stepper._solver is not None
+    expected = stepper._solver.apply(rhs)
+    stepper.step()
+    np.testing.assert_array_equal(stepper.u, expected)
 
 
 @pytest.mark.parametrize("case", MODAL[::3], ids=_label)
@@ -127,14 +157,6 @@ PHYSICAL = [ModelParams(n_flagella=100, bc="periodic"),
             ModelParams(n_flagella=200, bc="open")]
 
 
-def _saturated(params: ModelParams, *, embed: bool) -> SBDF3:
-    """A stepper started from the beat of ``params`` after 500 modal steps (t = 5: the
-    amplitude has grown from the initial condition's 4e-3 to its saturated ~3.5)."""
-    start = _stepper(params)
-    start.advance(500)
-    return SBDF3(start.model, DT, start.h, embed=embed)
-
-
 @pytest.mark.parametrize("params", PHYSICAL, ids=lambda p: f"{p.n_flagella}-{p.bc}")
 def test_physical_path_agrees_with_the_modal_path(params: ModelParams) -> None:
     """Saturated beating, the ring solve against the mode transform: each step's solves
@@ -143,7 +165,7 @@ def test_physical_path_agrees_with_the_modal_path(params: ModelParams) -> None:
     after 400 steps (t = 4); SBDF2 at dt = 4e-3 measured 2-3e-13 after 10 steps, 0.8-1.4e-11
     after 400 from the small initial beat."""
     assert embedding.applies(ArrayModel(params))
-    physical, modal = _saturated(params, embed=True), _saturated(params, embed=False)
+    physical, modal = _stepper(params, embed=True), _stepper(params)
     for steps, tol in ((10, 2e-12), (390, 1e-10)):
         physical.advance(steps)
         modal.advance(steps)
