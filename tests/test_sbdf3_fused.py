@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from metachron import transforms
+from metachron.io import read_checkpoint
 from metachron.model import ArrayModel
 from metachron.params import ModelParams
 from metachron.schemes import embedding
 from metachron.schemes.imex import SBDF3
-from metachron.simulate import initial_phases
+from metachron.simulate import initial_phases, simulate
 
 DT = 1e-2
 
@@ -227,3 +230,25 @@ def test_physical_state_of_a_batch() -> None:
     assert physical.physical_view()[1] is False  # a batch: the copy of h, not flagella last
     scale = np.abs(modal.h).max()
     assert np.abs(physical.h - modal.h).max() <= 3e-12 * scale
+
+
+@pytest.mark.parametrize("params", [ModelParams(n_flagella=100, bc="periodic"),
+                                    ModelParams(n_flagella=30, bc="open")],
+                         ids=["physical", "modal"])
+def test_interrupted_run_resumes_bit_identically(params: ModelParams, tmp_path: Path) -> None:
+    """Through the time loop and its checkpoint file: a run to t = 2 resumed to t = 3 equals
+    the run to t = 3 (the checkpoint holds the physical path's keys, or the modal ones)."""
+    whole = simulate(params, 3.0, scheme="sbdf3", dt=DT, record_every=0.1)
+    ckpt = tmp_path / "run.checkpoint.npz"
+    simulate(params, 2.0, scheme="sbdf3", dt=DT, record_every=0.1, checkpoint=ckpt,
+             checkpoint_every=1.0)
+    _, arrays = read_checkpoint(ckpt)
+    keys = {k.removeprefix("stepper.") for k in arrays if k.startswith("stepper.")}
+    physical = embedding.applies(ArrayModel(params))
+    assert keys == (set(embedding.SBDF3_STATE_KEYS) if physical
+                    else {"u", "u_hist0", "u_hist1", "n_hist0", "n_hist1"})
+    resumed = simulate(params, 3.0, scheme="sbdf3", dt=DT, record_every=0.1, checkpoint=ckpt,
+                       checkpoint_every=1.0, resume=True)
+    assert resumed.diagnostics["resumed_from_step"] == 200
+    assert resumed.steps == whole.steps == 300
+    assert np.array_equal(resumed.h, whole.h)
