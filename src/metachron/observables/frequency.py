@@ -7,6 +7,11 @@ frequency resolution by a nonlinear least-squares fit: ``omega`` maximises the e
 signals explained by a periodic model ``a_0 + sum_{m=1..K} [a_m cos(m omega t) + b_m sin(m
 omega t)]`` (one set of coefficients per signal, fitted jointly). For a signal that is exactly
 periodic with at most ``K`` harmonics the fit is exact, however few periods are recorded.
+
+With additive noise (Eq. 1 with ``noise = D``) the spectrum of ``h`` has a red part, the
+overdamped flagellum's response to white forcing, whose broad low-frequency band can hold more
+power than the beat's line (a ring of 30 at ``D = 0.05``); :func:`coarse_frequency` then takes
+the beat's line from the prewhitened spectrum (see there).
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
 from metachron.errors import MetachronError, ParameterError
-from metachron.types import FloatArray
+from metachron.types import FloatArray, IntArray
 
 #: Zero-padding factor of the coarse FFT.
 _PAD = 8
@@ -27,6 +32,15 @@ _MAX_FLAGELLA = 8
 _XI_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 #: Most secant steps of the warm-started refinement.
 _WARM_STEPS = 8
+#: Half-width of the Hann window's main lobe, 2 unpadded bins, in padded bins: one peak.
+_LOBE = 2 * _PAD
+#: A spectral line exceeds the median power 2 to 22 unpadded bins below it, and above it, by
+#: this factor (noiseless beats of the model: over 1e4; red-noise bands: below 10).
+_LINE_CONTRAST = 100.0
+_BACKGROUND = 22 * _PAD
+#: The prewhitened peak is sought among the bins holding this share of the highest bin's power
+#: (the beat's line under a red band: over 0.1; the noise floor near Nyquist: below 1e-3).
+_BEAT_SHARE = 1e-2
 
 
 def _signals(h: FloatArray) -> FloatArray:
@@ -93,8 +107,59 @@ def _warm_minimum(start: float, t: FloatArray, x: FloatArray, n_harmonics: int,
     return b if slope_b == 0.0 or slope_b == slope_a else None
 
 
+def _local_maxima(power: FloatArray, bins: IntArray) -> IntArray:
+    """Those ``bins`` (all >= 1) where ``power`` is not below either neighbour."""
+    padded = np.append(power, 0.0)
+    return bins[(padded[bins] >= padded[bins - 1]) & (padded[bins] >= padded[bins + 1])]
+
+
+def _is_line(power: FloatArray, k: int, lowest: int) -> bool:
+    """Whether bin ``k`` of ``power`` is a line: a local maximum standing out on both sides.
+
+    A local maximum of the whole spectrum (so not the slope at the edge of the band dropped
+    below ``lowest``) whose power is :data:`_LINE_CONTRAST` times the median of the bins 2 to
+    22 unpadded bins below it, and that of those above it (its own main lobe excluded; on a
+    red slope the side below is the higher). False where a side has no bins.
+    """
+    if not _local_maxima(power, np.array([k])).size:
+        return False
+    below = power[max(lowest, k - _BACKGROUND) : max(lowest, k - _LOBE)]
+    above = power[k + _LOBE + 1 : k + _BACKGROUND + 1]
+    if not (below.size and above.size):
+        return False
+    return bool(power[k] >= _LINE_CONTRAST * max(np.median(below), np.median(above)))
+
+
+def _peak_bin(power: FloatArray, lowest: int) -> int:
+    """The beat's bin of a power spectrum on the padded grid, bins below ``lowest`` dropped.
+
+    The highest bin, where it is the prewhitened spectrum's peak too or a line; otherwise the
+    highest local maximum of the power within one unpadded bin of the prewhitened peak.
+
+    The prewhitened spectrum ``power x omega^2`` is the time derivative's: it turns the red
+    band of additive noise (power falling as ``omega^-2`` above the overdamped modes' rates)
+    flat, and leaves a line a line, so its highest bin is the beat's even where the red band's
+    is the highest of ``power``. Where the highest bin of ``power`` lies in the main lobe of
+    the prewhitened peak (every noiseless run of the model) it is kept, and so is a line
+    (:func:`_is_line`: a beat whose harmonic dominates the prewhitened spectrum): then the bin
+    is that of the plain highest peak, bit for bit. Only a highest bin that is neither, a
+    broad band or the slope at the dropped edge, gives way to the prewhitened peak, whose own
+    bin is then taken on ``power`` (the line's maximum, without the ``omega^2`` tilt).
+    """
+    kept = power.copy()
+    kept[:lowest] = 0.0
+    k = int(np.argmax(kept))
+    whitened = np.where(kept >= _BEAT_SHARE * kept[k], kept, 0.0) * np.arange(kept.size) ** 2.0
+    k_white = int(np.argmax(whitened))
+    if abs(k_white - k) <= _LOBE or _is_line(power, k, lowest):
+        return k
+    near = np.arange(max(lowest, k_white - _PAD), min(kept.size, k_white + _PAD + 1))
+    peaks = _local_maxima(power, near)
+    return int(peaks[np.argmax(power[peaks])]) if peaks.size else k_white
+
+
 def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
-    """Angular frequency of the highest peak of the summed Hann-windowed power spectrum.
+    """Angular frequency of the beat's peak of the summed Hann-windowed power spectrum.
 
     Parameters
     ----------
@@ -107,7 +172,10 @@ def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
     -------
     float
         The peak's angular frequency on a grid ``2 pi / (8 n_time dt)`` (zero-padding 8);
-        peaks below two cycles per record (the mean and any slow drift) are ignored.
+        peaks below two cycles per record (the mean and any slow drift) are ignored. The
+        peak is the highest, unless it is a red-noise band rather than a line and the
+        spectrum of the signals' time derivative peaks elsewhere: then it is that peak
+        (:func:`_peak_bin`).
     """
     data = np.asarray(x, dtype=float)
     data = data.reshape(data.shape[0], -1)
@@ -115,10 +183,10 @@ def coarse_frequency(x: ArrayLike, record_interval: float) -> float:
     n = data.shape[0]
     spectrum = np.fft.rfft(data * np.hanning(n)[:, None], n=_PAD * n, axis=0)
     power = np.sum(np.abs(spectrum) ** 2, axis=1)
-    power[: 2 * _PAD] = 0.0  # below two cycles per record: the mean and the drift
-    if not np.any(power > 0):
+    lowest = 2 * _PAD  # below two cycles per record: the mean and the drift
+    if not np.any(power[lowest:] > 0):
         raise MetachronError("no beating: the signal has no spectral peak (is h constant?)")
-    k = int(np.argmax(power))
+    k = _peak_bin(power, lowest)
     return 2.0 * np.pi * k / (_PAD * n * record_interval)
 
 
