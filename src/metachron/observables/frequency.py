@@ -8,10 +8,10 @@ signals explained by a periodic model ``a_0 + sum_{m=1..K} [a_m cos(m omega t) +
 omega t)]`` (one set of coefficients per signal, fitted jointly). For a signal that is exactly
 periodic with at most ``K`` harmonics the fit is exact, however few periods are recorded.
 
-With additive noise (Eq. 1 with ``noise = D``) the spectrum of ``h`` has a red part, the
-overdamped flagellum's response to white forcing, whose broad low-frequency band can hold more
-power than the beat's line (a ring of 30 at ``D = 0.05``); :func:`coarse_frequency` then takes
-the beat's line from the prewhitened spectrum (see there).
+With additive noise (``ModelParams(noise=D)``: Eq. 1 plus space-time white noise) the spectrum
+of ``h`` has a red part, the overdamped flagellum's response to the forcing, whose broad
+low-frequency band can hold more power than the beat (a ring of 30 at ``D = 0.05``); the
+spectral peak is then taken from the prewhitened spectrum (:func:`_peak_bin`).
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ _WARM_STEPS = 8
 #: Half-width of the Hann window's main lobe, 2 unpadded bins, in padded bins: one peak.
 _LOBE = 2 * _PAD
 #: A spectral line exceeds the median power 2 to 22 unpadded bins below it, and above it, by
-#: this factor (noiseless beats of the model: over 1e4; red-noise bands: below 10).
+#: this factor (measured: steady noiseless beats of the model over 1e4, the beat growing out of
+#: the initial condition over 13, the red band's highest bin at D = 0.03-0.08 below 5).
 _LINE_CONTRAST = 100.0
 _BACKGROUND = 22 * _PAD
 #: The prewhitened peak is sought among the bins holding this share of the highest bin's power
@@ -133,18 +134,25 @@ def _is_line(power: FloatArray, k: int, lowest: int) -> bool:
 def _peak_bin(power: FloatArray, lowest: int) -> int:
     """The beat's bin of a power spectrum on the padded grid, bins below ``lowest`` dropped.
 
-    The highest bin, where it is the prewhitened spectrum's peak too or a line; otherwise the
-    highest local maximum of the power within one unpadded bin of the prewhitened peak.
+    The highest bin, where the prewhitened spectrum peaks in its main lobe too or where it is
+    a line; otherwise the highest local maximum of the power within one unpadded bin of the
+    prewhitened spectrum's peak.
 
-    The prewhitened spectrum ``power x omega^2`` is the time derivative's: it turns the red
-    band of additive noise (power falling as ``omega^-2`` above the overdamped modes' rates)
-    flat, and leaves a line a line, so its highest bin is the beat's even where the red band's
-    is the highest of ``power``. Where the highest bin of ``power`` lies in the main lobe of
-    the prewhitened peak (every noiseless run of the model) it is kept, and so is a line
-    (:func:`_is_line`: a beat whose harmonic dominates the prewhitened spectrum): then the bin
-    is that of the plain highest peak, bit for bit. Only a highest bin that is neither, a
-    broad band or the slope at the dropped edge, gives way to the prewhitened peak, whose own
-    bin is then taken on ``power`` (the line's maximum, without the ``omega^2`` tilt).
+    With additive noise the spectrum of ``h`` has a red band, the overdamped flagellum's
+    response to white forcing (power ``~ 1 / (lambda^2 + omega^2)``), whose broad maximum
+    below the beat can hold the highest bin (a ring of 30 at ``D = 0.05``: a band from 0.3 to
+    3 above a beat at 4-5). The prewhitened spectrum ``power x omega^2`` is the time
+    derivative's: the red band turns flat, a line stays a line, so its peak is the beat's. It
+    is sought among the bins holding :data:`_BEAT_SHARE` of the highest power, which leaves
+    out the noise floor near the Nyquist frequency that the ``omega^2`` lifts as well.
+
+    The highest bin stays the peak wherever the prewhitened peak lies in its main lobe, as in
+    every noiseless run checked (rings and chains of 2 to 30, from the growth out of the
+    initial condition on), and wherever it is a line (:func:`_is_line`), as a beat whose
+    second harmonic dominates the prewhitened spectrum is: there the bin is the plain highest
+    peak's, bit for bit. Only a highest bin that is neither, a broad band or the slope at the
+    dropped edge, gives way; the bin is then the line's maximum on ``power`` (without the
+    ``omega^2`` tilt), not the prewhitened one.
     """
     kept = power.copy()
     kept[:lowest] = 0.0
