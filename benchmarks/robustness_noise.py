@@ -32,12 +32,14 @@ START, END = "<!-- noise-simulation:start -->", "<!-- noise-simulation:end -->"
 FIGURE = "figures/robustness_noise_simulation.png"
 N_FLAGELLA = 30
 #: The full measurement: noise intensities D of Eq. 1, samples per D, horizon, time step.
-#: (At D = 0.3 a ring of 30 blew up at dt = 4e-3 by t = 36; at D >= 0.05 the beat frequency
-#: of the run's last quarter is no longer measurable: the spectral peak falls to omega ~ 0.5.)
+#: (At D = 0.3 a ring of 30 blew up at dt = 4e-3 by t = 36. From D = 0.05 the highest bin of
+#: the spectrum of the run's last quarter is the noise's red band, at omega ~ 0.5-0.75; the
+#: beat frequency is then the prewhitened spectrum's peak, metachron.observables.frequency.)
 FULL = {"noises": (0.003, 0.01, 0.015, 0.02, 0.03, 0.05), "samples": 4, "t_end": 400.0,
         "dt": 4e-3, "phase_samples": 16}
 #: A simulated sample whose measured beat frequency is below this is not analysable (the
-#: coupled ring beats at omega ~ 5.1-5.6; below ~2 the spectral peak is the noise's).
+#: coupled ring beats at omega ~ 4.4-5.6; below ~3 the spectrum holds the noise's red band).
+#: A guard: since the prewhitened peak, no sample up to D = 0.05 falls below it.
 OMEGA_FLOOR = 2.5
 QUICK = {"noises": (0.01, 0.05), "samples": 1, "t_end": 40.0, "dt": 4e-3, "phase_samples": 4}
 #: Phase model of docs/robustness.md's "Noise: the phase model of a ring of 30".
@@ -230,7 +232,8 @@ psi_j(t) = omega tau_j(t) in (-pi, pi]:
 
 def block(params: dict[str, Any], ratio: float, noises: list[float],
           sim: list[dict[str, Any]], phase: list[dict[str, Any]], counts: list[int],
-          failed: list[str], wall: float, quick: bool) -> list[str]:
+          failed: list[str], wall: float, quick: bool,
+          omegas: tuple[float, float]) -> list[str]:
     """The page's block between the markers."""
     t_end, samples = params["t_end"], params["samples"]
     command = ("PYTHONPATH=src nice -n 10 python benchmarks/robustness_noise.py"
@@ -252,10 +255,15 @@ def block(params: dict[str, Any], ratio: float, noises: list[float],
              "without any slip in the analysed stretch; `share`: mean share of the dominant "
              "state; `R`: order parameter; `xi`: correlation length of tau_j (flagellum "
              "spacings); `dominant sim`: each simulated sample's dominant state with its "
-             f"count. A simulated sample whose measured beat frequency is below {OMEGA_FLOOR:g} "
-             "(the coupled ring beats at about 5.1-5.6) is not analysed: there the spectral "
-             "peak of the run's last quarter is the noise's, not the beat's, and the delays of "
-             "Eq. 5 searched over that period mean nothing (listed below).", "",
+             f"count. The samples' beat frequencies: omega = {omegas[0]:.2f}-{omegas[1]:.2f}. "
+             "From D = 0.05 the highest bin of the spectrum of the run's last quarter is the "
+             "noise's red band (omega 0.3-3); the beat frequency is then taken at the peak of "
+             "the prewhitened spectrum (power x omega^2, the time derivative's: "
+             "`metachron.observables.frequency`), without which every sample at D = 0.05 "
+             "measured omega = 0.55-0.75. A simulated sample whose measured beat frequency is "
+             f"still below {OMEGA_FLOOR:g} would not be analysed (its spectral peak the noise's, "
+             "the delays of Eq. 5 searched over that period meaningless) and would be listed "
+             "below.", "",
              "| D | D_theta | twisted sim | twisted phase | slips sim | slips phase | locked sim "
              "| locked phase | share sim | R sim | mean cos psi sim | mean cos psi phase | xi sim "
              "| samples sim | dominant sim |",
@@ -331,6 +339,7 @@ def main() -> None:
     ratio = measured_dtheta_ratio(args.out.read_text())
     noises = [float(d) for d in params["noises"]]
     sim, phase, counts, failed, wall = [], [], [], [], 0.0
+    analysed: list[dict[str, Any]] = []
     for d in noises:
         point = cached(cache / f"phase_D{d:g}.json",
                        lambda d=d: phase_model_point(ratio * d, params["phase_samples"],
@@ -349,6 +358,7 @@ def main() -> None:
                 r["failed"] = (f"measured beat frequency omega = {r['omega']:.3g} < "
                                f"{OMEGA_FLOOR:g}: the spectral peak is not the beat")
         ok = [r for r in rows if "failed" not in r]
+        analysed += ok
         failed += [f"D = {d:g}, sample {r['sample']}: {r['failed']}" for r in rows
                    if "failed" in r]
         sim.append(summarize(ok))
@@ -356,8 +366,9 @@ def main() -> None:
     figure = args.out.parent / FIGURE
     figure.parent.mkdir(parents=True, exist_ok=True)
     draw(noises, sim, phase, figure)
+    measured = [r["omega"] for r in analysed] or [math.nan]
     write_block(args.out, block(params, ratio, noises, sim, phase, counts, failed, wall,
-                                args.quick))
+                                args.quick, (min(measured), max(measured))))
 
 
 if __name__ == "__main__":
