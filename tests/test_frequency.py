@@ -147,7 +147,7 @@ def _noisy_beat(seed: int, t_end: float, sigma: float) -> tuple[np.ndarray, np.n
 def test_beat_under_red_noise_of_more_power(seed: int) -> None:
     """The red band holds the spectrum's highest bin (below 2); omega is the beat's, 1e-3.
 
-    The noise's variance is 13-15 times the beat's; over 50 time units the least-squares fit
+    The noise's variance is 12.9-14.5 times the beat's; over 50 time units the least-squares fit
     at the beat's bin is within 5e-4 of the truth (measured over these seeds), the highest
     bin was the noise's (omega 0.25-1.24).
     """
