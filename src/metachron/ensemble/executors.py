@@ -193,21 +193,55 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                     from None
             yield spec, dataset
         return
+    tasks = [(spec, path(spec)) for spec in specs]
+    with contextlib.closing(run_tasks(compute_sample, tasks, n)) as finished:
+        for i, fut in finished:
+            try:
+                dataset = fut.result()
+            except Exception as exc:  # its worker died every time, pickling, an error outside
+                yield specs[i], _failed(specs[i], exc)
+            else:
+                yield specs[i], dataset
+
+
+def _init_task_worker(stop: Any, initializer: Callable[..., None] | None,
+                      initargs: tuple[Any, ...]) -> None:
+    set_stop_event(stop)
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], workers: int,
+              initializer: Callable[..., None] | None = None, initargs: tuple[Any, ...] = (),
+              ) -> Generator[tuple[int, cf.Future[Any]], None, None]:
+    """Run ``fn(*task)`` for every task on ``workers`` spawned processes; yield as each ends.
+
+    Yields ``(index of the task, its finished future)``. Workers are started with ``spawn``,
+    one thread per numerical library and SIGINT blocked (:func:`_signals_deferred`); each is
+    given its pool's stop event (:func:`~metachron.ensemble.sample.set_stop_event`), then
+    runs ``initializer(*initargs)``. A worker that dies (OOM killer, SIGKILL) breaks the
+    pool: every task it took down with it (those running or queued) is submitted again in a
+    new pool, each up to :data:`MAX_TASK_RETRIES` times; after that its future, holding the
+    ``BrokenProcessPool``, is yielded. The parent waits with signals held back
+    (:func:`_next_finished`). If the caller stops early (an exception, Ctrl-C,
+    :class:`Terminated`, closing the generator), the workers are stopped
+    (:func:`_stop_pool`) before this returns.
+    """
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     for k in _THREAD_VARS:
         os.environ.setdefault(k, "1")
     try:
         ctx = multiprocessing.get_context("spawn")
-        retries = [0] * len(specs)
-        pending = list(range(len(specs)))
+        retries = [0] * len(tasks)
+        pending = list(range(len(tasks)))
         while pending:
             lost: list[int] = []
             stop = ctx.Event()
-            with cf.ProcessPoolExecutor(max_workers=min(n, len(pending)), mp_context=ctx,
-                                        initializer=set_stop_event, initargs=(stop,)) as pool:
+            with cf.ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=ctx,
+                                        initializer=_init_task_worker,
+                                        initargs=(stop, initializer, initargs)) as pool:
                 with _signals_deferred():  # the workers start with SIGINT blocked
-                    futures = {pool.submit(compute_sample, specs[i], path(specs[i])): i
-                               for i in pending}
+                    futures = {pool.submit(fn, *tasks[i]): i for i in pending}
                 finished: queue.SimpleQueue[cf.Future[Any]] = queue.SimpleQueue()
                 for submitted in futures:
                     submitted.add_done_callback(finished.put)
@@ -216,18 +250,12 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                         while (fut := _next_finished(finished)) is None:
                             pass  # a signal whose handler did not raise: wait on
                         i = futures[fut]
-                        try:
-                            dataset = fut.result()
-                        except BrokenProcessPool as exc:  # a worker died: this pool is lost
-                            if retries[i] < MAX_TASK_RETRIES:
-                                retries[i] += 1
-                                lost.append(i)
-                            else:
-                                yield specs[i], _failed(specs[i], exc)
-                        except Exception as exc:  # pickling, or an error outside the sample
-                            yield specs[i], _failed(specs[i], exc)
+                        if isinstance(fut.exception(), BrokenProcessPool) \
+                                and retries[i] < MAX_TASK_RETRIES:  # a worker died
+                            retries[i] += 1
+                            lost.append(i)
                         else:
-                            yield specs[i], dataset
+                            yield i, fut
                 except BaseException:  # interrupted, or the caller stopped: stop the workers
                     _stop_pool(pool, stop)
                     raise

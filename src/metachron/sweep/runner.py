@@ -10,19 +10,22 @@ Where the points run: on a local pool of ``workers`` processes, each running who
 the compiled kernels are compiled once per worker, not once per point), or, when there are
 fewer points to run than workers, one point after the other with its samples spread over the
 pool. With ``scheduler`` every point's samples run on that Dask cluster, one point after the
-other; the cluster needs no shared file system (this process writes every file).
+other; the cluster needs no shared file system (this process writes every file). A pool worker
+killed while it runs a point has that point run again in a new pool (the ensemble's
+:func:`~metachron.ensemble.executors.run_tasks`), up to its retry limit.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import pandas as pd
@@ -37,7 +40,13 @@ from metachron.ensemble import (
     read_summary,
     run_ensemble,
 )
-from metachron.ensemble.executors import DEFAULT_CONNECT_TIMEOUT, check_workers, connect
+from metachron.ensemble.executors import (
+    DEFAULT_CONNECT_TIMEOUT,
+    MAX_TASK_RETRIES,
+    check_workers,
+    connect,
+    run_tasks,
+)
 from metachron.errors import MetachronError, RunFileError
 from metachron.io import write_dataset
 from metachron.sweep.dataset import (
@@ -116,16 +125,19 @@ def _run_point(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None
 def _run_point_in_worker(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None:
     """:func:`_run_point` in a pool worker, which a SIGTERM ends once its sample checkpointed.
 
-    The pool's ``terminate`` (the parent's Ctrl-C or error) sends SIGTERM; the time loop turns
-    it into a stop of the running sample, which writes its checkpoint (the ensemble's
-    in-process stop). The worker then exits (status 143, no traceback) instead of taking the
-    next point: a worker that went on kept the parent's ``terminate`` waiting until its
-    points were done.
+    The parent stops its workers through their stop event (Ctrl-C, an error: the ensemble's
+    :func:`~metachron.ensemble.executors.run_tasks`): the running sample checkpoints and
+    raises, the worker leaves through the pool's shutdown. A SIGTERM sent to the worker
+    itself (``kill -TERM``, the pool breaking when another worker died, a worker that did not
+    stop in time) is turned by the time loop into a stop of the running sample, which writes
+    its checkpoint; the worker then exits at once (status 143, no traceback) instead of taking
+    the next point, and its point is run again as a killed worker's is. (A ``SystemExit``
+    would be caught by the pool's worker loop and sent to the parent as the point's error.)
     """
     try:
         _run_point(ensemble, folder, retry_failed)
     except KeyboardInterrupt:  # executors.Terminated (SIGTERM), or SIGINT
-        raise SystemExit(128 + signal.SIGTERM) from None
+        os._exit(128 + signal.SIGTERM)
 
 
 def _watch_parent(parent: int) -> None:
@@ -140,20 +152,40 @@ def _init_worker(parent: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
 
 
-def _run_pool(jobs: Sequence[tuple[EnsembleSpec, Path, bool]], workers: int) -> Iterator[int]:
-    """Run whole points on ``workers`` spawned processes; yields as each point finishes."""
-    ctx = multiprocessing.get_context("spawn")
-    pool = ctx.Pool(processes=min(workers, len(jobs)), initializer=_init_worker,
-                    initargs=(os.getpid(),))
-    try:
-        results = [pool.apply_async(_run_point_in_worker, job) for job in jobs]
-        for res in results:
-            res.get()
+def _run_pool(points: Sequence[SweepPoint], out: Path, retry_failed: bool,
+              workers: int) -> Iterator[int]:
+    """Run whole points on ``workers`` spawned processes; yields as each point finishes.
+
+    A point whose worker died (SIGKILL, the OOM killer, a SIGTERM to that worker) is run
+    again in a new pool, up to :data:`~metachron.ensemble.executors.MAX_TASK_RETRIES` times:
+    its finished samples are files and are skipped, its running sample resumes from its
+    checkpoint. The other points go on; then the sweep stops with one line naming the points
+    that kept losing their worker.
+
+    Raises
+    ------
+    MetachronError
+        Once the other points are done, if a point's worker died every time.
+    """
+    jobs = [(p.ensemble, p.path(out), retry_failed) for p in points]
+    lost: list[str] = []
+    with contextlib.closing(run_tasks(_run_point_in_worker, jobs, workers,
+                                      initializer=_init_worker, initargs=(os.getpid(),),
+                                      )) as finished:
+        for i, fut in finished:
+            if isinstance(fut.exception(), BrokenProcessPool):
+                lost.append(points[i].key)
+                continue
+            fut.result()  # a point's error (MetachronError...) stops the sweep
             yield 1
-        pool.close()
-    finally:
-        pool.terminate()  # on an error or Ctrl-C: finished sample files are kept
-        pool.join()
+    if lost:
+        raise MetachronError(
+            f"grid point{'s' if len(lost) > 1 else ''} {', '.join(sorted(lost))}: "
+            f"{'their worker processes' if len(lost) > 1 else 'its worker process'} died "
+            f"{1 + MAX_TASK_RETRIES} times (killed from outside, or by the out-of-memory "
+            f"killer?); the finished points and samples are kept in {str(out)!r}: rerun the "
+            "same command to resume"
+        )
 
 
 def run_sweep(
@@ -226,8 +258,7 @@ def run_sweep(
                              retry_failed=retry_failed)
                 bar.update(1)
         elif n_workers > 1:
-            jobs = [(p.ensemble, p.path(out), retry_failed) for p in pending]
-            for n in _run_pool(jobs, n_workers):
+            for n in _run_pool(pending, out, retry_failed, n_workers):
                 bar.update(n)
         else:
             for p in pending:
