@@ -44,10 +44,15 @@ def _summary(out: Path) -> pd.DataFrame:
     return pd.read_csv(out / "summary.csv").drop(columns="wall_seconds")
 
 
-def test_killed_sweep_worker_reruns_its_point_and_the_sweep_completes(tmp_path: Path) -> None:
-    """SIGKILL of one pool worker while both run a point: the sweep ends by itself, exit 0,
-    with the summary of an uninterrupted sweep (before: it waited for the lost point for
-    good; here the wait is bounded by 120 s so that the hang shows as a failure)."""
+@pytest.mark.parametrize("signum", [signal.SIGKILL,
+                                    pytest.param(signal.SIGTERM, marks=pytest.mark.slow)],
+                         ids=["SIGKILL", "SIGTERM"])
+def test_killed_sweep_worker_reruns_its_point_and_the_sweep_completes(tmp_path: Path,
+                                                                      signum: int) -> None:
+    """SIGKILL (or SIGTERM) of one pool worker while both run a point: the sweep ends by
+    itself, exit 0, with the summary of an uninterrupted sweep (before: it waited for the lost
+    point for good; here the wait is bounded by 120 s so that the hang shows as a failure).
+    About 20 s each on the busy 2-core machine."""
     psutil = pytest.importorskip("psutil")
     out = tmp_path / "killed"
     log = tmp_path / "err.txt"
@@ -64,7 +69,7 @@ def test_killed_sweep_worker_reruns_its_point_and_the_sweep_completes(tmp_path: 
                    if "--multiprocessing-fork" in " ".join(p.cmdline())]
         assert len(workers) == 2, workers
         done_before = len(list(out.glob("points/*/summary.csv")))
-        os.kill(workers[0].pid, signal.SIGKILL)
+        os.kill(workers[0].pid, signum)
         proc.wait(timeout=120)
     finally:
         with contextlib.suppress(ProcessLookupError):

@@ -227,7 +227,9 @@ def run_sweep(
         Before anything is written: a sweep larger than :data:`MAX_RUNS_UNCONFIRMED` runs
         without ``allow_large``, a folder holding another sweep, an unreachable scheduler, a
         grid point whose initial state the scheme cannot step from (the ensemble's start-up
-        probe, :func:`metachron.ensemble.check_start`, run at every point first).
+        probe, :func:`metachron.ensemble.check_start`, run at every point first). After the
+        other points, on a pool of workers: a point whose worker process died
+        ``1 + MAX_TASK_RETRIES`` times (``sweep.nc`` and ``summary.csv`` are not written).
     """
     start = time.perf_counter()
     out = Path(out_dir)
