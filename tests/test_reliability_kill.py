@@ -16,6 +16,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import json
+import math
 import os
 import random
 import re
@@ -26,6 +27,7 @@ import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import pytest
@@ -368,9 +370,13 @@ def test_sample_stopped_in_a_worker_resumes_bit_identical(tmp_path: Path) -> Non
         if proc.is_alive():
             proc.kill()
     assert proc.exitcode == 3  # it checkpointed, then raised SampleInterrupted
-    step = read_checkpoint(path)[0]["step"]
+    header, arrays = read_checkpoint(path)
+    step = header["step"]
     total = round(spec.t_max / spec.dt)
     assert periodic < step < total, step  # the work since the periodic checkpoint is kept
+    # the ring's slots only, not the copy of its first slots kept after it (half the bytes)
+    capacity = math.ceil(spec.analysis.buffer_time / spec.analysis.record_every) + 1
+    assert arrays["online.buffer"].shape == (capacity, 7, 80)
     assert step % round(spec.analysis.record_every / spec.dt) == 0
     resumed = compute_sample(spec, path)
     whole = compute_sample(spec)
@@ -423,7 +429,9 @@ def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: 
     first = compute_sample(spec, path)
     assert first.attrs["stop_reason"] == "converged"
     assert first.attrs["steps"] < round(spec.t_max / spec.dt)
-    assert read_checkpoint(path)[0]["step"] == first.attrs["steps"]
+    header, arrays = read_checkpoint(path)
+    assert header["step"] == first.attrs["steps"]
+    assert arrays["online.buffer"].shape == (0, 7, 80)  # an ended sample's: no frames
     again = compute_sample(spec, path)
     whole = compute_sample(spec)
     for other in (first, again):
@@ -432,6 +440,28 @@ def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: 
         skip = {"wall_seconds", "checksum"}
         assert {k: v for k, v in other.attrs.items() if k not in skip} == {
             k: v for k, v in whole.attrs.items() if k not in skip}
+
+
+def test_checkpoint_of_a_sample_ended_at_t_max_is_not_continued_without_frames(
+        tmp_path: Path) -> None:
+    # an ended sample's checkpoint holds no frames: continuing it to a later t_max (the
+    # checkpoint's header allows a later final time) would search delays in zeros
+    from metachron.ensemble.sample import compute_sample
+
+    def spec(t_max: float) -> Any:
+        return EnsembleSpec(n_flagella=(6,), samples=1, master_seed=7, t_max=t_max,
+                            analysis=AnalysisSettings(stop_on_convergence=False)
+                            ).sample_specs()[0]
+
+    path = tmp_path / "s.checkpoint.npz"
+    first = compute_sample(spec(8.0), path)
+    assert first.attrs["stop_reason"] == "t_max"
+    assert read_checkpoint(path)[1]["online.buffer"].shape[0] == 0
+    again = compute_sample(spec(8.0), path)  # the same t_max: it stops at once, same sample
+    assert again["tau"].values.tobytes() == first["tau"].values.tobytes()
+    later = compute_sample(spec(12.0), path)  # recorded as failed, with the reason
+    assert later.attrs["status"] == "failed"
+    assert "ended at t = 8: it holds no frames" in later.attrs["error"]
 
 
 @pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),

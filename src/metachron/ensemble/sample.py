@@ -64,20 +64,46 @@ class _SavedAnalysis(OnlineAnalysis):
     Every attribute but the constructor's arguments is saved: arrays as they are, lists and
     deques as arrays, scalars (numbers, None, strings) as one JSON header; restored into a
     freshly constructed observer, each to its type there. Floats round-trip exactly.
+
+    The delay history is saved without its spare rows, and the frame buffer, most of a
+    checkpoint's bytes, without what no later analysis reads before rewriting it: the copy
+    of its first slots kept after the ring (refreshed by every stretch that wraps), and, in
+    the checkpoint of a sample that has ended (converged, or at ``t_max``: resumed from it,
+    the run stops at once and only the history is read), the whole buffer. Restored, those
+    slots are zeros, as in a fresh observer.
     """
 
     state_key = "online"
+    #: Whether the run ended for good (set by :meth:`finish`).
+    _ended = False
+
+    #: Whether it was restored from such an ended sample's checkpoint (no frames).
+    _without_frames = False
 
     def start(self, run: RunContext) -> None:
         # resumed from the checkpoint of a converged sample (written as it stopped): stop again
         if getattr(self, "converged", False) and self.settings.stop_on_convergence:
             run.request_stop("converged")
+        elif self._without_frames and run.step < run.total_steps:
+            raise MetachronError(
+                f"the checkpoint is of a sample that ended at t = {run.step * run.dt:g}: it "
+                "holds no frames to continue it to a later t_max; remove it to start afresh")
+
+    def finish(self, run: RunContext) -> None:
+        super().finish(run)
+        # not after a stop by a signal or by the parent: that run goes on when resumed
+        self._ended = run.interrupted is None and (
+            run.stop_reason == "converged"
+            or (run.stop_reason is None and run.step >= run.total_steps))
 
     def get_state(self) -> dict[str, Any]:
-        arrays: dict[str, Any] = {}
+        arrays: dict[str, Any] = {
+            "buffer": self.buffer[: 0 if self._ended else self.capacity],
+            "_times": self._times[: self._rows],  # the history without its spare rows
+            "_tau": self._tau[: self._rows]}
         scalars: dict[str, Any] = {}
         for name, value in vars(self).items():
-            if name in _CONSTRUCTED:
+            if name in _CONSTRUCTED or name in arrays:
                 continue
             if isinstance(value, np.ndarray | list | deque):
                 arrays[name] = np.asarray(list(value) if isinstance(value, deque) else value)
@@ -110,8 +136,11 @@ class _SavedAnalysis(OnlineAnalysis):
         for name, value in scalars.items():
             if "." not in name:
                 setattr(self, name, value)
+        saved = state["buffer"]  # the ring's slots, or none (get_state)
+        self.buffer[: len(saved)] = saved
+        self._without_frames = len(saved) == 0
         for name, array in state.items():
-            if name == "scalars" or "." in name:
+            if name in ("scalars", "buffer") or "." in name:
                 continue
             current = getattr(self, name, None)
             if isinstance(current, list | deque):
