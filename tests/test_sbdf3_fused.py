@@ -252,3 +252,27 @@ def test_interrupted_run_resumes_bit_identically(params: ModelParams, tmp_path: 
     assert resumed.diagnostics["resumed_from_step"] == 200
     assert resumed.steps == whole.steps == 300
     assert np.array_equal(resumed.h, whole.h)
+
+
+def test_ensemble_samples_select_the_default_schemes_states() -> None:
+    """``--scheme sbdf3 --dt 0.01``: the same state, winding number and chevron index as the
+    default sbdf2 at 4e-3 (the whole 1000-sample ensemble agrees in all 1000:
+    docs/benchmarks.md), with 2.5x fewer steps; omega within sbdf2's own O(dt^2) error
+    (1.3-1.6e-4 relative against sbdf2 at 1e-3), 2.5e-4 at most over the 1000."""
+    from metachron.ensemble import EnsembleSpec
+    from metachron.ensemble.sample import compute_sample
+
+    # chevrons, in phase, metachronal with n = 1 and n = -1
+    for n, bc, k in ((10, "open", 0), (30, "open", 0), (30, "periodic", 0), (30, "periodic", 6),
+                     (30, "periodic", 12)):
+        runs = []
+        for scheme, dt in (("sbdf2", 4e-3), ("sbdf3", 1e-2)):
+            spec = EnsembleSpec(n_flagella=(n,), bcs=(bc,), samples=k + 1, master_seed=0,
+                                scheme=scheme, dt=dt).sample_specs()[k]
+            runs.append(compute_sample(spec).attrs)
+        default, fast = runs
+        for key in ("state", "winding_number", "chevron_index", "converged"):
+            assert str(fast[key]) == str(default[key]), (n, bc, k, key)
+        assert abs(fast["omega"] / default["omega"] - 1.0) < 2.5e-4
+        assert abs(fast["tau_s"] - default["tau_s"]) < 3e-5
+        assert fast["steps"] < 0.45 * default["steps"]
