@@ -118,10 +118,13 @@ class EnsembleResult:
     wall_seconds: float
 
 
-def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[SampleSpec],
-                                                                          int, int]:
+def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool
+             ) -> tuple[list[SampleSpec], dict[str, dict[str, Any]], int]:
+    """The samples to compute, the summary rows of the others (read here, so that each file is
+    read once per run), and the number of damaged files."""
     todo: list[SampleSpec] = []
-    skipped = damaged = 0
+    rows: dict[str, dict[str, Any]] = {}
+    damaged = 0
     for s in spec.sample_specs():
         path = s.path(out)
         if not path.exists():
@@ -136,10 +139,10 @@ def _pending(spec: EnsembleSpec, out: Path, retry_failed: bool) -> tuple[list[Sa
         if retry_failed and ds.attrs.get("status") == "failed":
             todo.append(s)
             continue
-        skipped += 1
+        rows[s.key] = _row(ds, s, spec.analysis.tol_phase)
         # written by a session stopped between the sample file and the removal of its checkpoint
         _remove_checkpoint(checkpoint_path(out, s))
-    return todo, skipped, damaged
+    return todo, rows, damaged
 
 
 def current_state(ds: xr.Dataset, tol_phase: float) -> dict[str, Any]:
@@ -179,11 +182,15 @@ def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd
                 ds = read_sample(path, s)
             except RunFileError:
                 continue
-            tol = spec.analysis.tol_phase
-            state = (current_carpet_state(ds, s.params.geometry, tol) if s.carpet
-                     else current_state(ds, tol))
-            rows.append(summary_row({**ds.attrs, **state}))
+            rows.append(_row(ds, s, spec.analysis.tol_phase))
     return summary_frame(rows, spec.carpet)
+
+
+def _row(ds: xr.Dataset, s: SampleSpec, tol_phase: float) -> dict[str, Any]:
+    """The summary row of sample ``s`` from its file ``ds`` (state by the current rule)."""
+    state = (current_carpet_state(ds, s.params.geometry, tol_phase) if s.carpet
+             else current_state(ds, tol_phase))
+    return summary_row({**ds.attrs, **state})
 
 
 def check_start(spec: EnsembleSpec) -> None:
@@ -274,7 +281,8 @@ def _remove_checkpoint(path: Path) -> None:
 def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: str | None,
                 connect_timeout: float, progress: bool | None, retry_failed: bool,
                 start: float) -> EnsembleResult:
-    todo, skipped, damaged = _pending(spec, out, retry_failed)
+    todo, rows, damaged = _pending(spec, out, retry_failed)
+    skipped = len(rows)
     total = len(todo) + skipped
     from tqdm.auto import tqdm
 
@@ -298,9 +306,13 @@ def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: s
                         done += 1
                     bar.update(1)
                     bar.set_postfix(done=done, failed=failed_now)
+                # the row from the file as written (as collect_summary reads it), while the
+                # workers compute: no pass over every file at the end
+                rows[s.key] = _row(read_sample(s.path(out), s), s, spec.analysis.tol_phase)
     with contextlib.suppress(OSError):  # empty once every sample has its file
         (out / PARTIAL_DIRNAME).rmdir()
-    summary = collect_summary(out, spec)
+    summary = summary_frame([rows[s.key] for s in spec.sample_specs() if s.key in rows],
+                            spec.carpet)  # collect_summary(out, spec), each file read once
     write_summary(summary, out / SUMMARY_NAME)
     failed_total = int((summary["status"] == "failed").sum()) if len(summary) else 0
     return EnsembleResult(out, summary, len(todo), skipped, failed_total, damaged,
