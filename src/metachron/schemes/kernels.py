@@ -364,6 +364,19 @@ def cubic_and_history_row(ht: FloatArray, hpt: FloatArray, i: int, inv_dx2: floa
         hpt[i, j] = ht[i, j]
 
 
+@numba.njit(inline="always")
+def take_solution(x: FloatArray, ht: FloatArray) -> None:
+    """Copy the array's columns of the ring solve ``x`` (``(n, M)``) into the state ``ht``
+    (``(n, N_c)``) and zero the padding columns, so that ``x`` is the next right-hand side's
+    buffer (the physical paths' last stage of a step)."""
+    n, N = ht.shape
+    for i in range(n):
+        for j in range(N):
+            ht[i, j] = x[i, j]
+        for j in range(N, x.shape[1]):
+            x[i, j] = 0.0
+
+
 @numba.njit(cache=True, nogil=True)
 def sbdf2_physical_advance(
     h: FloatArray,
@@ -417,8 +430,4 @@ def sbdf2_physical_advance(
                 for j in range(N):
                     cpt[i, j] = cubic[j]
             embedded_solve(bands_h, cas_cut, correction, x, work, y)
-            for i in range(n):
-                for j in range(N):
-                    ht[i, j] = x[i, j]
-                for j in range(N, M):
-                    x[i, j] = 0.0
+            take_solution(x, ht)

@@ -24,6 +24,7 @@ from metachron.schemes.kernels import (
     modal_explicit_term,
     physical_rows,
     solve_modes,
+    take_solution,
 )
 from metachron.types import FloatArray
 
@@ -188,8 +189,4 @@ def sbdf3_physical_advance(
                     x[i, j] = g[j] - eps * (g[j - 1] + g[j + 1]) + e[j]
                 x[i, N - 1] = g[N - 1] - eps * (g[N - 2] + wrap_last) + e[N - 1]
             embedded_solve(bands_h, cas_cut, correction, x, work, y)
-            for i in range(n):
-                for j in range(N):
-                    ht[i, j] = x[i, j]
-                for j in range(N, M):
-                    x[i, j] = 0.0
+            take_solution(x, ht)
