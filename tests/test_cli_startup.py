@@ -1,7 +1,9 @@
 """Start-up cost of the command line (issue 20): what is imported before a command works.
 
 ``import metachron``, ``metachron --help``/``--version``, ``metachron COMMAND --help`` and a
-command refused for bad input must not import the heavy stack (matplotlib, Dask, numba, xarray).
+command refused for bad input must not import the heavy stack (matplotlib, Dask, numba, xarray,
+scipy); a command that never uses Dask, run as the `metachron` program, writes its files with
+Dask hidden from xarray.
 Each case runs in a fresh interpreter and reads its ``sys.modules``.
 """
 
@@ -13,7 +15,7 @@ import sys
 
 import pytest
 
-HEAVY = ("matplotlib", "dask", "distributed", "numba", "xarray", "pandas", "netCDF4")
+HEAVY = ("matplotlib", "dask", "distributed", "numba", "xarray", "pandas", "netCDF4", "scipy")
 
 PROBE = """
 import json, sys
@@ -95,3 +97,41 @@ def test_one_sample_limit_for_ensemble_and_phase_model() -> None:
 
     assert spec.MAX_SAMPLES is config.MAX_SAMPLES
     assert config.MAX_SAMPLES == 1_000_000
+
+
+PROGRAM = """
+import json, sys
+sys.argv = ["metachron"] + json.loads(sys.argv[1])
+from metachron.cli.main import main
+status = main() if sys.argv[-1] != "--from-python" else main(sys.argv[1:-1])
+imported = sorted(m for m in ("dask", "distributed", "xarray") if sys.modules.get(m))
+try:
+    import dask  # noqa: F401
+    importable = True
+except ImportError:
+    importable = False
+print(json.dumps([status, imported, importable]))
+"""
+
+
+def _program(argv: list[str]) -> list[object]:
+    proc = subprocess.run([sys.executable, "-c", PROGRAM, json.dumps(argv)],
+                          capture_output=True, text=True, check=True, timeout=300)
+    result: list[object] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
+
+
+def test_a_command_without_dask_writes_its_run_file_with_dask_hidden(tmp_path: object) -> None:
+    # xarray imports dask, dask.array and dask.distributed (0.3 s) to write a netCDF file when
+    # Dask is installed; the program hides them for a command that never uses Dask
+    pytest.importorskip("dask")
+    out = f"{tmp_path}/run.nc"
+    argv = ["simulate", "--n-flagella", "4", "--t-end", "0.04", "--record-every", "0.02",
+            "--out", out]
+    assert _program(argv) == [0, ["xarray"], False]
+    from metachron.io import read_run
+
+    assert read_run(out).sizes["time"] == 3
+    # called from Python, main hides nothing: the caller's process may use Dask afterwards
+    assert _program([*argv[:-1], f"{tmp_path}/again.nc", "--from-python"]) == [
+        0, ["dask", "distributed", "xarray"], True]

@@ -64,15 +64,16 @@ import math
 import re
 from collections.abc import Mapping
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.fft
-import scipy.sparse
 
 from metachron import coupling
 from metachron.errors import ParameterError
 from metachron.types import FloatArray, IntArray
+
+if TYPE_CHECKING:  # scipy is imported where it is used: the command line's start-up
+    import scipy.sparse
 
 KINDS: tuple[str, ...] = ("chain", "square", "hex")
 BOUNDARIES: tuple[str, ...] = ("periodic", "open")
@@ -392,6 +393,8 @@ class Lattice:
         """The coupling matrix ``A`` (sparse; equals :func:`coupling.adjacency` on a chain),
         symmetric unless tilted: then ``A_a`` of the module docstring
         (:func:`coupling.asymmetric_adjacency` on a chain)."""
+        import scipy.sparse
+
         rows, cols, data = [], [], []
         a = self.asymmetry
         for term in self.couplings:
@@ -525,6 +528,8 @@ def run_lattice(attrs: Mapping[str, Any]) -> Lattice:
 
 def _hartley_axis(x: FloatArray, axis: int) -> FloatArray:
     """Orthonormal discrete Hartley transform (self-inverse) along ``axis``."""
+    import scipy.fft
+
     f = scipy.fft.fft(x, axis=axis, norm="ortho")
     result: FloatArray = f.real - f.imag
     return result
@@ -575,6 +580,8 @@ class LatticeBasis(coupling.ModeBasis):
         return arr.reshape(*arr.shape[:-2], *self.lattice.shape, arr.shape[-1])
 
     def to_modes(self, x: FloatArray) -> FloatArray:
+        import scipy.fft
+
         grid = self._grid(x)
         if self.transforms == ("hartley2",):
             f = scipy.fft.fft2(grid, axes=(-3, -2), norm="ortho")

@@ -37,6 +37,9 @@ COMMANDS: tuple[str, ...] = (
     "chevron",
 )
 
+#: Commands that may use Dask (their ``--scheduler``); the others never do.
+DASK_COMMANDS = frozenset({"ensemble", "sweep", "reproduce"})
+
 
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose usage errors point to the relevant ``--help``.
@@ -138,10 +141,32 @@ def _closed_pipe() -> int:
     return CLOSED_PIPE_STATUS
 
 
+def hide_dask() -> None:
+    """Make ``import dask`` and ``import distributed`` fail in this process, if not imported.
+
+    xarray, when Dask is installed, imports ``dask`` and ``dask.array`` on its first variable
+    (to recognise Dask arrays) and ``dask.distributed`` on every netCDF write (to look for a
+    Dask scheduler): 0.3 s of CPU that a command which never uses Dask does not need
+    (docs/benchmarks.md, "Start-up latency"). xarray then caches Dask as absent for the rest
+    of the process, so this is done only for such a command run as its own process
+    (:func:`main` with ``argv`` None), never by a Python caller.
+    """
+    for name in ("dask", "distributed"):
+        sys.modules.setdefault(name, None)  # type: ignore[arg-type]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Called with ``argv`` None (the ``metachron`` program), a command that never uses Dask
+    runs with it hidden (:func:`hide_dask`).
+    """
+    own_process = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(only=_command_in(argv) or "")
+    command = _command_in(argv)
+    if own_process and command is not None and _module_name(command) not in DASK_COMMANDS:
+        hide_dask()
+    parser = build_parser(only=command or "")
     args, extras = parser.parse_known_args(argv)
     if extras:  # let the sub-command report it, so the message points to its own --help
         sub = _subparsers(parser)[args.command]
