@@ -317,3 +317,71 @@ def test_resume_from_another_initial_state_is_refused(tmp_path: Path) -> None:
     with pytest.raises(RunFileError, match="initial_state"):
         simulate(CHAIN, 0.4, dt=2e-3, initial_state=2 * start, checkpoint=ckpt,
                  checkpoint_every=0.1, resume=True)
+
+
+class SignalAtStart(Observer):
+    """Set ``run.interrupted`` at step 0, as a SIGTERM caught before the first step does."""
+
+    def __init__(self, dt: float) -> None:
+        self.interval = dt
+
+    def observe(self, run: RunContext) -> None:
+        if run.step == 0:
+            run.interrupted = signal.SIGTERM
+
+
+def test_a_run_stopped_before_its_first_step_resumes_bit_identical(tmp_path: Path) -> None:
+    # the checkpoint of a stop at step 0 holds the observers' look at step 0; resumed, they
+    # looked at it a second time (a recorded frame twice, an ensemble sample's online analysis
+    # one frame out of step: the rare resumed sample of test_reliability_kill.py)
+    from metachron.errors import Interrupted
+
+    s = settings("sbdf2")
+    ckpt = tmp_path / "run.checkpoint.npz"
+    kwargs = {"scheme": "sbdf2", "dt": s["dt"], "record_every": s["record_every"]}
+    whole = simulate(CHAIN, s["t_end"], **kwargs)
+    with pytest.raises(Interrupted):
+        simulate(CHAIN, s["t_end"], checkpoint=ckpt, checkpoint_every=s["checkpoint_every"],
+                 observers=[SignalAtStart(s["dt"])], **kwargs)
+    header, _ = read_checkpoint(ckpt)
+    assert (header["step"], header["frames"]) == (0, 1)
+    resumed = simulate(CHAIN, s["t_end"], checkpoint=ckpt,
+                       checkpoint_every=s["checkpoint_every"], resume=True, **kwargs)
+    assert resumed.diagnostics["resumed_from_step"] == 0
+    np.testing.assert_array_equal(resumed.times, whole.times)  # t = 0 once (twice before)
+    assert np.array_equal(resumed.h, whole.h)
+
+
+def test_an_ensemble_sample_stopped_at_its_first_look_resumes_bit_identical(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the parent's stop seen at step 0 (its event set while the sample started): resumed, the
+    # online analysis stored frame 0 twice and every later delay came one frame late; this
+    # sample then ended with tau_s -3.39e-7 instead of -2.41e-7
+    from metachron.ensemble import AnalysisSettings, EnsembleSpec
+    from metachron.ensemble import sample as sample_module
+
+    class SetAfterFirstLook:
+        """A stop event that is clear when the sample starts and set from then on."""
+
+        looks = 0
+
+        def is_set(self) -> bool:
+            self.looks += 1
+            return self.looks > 1
+
+    spec = EnsembleSpec(n_flagella=(6,), samples=10, master_seed=13, t_max=30.0,
+                        analysis=AnalysisSettings(stop_on_convergence=False)).sample_specs()[9]
+    path = tmp_path / "s.checkpoint.npz"
+    monkeypatch.setattr(sample_module, "_STOP", SetAfterFirstLook())
+    with pytest.raises(sample_module.SampleInterrupted):
+        sample_module.compute_sample(spec, path)
+    assert read_checkpoint(path)[0]["step"] == 0
+    monkeypatch.setattr(sample_module, "_STOP", None)
+    resumed = sample_module.compute_sample(spec, path)
+    whole = sample_module.compute_sample(spec)
+    assert resumed.attrs["tau_s"] == whole.attrs["tau_s"] == pytest.approx(-2.411398e-7, rel=1e-6)
+    for name in whole.variables:
+        assert resumed[name].values.tobytes() == whole[name].values.tobytes(), name
+    skip = {"wall_seconds", "checksum"}
+    assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
+        k: v for k, v in whole.attrs.items() if k not in skip}

@@ -372,7 +372,9 @@ def simulate(
     # overflow/NaN is reported once, by FiniteGuard (SimulationBlowUp), not as numpy warnings
     with (_stop_on_signals(run, checkpointer is not None), single_threaded_blas(),
           np.errstate(over="ignore", invalid="ignore")):
-        run_loop(run, loop_observers, fresh=start_step == 0)
+        # resumed, even from step 0 (a stop before the first step): the checkpoint holds the
+        # observers' look at step 0 already, so they must not see it twice
+        run_loop(run, loop_observers, fresh=not resuming)
     wall = time.perf_counter() - wall
     if checkpointer is not None:
         checkpointer.write(run)
