@@ -127,9 +127,10 @@ def test_carpet_sample_stopped_mid_run_resumes_bit_identically(
 
 
 def test_carpet_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
-        tmp_path: Path) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # a worker that finished a sample whose file was not written yet leaves the checkpoint of
     # its end (its convergence); the rerun stops there again and gives the same sample
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")  # written however short the sample
     from metachron.io import read_checkpoint
 
     spec = CARPET.sample_specs()[1]

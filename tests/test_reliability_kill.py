@@ -356,8 +356,12 @@ def _sample_in_worker(spec: SampleSpec, path: Path, stop: object) -> None:
         sys.exit(3)
 
 
-def test_sample_stopped_in_a_worker_resumes_bit_identical(tmp_path: Path) -> None:
+def test_sample_stopped_in_a_worker_resumes_bit_identical(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import multiprocessing
+
+    # every periodic checkpoint written, however fast the sample (the spawned worker reads it)
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
 
     from metachron.ensemble.sample import CHECKPOINT_ANALYSES, compute_sample
 
@@ -432,9 +436,12 @@ def test_ctrl_c_to_the_process_group_while_workers_start_prints_one_line(tmp_pat
     assert lines[0].startswith("metachron ensemble: interrupted; "), lines
 
 
-def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: Path) -> None:
+def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # a worker that finished a sample whose file the parent had not written yet leaves the
-    # checkpoint of its end (here: of its convergence); the rerun must give the same sample
+    # checkpoint of its end (here: of its convergence); the rerun must give the same sample.
+    # A sample shorter than the wall pacing writes none: pacing 0 writes it
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
     from metachron.ensemble.sample import compute_sample
 
     spec = EnsembleSpec(n_flagella=(6,), samples=1, master_seed=7, t_max=60.0).sample_specs()[0]
@@ -456,9 +463,10 @@ def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(tmp_path: 
 
 
 def test_checkpoint_of_a_sample_ended_at_t_max_is_not_continued_without_frames(
-        tmp_path: Path) -> None:
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # an ended sample's checkpoint holds no frames: continuing it to a later t_max (the
     # checkpoint's header allows a later final time) would search delays in zeros
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")  # its final checkpoint written
     from metachron.ensemble.sample import compute_sample
 
     def spec(t_max: float) -> Any:

@@ -31,7 +31,9 @@ OTHER = "N6_periodic_eps0.2"
 
 
 def _env(**extra: str) -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT / "src"), "PYTHONWARNINGS": "ignore", **extra}
+    # every periodic checkpoint written (no wall pacing): a killed sample resumes from one
+    return {**os.environ, "PYTHONPATH": str(ROOT / "src"), "PYTHONWARNINGS": "ignore",
+            "METACHRON_CHECKPOINT_SECONDS": "0", **extra}
 
 
 def _command(out: Path, workers: str = "2", samples: str = "2", t_max: str = "150",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -126,25 +127,52 @@ class FiniteGuard(Observer):
         self.observe(run)
 
 
+#: ``stop_reason`` of a run stopped to be resumed later (its parent process asked it to stop):
+#: like a stop by a signal, its final checkpoint is written whatever the wall pacing.
+STOPPED_TO_RESUME = "interrupted"
+
+
 class Checkpointer(Observer):
     """Write the full state of the run (scheme and observers) atomically every ``interval``.
 
     The :class:`Recorder`'s frames go to the append-only frame log beside the checkpoint
     (:func:`metachron.io.append_frames`): each checkpoint writes only the frames recorded since
     the previous one, and its header counts the frames of the log that belong to it.
+
+    With ``min_seconds > 0`` the checkpoints are paced by wall time as well: a periodic
+    checkpoint, and the final one of a run that ended of itself (:meth:`write_final`), is
+    written only once ``min_seconds`` of wall time have passed since this observer was made
+    (the run's start) or since its last checkpoint. A run stopped by a signal or by
+    :data:`STOPPED_TO_RESUME` always writes its final checkpoint. At most ``min_seconds`` of
+    wall time plus one ``interval`` of the run's work is then lost to a SIGKILL.
     """
 
-    def __init__(self, path: Path, interval: float, header: dict[str, Any]) -> None:
+    def __init__(self, path: Path, interval: float, header: dict[str, Any],
+                 min_seconds: float = 0.0) -> None:
         self.path = Path(path)
         self.frame_log = frame_log_path_for(self.path)
         self.interval = interval
         self.header = header
+        self.min_seconds = min_seconds
         #: Frames already in the frame log and their CRC-32 (set on resumption).
         self.frames_logged = 0
         self.frames_crc = 0
+        self._last_write = time.perf_counter()
+
+    def _too_soon(self) -> bool:
+        return (self.min_seconds > 0
+                and time.perf_counter() - self._last_write < self.min_seconds)
 
     def observe(self, run: RunContext) -> None:
         if run.step == 0 or not run.stepper.is_finite():  # never overwrite a good one with NaN
+            return
+        if not self._too_soon():
+            self.write(run)
+
+    def write_final(self, run: RunContext) -> None:
+        """The checkpoint after the loop: always after a stop to be resumed, else paced."""
+        if run.interrupted is None and run.stop_reason != STOPPED_TO_RESUME \
+                and self._too_soon():
             return
         self.write(run)
 
@@ -168,6 +196,7 @@ class Checkpointer(Observer):
         header = {**self.header, "step": run.step, "frames": frames,
                   "frames_crc32": self.frames_crc}
         write_checkpoint(self.path, header, arrays)
+        self._last_write = time.perf_counter()
 
 
 class ProgressBar(Observer):

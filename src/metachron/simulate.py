@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import math
 import signal
 import time
 from collections.abc import Iterator, Sequence
@@ -285,6 +286,7 @@ def simulate(
     observers: Sequence[Observer] = (),
     checkpoint: str | Path | None = None,
     checkpoint_every: float | None = None,
+    checkpoint_seconds: float = 0.0,
     resume: bool = False,
     progress: bool | None = False,
 ) -> SimulationResult:
@@ -314,6 +316,13 @@ def simulate(
         raised). Its frames go to the frame log beside it (:mod:`metachron.io`).
     checkpoint_every
         Checkpoint interval (time units); required with ``checkpoint``.
+    checkpoint_seconds
+        Wall-time pacing of the checkpoints (seconds, >= 0; default 0: none): a periodic
+        checkpoint, or the final one of a run that ended of itself, is written only once this
+        much wall time has passed since the run started or since its last checkpoint; a stop
+        by a signal, or by an observer's request
+        :data:`~metachron.observers.STOPPED_TO_RESUME`, always writes it
+        (:class:`~metachron.observers.Checkpointer`).
     resume
         Continue from ``checkpoint`` if it exists (bit-identical to an uninterrupted run).
     progress
@@ -353,10 +362,13 @@ def simulate(
         if checkpoint_every is None:
             raise ParameterError("checkpoint_every", None, "is required with a checkpoint file")
         steps_per_interval("checkpoint_every", checkpoint_every, dt)
+        if not (math.isfinite(checkpoint_seconds) and checkpoint_seconds >= 0):
+            raise ParameterError("checkpoint_seconds", checkpoint_seconds,
+                                 "a finite number of seconds >= 0 (0: no wall pacing)")
     guard_every = dt * max(1, round(min(record_every, 1.0) / dt))
     loop_observers.append(FiniteGuard(guard_every, ckpt_path))
     checkpointer = (
-        Checkpointer(ckpt_path, float(checkpoint_every), header)
+        Checkpointer(ckpt_path, float(checkpoint_every), header, checkpoint_seconds)
         if ckpt_path is not None and checkpoint_every is not None
         else None
     )
@@ -375,7 +387,7 @@ def simulate(
         run_loop(run, loop_observers, fresh=start_step == 0)
     wall = time.perf_counter() - wall
     if checkpointer is not None:
-        checkpointer.write(run)
+        checkpointer.write_final(run)
     if run.interrupted is not None:
         name = signal.Signals(run.interrupted).name
         raise Interrupted(

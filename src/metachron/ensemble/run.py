@@ -39,6 +39,7 @@ from metachron.ensemble.executors import (
     sigterm_raises,
 )
 from metachron.ensemble.manifest import prepare_directory, read_manifest
+from metachron.ensemble.sample import checkpoint_seconds
 from metachron.ensemble.sample_carpet import current_carpet_state
 from metachron.ensemble.samplefile import optional_int, read_sample, write_sample
 from metachron.ensemble.spec import EnsembleSpec, SampleSpec
@@ -263,6 +264,7 @@ def run_ensemble(
         connect(scheduler, connect_timeout).close()
     else:
         check_workers(workers)
+    checkpoint_seconds()  # a bad METACHRON_CHECKPOINT_SECONDS is refused before any work
     check_start(spec)
     prepare_directory(spec, out)
     with folder_lock(out), sigterm_raises():  # SIGTERM: stop the workers, as Ctrl-C does

@@ -10,10 +10,16 @@ sample is analysed by :mod:`metachron.ensemble.online_carpet` into the sample fi
 
 A sample given a checkpoint file (the local executors give ``DIR/partial/KEY.checkpoint.npz``)
 saves its whole state there (the scheme's, the online analysis' and the recorder's) every
-:data:`CHECKPOINT_ANALYSES` analyses, at its end, and, in a worker process, when its parent
-asks it to stop (:func:`set_stop_event`: Ctrl-C, SIGTERM, an error in the parent); it
-resumes from that file, and a resumed sample is bit-identical to an uninterrupted one (only
-``wall_seconds`` differs).
+:data:`CHECKPOINT_ANALYSES` analyses and at its end, but only once :data:`CHECKPOINT_SECONDS`
+of wall time have passed since the sample started or since its last checkpoint (most samples
+take a few seconds: they write none); and always, in a worker process, when its parent asks
+it to stop (:func:`set_stop_event`: Ctrl-C, SIGTERM, an error in the parent), or, in the main
+process, at SIGINT or SIGTERM. So a SIGKILL, the OOM killer or a power loss loses at most
+:data:`CHECKPOINT_SECONDS` of a running sample's wall time plus the time of one checkpoint
+interval. It resumes from that file, and a resumed sample is bit-identical to an
+uninterrupted one (only ``wall_seconds`` differs). The environment variable
+:data:`CHECKPOINT_SECONDS_VARIABLE` sets the pacing (0: every interval and at the end, as
+``metachron simulate --checkpoint-every`` does).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import time
 import traceback
 from collections import deque
@@ -42,17 +49,24 @@ from metachron.ensemble.samplefile import (
     write_sample,
 )
 from metachron.ensemble.spec import SampleSpec
-from metachron.errors import Interrupted, MetachronError, RunFileError
-from metachron.observers import Observer, RunContext
+from metachron.errors import Interrupted, MetachronError, ParameterError, RunFileError
+from metachron.observers import STOPPED_TO_RESUME, Observer, RunContext
 from metachron.provenance import git_commit
 from metachron.simulate import SimulationResult, simulate
 from metachron.types import FloatArray
 
 #: A sample with a checkpoint file writes it every this many analyses (``analysis_every``,
-#: 2 time units by default: every 20 time units), and when its parent stops it.
+#: 2 time units by default: every 20 time units), wall time permitting
+#: (:data:`CHECKPOINT_SECONDS`), and when its parent stops it.
 CHECKPOINT_ANALYSES = 10
-#: ``stop_reason`` of a sample stopped by its parent (it writes its checkpoint).
-INTERRUPTED = "interrupted"
+#: Wall time (s) a sample's periodic or final checkpoint waits for since the sample started
+#: or since its last checkpoint (a stop by the parent or by a signal always writes one).
+CHECKPOINT_SECONDS = 30.0
+#: The environment variable that overrides :data:`CHECKPOINT_SECONDS` (read as each sample
+#: starts, so that spawned workers see it; 0 checkpoints every interval and at the end).
+CHECKPOINT_SECONDS_VARIABLE = "METACHRON_CHECKPOINT_SECONDS"
+#: ``stop_reason`` of a sample stopped by its parent (it always writes its checkpoint).
+INTERRUPTED = STOPPED_TO_RESUME
 #: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
 _CONSTRUCTED = ("params", "settings", "interval", "weights", "sqrt_weights", "n_pairs",
                 "capacity", "columns", "signal_index", "stride", "analysis_frames")
@@ -152,6 +166,28 @@ class _SavedAnalysis(OnlineAnalysis):
                 setattr(self, name, np.array(array))
 
 
+def checkpoint_seconds() -> float:
+    """The wall-time pacing of sample checkpoints: :data:`CHECKPOINT_SECONDS_VARIABLE` if set.
+
+    Raises
+    ------
+    ParameterError
+        If the variable is set to anything but a finite number >= 0.
+    """
+    text = os.environ.get(CHECKPOINT_SECONDS_VARIABLE)
+    if text is None:
+        return CHECKPOINT_SECONDS
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise ParameterError(CHECKPOINT_SECONDS_VARIABLE, text,
+                             f"a number of seconds >= 0 (default {CHECKPOINT_SECONDS:g}; "
+                             "0 checkpoints every interval)")
+    return value
+
+
 class SampleInterrupted(Exception):
     """A sample stopped at its parent's request (:func:`set_stop_event`), checkpointed."""
 
@@ -248,7 +284,8 @@ def simulate_sample(
         Phases ``theta_j^0`` of Eq. (4) instead of those drawn from the seed.
     checkpoint
         Checkpoint file: resumed from if it exists, written every :data:`CHECKPOINT_ANALYSES`
-        analyses and when the run stops (module docstring).
+        analyses and at the end once :func:`checkpoint_seconds` of wall time have passed,
+        and always when the parent or a signal stops it (module docstring).
 
     Returns
     -------
@@ -276,7 +313,8 @@ def simulate_sample(
     if checkpoint is not None:
         Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)  # its frame log goes there too
         kwargs = {"checkpoint": checkpoint, "resume": True,
-                  "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES}
+                  "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES,
+                  "checkpoint_seconds": checkpoint_seconds()}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
                       observers=[obs, _StopOnRequest(settings.record_every)],
                       initial_state=initial_state, **kwargs)
