@@ -173,11 +173,13 @@ def test_each_sample_file_is_read_once_per_run(tmp_path: Path, tiny: Path,
     assert (again.computed, again.skipped) == (0, 3)
     assert sorted(reads) == sorted(p.name for p in (out / "samples").iterdir())
     assert (out / "summary.csv").read_bytes() == written
-    (out / "samples" / reads[0]).unlink()  # one to compute: its file read back once
+    computed = reads[0]
+    (out / "samples" / computed).unlink()  # one to compute: its row from its dataset, unread
     reads.clear()
     resumed = run_ensemble(TINY, out, workers=1, progress=False)
     assert (resumed.computed, resumed.skipped) == (1, 2)
-    assert sorted(reads) == sorted(p.name for p in (out / "samples").iterdir())
+    assert sorted(reads) == sorted(p.name for p in (out / "samples").iterdir()
+                                   if p.name != computed)
     monkeypatch.undo()
     pd.testing.assert_frame_equal(_frame(out), collect_summary(out).drop(
         columns=["wall_seconds"]), check_dtype=False)  # (the CSV reads 0.0 back as 0)
@@ -185,6 +187,53 @@ def test_each_sample_file_is_read_once_per_run(tmp_path: Path, tiny: Path,
         columns=["wall_seconds"]) for name, source in (("now", out / "summary.csv"),
                                                        ("before", io.BytesIO(written)))}
     pd.testing.assert_frame_equal(text["now"], text["before"])  # the same text but the time
+
+
+def _plain_row(row: dict[str, object]) -> dict[str, object]:
+    """A summary row with NaN spelled out (NaN != NaN), each value with its type."""
+    return {k: ("NaN" if isinstance(v, float) and math.isnan(v) else (type(v).__name__, v))
+            for k, v in row.items()}
+
+
+def test_row_from_the_written_dataset_equals_the_row_read_from_its_file(
+        tmp_path: Path) -> None:
+    """The run builds a computed sample's summary row from the dataset it writes, not from
+    reading the file back: the same dict (every value and its type) for a converged ring, an
+    open chain (no winding number, not converged by t_max), a failed sample and a carpet."""
+    from metachron.ensemble.run import _row
+    from metachron.ensemble.sample import compute_sample
+    from metachron.ensemble.samplefile import check_written, failed_dataset
+    from metachron.params import ModelParams
+
+    carpet = EnsembleSpec(lattice="square", shapes=((8, 8),), samples=1, master_seed=3,
+                          t_max=20.0, model=ModelParams(eps=0.2)).sample_specs()[0]
+    cases = {
+        "ring": TINY.sample_specs()[0],
+        "chain": EnsembleSpec(n_flagella=(7,), bcs=("open",), samples=1, master_seed=2,
+                              t_max=16.0).sample_specs()[0],
+        "failed": TINY.sample_specs()[1],
+        "carpet": carpet,
+    }
+    seen = {}
+    for name, spec in cases.items():
+        ds = (failed_dataset(spec, "SimulationBlowUp: non-finite by t = 3", 0.25)
+              if name == "failed" else compute_sample(spec))  # what compute_sample returns
+        path = write_sample(ds, tmp_path / f"{name}.nc")
+        check_written(path, ds)
+        tol = TINY.analysis.tol_phase
+        row = _row(ds, spec, tol)
+        assert _plain_row(row) == _plain_row(_row(read_sample(path, spec), spec, tol)), name
+        seen[name] = (row["status"], row["state"], row["converged"])
+    assert seen == {"ring": ("done", "in-phase", True),
+                    "chain": ("done", "unsynchronized", False),
+                    "failed": ("failed", "failed", seen["failed"][2]),  # NaN: checked above
+                    "carpet": ("done", "in-phase", True)}
+    other = read_sample(tmp_path / "ring.nc")
+    other.attrs["steps"] += 1
+    with pytest.raises(MetachronError, match="damaged"):  # the file of another dataset
+        check_written(tmp_path / "ring.nc", with_checksum(other))
+    with pytest.raises(MetachronError, match="cannot be read back"):
+        check_written(tmp_path / "none.nc", other)
 
 
 def test_other_parameters_are_refused_and_nothing_changes(tmp_path: Path, tiny: Path) -> None:

@@ -41,7 +41,12 @@ from metachron.ensemble.executors import (
 from metachron.ensemble.manifest import prepare_directory, read_manifest
 from metachron.ensemble.sample import checkpoint_seconds
 from metachron.ensemble.sample_carpet import current_carpet_state
-from metachron.ensemble.samplefile import optional_int, read_sample, write_sample
+from metachron.ensemble.samplefile import (
+    check_written,
+    optional_int,
+    read_sample,
+    write_sample,
+)
 from metachron.ensemble.spec import EnsembleSpec, SampleSpec
 from metachron.ensemble.summary import (
     SUMMARY_NAME,
@@ -188,7 +193,8 @@ def collect_summary(out_dir: str | Path, spec: EnsembleSpec | None = None) -> pd
 
 
 def _row(ds: xr.Dataset, s: SampleSpec, tol_phase: float) -> dict[str, Any]:
-    """The summary row of sample ``s`` from its file ``ds`` (state by the current rule)."""
+    """The summary row of sample ``s`` from its file, or the dataset written to it, ``ds``
+    (state by the current rule)."""
     state = (current_carpet_state(ds, s.params.geometry, tol_phase) if s.carpet
              else current_state(ds, tol_phase))
     return summary_row({**ds.attrs, **state})
@@ -301,6 +307,7 @@ def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: s
             for s, ds in samples:
                 with deferred_signals():  # a signal waits until the sample's file is whole
                     write_sample(ds, s.path(out))
+                    check_written(s.path(out), ds)
                     _remove_checkpoint(checkpoint_path(out, s))
                     if ds.attrs.get("status") == "failed":
                         failed_now += 1
@@ -308,9 +315,9 @@ def _run_locked(spec: EnsembleSpec, out: Path, workers: int | None, scheduler: s
                         done += 1
                     bar.update(1)
                     bar.set_postfix(done=done, failed=failed_now)
-                # the row from the file as written (as collect_summary reads it), while the
-                # workers compute: no pass over every file at the end
-                rows[s.key] = _row(read_sample(s.path(out), s), s, spec.analysis.tol_phase)
+                # the row from the dataset just written, equal to the row collect_summary
+                # reads from its file (test_ensemble.py): no pass over every file at the end
+                rows[s.key] = _row(ds, s, spec.analysis.tol_phase)
     with contextlib.suppress(OSError):  # empty once every sample has its file
         (out / PARTIAL_DIRNAME).rmdir()
     summary = summary_frame([rows[s.key] for s in spec.sample_specs() if s.key in rows],
