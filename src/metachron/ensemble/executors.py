@@ -344,6 +344,19 @@ def run_dask(specs: Sequence[SampleSpec], address: str,
             client.close()
 
 
+def expected_cost(spec: SampleSpec) -> int:
+    """A sample's expected cost, in flagellum-steps: ``N_c`` (a carpet's ``R C``) times the
+    scheme's steps to ``t_max`` (a sample that converges stops earlier, so this is an upper
+    bound; every sample of an ensemble shares the scheme and ``dt``)."""
+    return spec.n_flagella * max(1, round(spec.t_max / spec.dt))
+
+
+def largest_first(specs: Sequence[SampleSpec]) -> list[SampleSpec]:
+    """The samples in decreasing :func:`expected_cost`, ties in their given order (a stable
+    sort): the slowest samples start first, so that the pool's tail is made of fast ones."""
+    return sorted(specs, key=lambda spec: -expected_cost(spec))
+
+
 def execute(specs: Sequence[SampleSpec], *, workers: int | None = None,
             scheduler: str | None = None,
             timeout: float = DEFAULT_CONNECT_TIMEOUT,
@@ -351,9 +364,11 @@ def execute(specs: Sequence[SampleSpec], *, workers: int | None = None,
             ) -> Generator[tuple[SampleSpec, xr.Dataset], None, None]:
     """Run samples locally (default) or on the Dask scheduler at ``scheduler``.
 
-    ``checkpoint`` (local runs only: Dask workers need not share this file system) gives each
-    sample's checkpoint file.
+    The samples are submitted largest first (:func:`largest_first`); they are yielded as they
+    finish, in any order. ``checkpoint`` (local runs only: Dask workers need not share this
+    file system) gives each sample's checkpoint file.
     """
+    specs = largest_first(specs)
     if scheduler:
         return run_dask(specs, scheduler, timeout)
     return run_local(specs, workers, checkpoint)
