@@ -128,10 +128,11 @@ def write_sample(ds: xr.Dataset, path: str | Path) -> Path:
 def check_written(path: str | Path, ds: xr.Dataset) -> None:
     """Check that the sample file ``path`` just written from ``ds`` opens and holds its checksum.
 
-    A cheap check of the write (about 1.5 ms: the HDF5 header and attributes only, against
-    some 25 ms for :func:`read_sample`'s whole read and verification): the file under its final
-    name is readable and is the one of ``ds``. Its data are verified when it is read
-    (:func:`read_sample`: the checksum, and HDF5's Fletcher-32 of every array).
+    A cheap check of the write (1.4 ms of CPU: the HDF5 header and attributes only, against
+    10-35 ms for :func:`read_sample`'s whole read and verification, docs/benchmarks.md): the
+    file under its final name is readable and is the one of ``ds``. Its data are verified
+    when it is read (:func:`read_sample`: the checksum, and HDF5's Fletcher-32 of every
+    array).
 
     Raises
     ------
