@@ -188,8 +188,11 @@ def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
     check_names(samples, names)
 
 
-def test_local_worker_killed_its_samples_are_retried(tmp_path: Path) -> None:
+def test_local_worker_killed_its_samples_are_retried(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     psutil = pytest.importorskip("psutil")
+    # every periodic checkpoint written (no wall pacing): a killed sample resumes from t = 20
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
     spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=12, master_seed=13,
                         t_max=30.0, analysis=AnalysisSettings(stop_on_convergence=False))
     out = tmp_path / "ens"

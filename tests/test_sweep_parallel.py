@@ -51,7 +51,8 @@ def test_pool_sweep_killed_and_resumed_equals_the_serial_sweep(tmp_path: Path) -
     cmd = [sys.executable, "-m", "metachron.cli.main", "sweep", "--n-flagella", "6,8",
            "--eps", "0.3,0.4", "--samples", "2", "--seed", "3", "--t-max", "60",
            "--workers", "2", "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    # every periodic checkpoint written (no wall pacing): the killed samples resume from one
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "METACHRON_CHECKPOINT_SECONDS": "0"}
     proc = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
