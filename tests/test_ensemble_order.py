@@ -84,3 +84,15 @@ def test_pool_submits_largest_first_and_the_summary_is_unchanged(
                                   one.summary.drop(columns=["wall_seconds"]))
     assert ((tmp_path / "pool" / "summary.csv").read_text().splitlines()[0]
             == (tmp_path / "one" / "summary.csv").read_text().splitlines()[0])
+
+
+def test_dask_is_given_the_samples_largest_first(monkeypatch: pytest.MonkeyPatch) -> None:
+    given: list[str] = []
+
+    def run_dask(specs: list[SampleSpec], address: str, timeout: float) -> Any:
+        given.extend(s.key for s in specs)
+        return iter(())
+
+    monkeypatch.setattr(executors, "run_dask", run_dask)
+    assert list(executors.execute(SPEC.sample_specs(), scheduler="tcp://127.0.0.1:1")) == []
+    assert given == LARGEST_FIRST
