@@ -23,6 +23,7 @@ from metachron.io import read_checkpoint
 from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
 from metachron.simulate import simulate
+from metachron.sweep import SweepSpec, run_sweep
 from test_ensemble_carpet import _same, _StopAfter  # sample datasets equal; a stop mid-run
 
 VARIABLE = "METACHRON_CHECKPOINT_SECONDS"
@@ -156,6 +157,11 @@ def test_a_bad_pacing_is_refused_in_one_line_before_any_work(
         run_ensemble(EnsembleSpec(n_flagella=(4,), samples=1, t_max=4.0), out, workers=1,
                      progress=False)
     assert not out.exists()
+    # a sweep too (its pool workers would have failed every point, reported as dying)
+    with pytest.raises(ParameterError, match="METACHRON_CHECKPOINT_SECONDS"):
+        run_sweep(SweepSpec(axes={"n_flagella": (4,), "eps": (0.2, 0.3)}, samples=1,
+                            t_max=4.0), tmp_path / "sweep", workers=2, progress=False)
+    assert not (tmp_path / "sweep").exists()
 
 
 def test_simulate_refuses_a_negative_pacing(tmp_path: Path) -> None:

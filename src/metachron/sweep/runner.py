@@ -47,6 +47,7 @@ from metachron.ensemble.executors import (
     connect,
     run_tasks,
 )
+from metachron.ensemble.sample import checkpoint_seconds
 from metachron.errors import MetachronError, RunFileError
 from metachron.io import write_dataset
 from metachron.sweep.dataset import (
@@ -243,6 +244,7 @@ def run_sweep(
         connect(scheduler, connect_timeout).close()
     else:
         n_workers = check_workers(workers)
+    checkpoint_seconds()  # a bad METACHRON_CHECKPOINT_SECONDS, before anything is written
     points = spec.points()
     for p in points:  # the scheme's start-up probe at every point, before anything is written
         check_start(p.ensemble)
