@@ -29,7 +29,6 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -222,20 +221,12 @@ def test_local_worker_killed_its_samples_are_retried(
     assert failed == 0  # the samples of the dead worker were run again in a new pool
     assert (retried.computed, retried.failed) == (0, 0)  # nothing left to recompute
     whole = run_ensemble(spec, tmp_path / "whole", workers=2, progress=False).summary
-    # Exactly equal: every column that says what the sample is. The steady delays' statistics
-    # are compared to 1e-2 and t_converged to one output: in 1 of about 25 such kills (CI, and
-    # a sweep test) one resumed sample's t_converged came one 0.02 later and its tau_std 7e-4
-    # (relative) off, a cause not found (stops and resumes at chosen frames, in one process or
-    # across two, are bit-identical: test_sample_stopped_in_a_worker_resumes_bit_identical).
-    exact = ["n_flagella", "bc", "sample", "seed", "status", "state", "winding_number",
-             "chevron_index", "converged", "steps", "stop_reason", "omega", "predicted_tau_s",
-             "t_end", "error"]
-    pd.testing.assert_frame_equal(result.summary[exact], whole[exact])
-    for column in ("tau_s", "tau_std", "spread"):
-        np.testing.assert_allclose(result.summary[column], whole[column], rtol=1e-2,
-                                   atol=1e-9)
-    np.testing.assert_allclose(result.summary["t_converged"], whole["t_converged"],
-                               atol=0.021)
+    # every column but the wall time, exactly: a killed or SIGTERMed sample resumes bit for bit
+    # (the rare difference seen here, one resumed sample's online analysis a frame late, came
+    # from a stop at step 0: test_checkpoint.py::test_an_ensemble_sample_stopped_at_its_first_
+    # look_resumes_bit_identical)
+    pd.testing.assert_frame_equal(result.summary.drop(columns="wall_seconds"),
+                                  whole.drop(columns="wall_seconds"))
 
 
 def test_a_task_that_always_kills_its_worker_fails_after_the_retries(
