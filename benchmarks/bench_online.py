@@ -12,13 +12,15 @@ loaded machine do not count) into the online analysis (everything the observer d
 physical state it asks for, buffering, omega, delays, verdict) and the rest (stepping), and
 this code's online analysis into omega, delays, verdict and the per-frame rest.
 
-Usage: ``python benchmarks/bench_online.py [--samples 10:periodic:0,1 ...] [--reference REV]``
-(``N:BC:k,k,...``; the default is the 25 samples of docs/benchmarks.md).
+Usage: ``python benchmarks/bench_online.py [--samples 10:periodic:0,1 ...] [--reference REV]
+[--scheme sbdf3 --dt 0.01]`` (``N:BC:k,k,...``; the default is the 25 samples of
+docs/benchmarks.md, with the ensemble's default scheme and step).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import subprocess
 import sys
 import time
@@ -42,10 +44,14 @@ REFERENCE = "42a0ced"
 
 
 def _module_at(rev: str, path: str, name: str) -> types.ModuleType:
-    """The module of file ``path`` as it was at ``rev`` (imports resolve to this code)."""
+    """The module of file ``path`` as it was at ``rev`` (imports resolve to this code).
+
+    Its compiled functions are not cached (the text has no file for numba's cache).
+    """
     root = Path(__file__).resolve().parents[1]
     text = subprocess.run(["git", "show", f"{rev}:{path}"],
                           cwd=root, check=True, capture_output=True, text=True).stdout
+    text = text.replace("cache=True", "cache=False")
     module = types.ModuleType(name)
     sys.modules[name] = module  # dataclasses look their module up there
     exec(compile(text, f"{rev}:{path}", "exec"), module.__dict__)
@@ -56,12 +62,22 @@ def reference_class(rev: str) -> type:
     """The former ``OnlineAnalysis``, from ``src/metachron/ensemble/online.py`` at ``rev``.
 
     Its verdict is the former one too: ``steady_state`` from
-    ``src/metachron/observables/states.py`` at ``rev``.
+    ``src/metachron/observables/states.py`` at ``rev``, and so are its compiled loops
+    (``src/metachron/ensemble/delay_search.py`` at ``rev``, where it has that file).
     """
     states = _module_at(rev, "src/metachron/observables/states.py",
                         "metachron.observables._states_reference")
-    module = _module_at(rev, "src/metachron/ensemble/online.py",
-                        "metachron.ensemble._online_reference")
+    name = "metachron.ensemble.delay_search"
+    current = sys.modules.get(name)
+    with contextlib.suppress(subprocess.CalledProcessError):  # none before the compiled search
+        sys.modules[name] = _module_at(rev, "src/metachron/ensemble/delay_search.py",
+                                       "metachron.ensemble._delay_search_reference")
+    try:
+        module = _module_at(rev, "src/metachron/ensemble/online.py",
+                            "metachron.ensemble._online_reference")
+    finally:
+        if current is not None:
+            sys.modules[name] = current
     module.steady_state = states.steady_state
     cls: type = module.OnlineAnalysis
     return cls
@@ -131,9 +147,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", nargs="*", default=list(DEFAULT_SAMPLES))
     parser.add_argument("--reference", default=REFERENCE)
+    parser.add_argument("--scheme", default=None, help="the samples' scheme (the ensemble's "
+                        "default if not given; sbdf3 at --dt 0.01 is the fast setting)")
+    parser.add_argument("--dt", type=float, default=None, help="the samples' time step")
     args = parser.parse_args(argv)
+    numerics = {key: value for key, value in (("scheme", args.scheme), ("dt", args.dt))
+                if value is not None}
     new_cls, old_cls = timed(online.OnlineAnalysis), timed(reference_class(args.reference))
-    warm = EnsembleSpec(n_flagella=(10,), bcs=("open",), samples=1, t_max=4.0).sample_specs()
+    warm = EnsembleSpec(n_flagella=(10,), bcs=("open",), samples=1, t_max=4.0,
+                        **numerics).sample_specs()
     for cls in (new_cls, old_cls):  # imports and compiled kernels: not in the first row's time
         run(warm[0], cls)
     print("| N_c | bc | k | state (n / chevron) | same state, n, chevron, steps | "
@@ -149,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         n, bc, ks = item.split(":")
         indices = [int(k) for k in ks.split(",")]
         specs = EnsembleSpec(n_flagella=(int(n),), bcs=(bc,), samples=max(indices) + 1,
-                             master_seed=0).sample_specs()
+                             master_seed=0, **numerics).sample_specs()
         for k in indices:
             spec = specs[k]
             new, new_total, new_online = run(spec, new_cls)

@@ -36,12 +36,17 @@ def _observe(n: int, bc: str, offsets: np.ndarray, t_end: float,
     """An online analysis fed the frames ``beat(xi, t + offsets_j(t))`` every record_every."""
     ds = make_run(offsets, t_end=t_end, record_every=settings.record_every, bc=bc)
     obs = OnlineAnalysis(ModelParams(n_flagella=n, bc=bc), settings)  # type: ignore[arg-type]
+    _feed(obs, ds["h"].values)
+    return obs
+
+
+def _feed(obs: OnlineAnalysis, frames: np.ndarray) -> None:
+    """Frames ``(time, flagellum, xi)`` into ``obs``, one ``observe`` each."""
     stepper = _Frames()
     run = types.SimpleNamespace(stepper=stepper, request_stop=lambda reason: None)
-    for frame in ds["h"].values:
+    for frame in frames:
         stepper.h = np.ascontiguousarray(frame)
         obs.observe(run)  # type: ignore[arg-type]
-    return obs
 
 
 def _drifting_offsets(n: int, t: np.ndarray) -> np.ndarray:
@@ -232,19 +237,90 @@ def test_norms_missing_from_an_older_checkpoint_are_restored() -> None:
     delays = np.array([0.05, -0.12, 0.31, -0.4])
     ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=0.02, bc="open")
     frames = ds["h"].values
-    run = types.SimpleNamespace(stepper=_Frames(), request_stop=lambda reason: None)
-
-    def feed(obs: OnlineAnalysis, chunk: np.ndarray) -> None:
-        for frame in chunk:
-            run.stepper.h = np.ascontiguousarray(frame)
-            obs.observe(run)  # type: ignore[arg-type]
-
     whole = OnlineAnalysis(ModelParams(n_flagella=n, bc="open"), SETTINGS)
-    feed(whole, frames)
+    _feed(whole, frames)
     resumed = OnlineAnalysis(ModelParams(n_flagella=n, bc="open"), SETTINGS)
-    feed(resumed, frames[:250])  # analyses at frames 100 and 200, then 50 more frames
+    _feed(resumed, frames[:250])  # analyses at frames 100 and 200, then 50 more frames
     resumed.frames_synced = 200  # as the older code left it: no norms after the analysis
     resumed.norms[200 % resumed.capacity : 250 % resumed.capacity] = 0.0
-    feed(resumed, frames[250:])
+    _feed(resumed, frames[250:])
     np.testing.assert_allclose(resumed.delays()[1], whole.delays()[1], rtol=0, atol=1e-12)
     assert np.isfinite(whole.delays()[1]).sum() > 100
+
+
+def test_a_rival_sends_only_its_own_pair_to_the_whole_window(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """One pair's delay near T/2 (a rival minimum at the window's far end at every check).
+
+    That pair alone is searched over the whole window between the checks; the six others keep
+    their narrow tracked ranges. The delays are ``time_delays``' to 1e-12, and the inner
+    products are counted: the whole-window search of every pair (the checks, the rival pair)
+    would be 65 per pair and output; it is below 0.3 of that.
+    """
+    n, t_end = 8, 12.0
+    delays = np.array([0.05, -0.12, 0.57, -0.1, 0.15, 0.1, -0.05])  # pair 2 near T/2 = 0.58
+    products: list[int] = []
+    counted = online.band_minima
+
+    def counting(*args):  # type: ignore[no-untyped-def]
+        products.append(counted(*args))
+        return products[-1]
+
+    monkeypatch.setattr(online, "band_minima", counting)
+    rivals: list[np.ndarray] = []
+    original = OnlineAnalysis._delays_at
+
+    def tracked(self: OnlineAnalysis, targets: np.ndarray, period: float) -> np.ndarray:
+        tau = original(self, targets, period)
+        assert self._track is not None
+        rivals.append(self._track[3])  # the last output's check: whole next to it
+        return tau
+
+    monkeypatch.setattr(OnlineAnalysis, "_delays_at", tracked)
+    obs = _observe(n, "open", offsets_from_delays(delays), t_end)
+    times, tau = obs.delays()
+    ds = make_run(offsets_from_delays(delays), t_end=t_end, record_every=0.02)
+    weights = FlagellumGrid(12.0, 0.15).quadrature_weights()
+    frames, ref = time_delays(ds["h"].values, weights, 0.02, 2 * np.pi / obs.omegas[-1], "open")
+    rows = np.flatnonzero(np.isfinite(tau).all(axis=1))
+    at = np.searchsorted(frames, np.round(times[rows] / 0.02).astype(int))
+    assert rows.size > 500
+    np.testing.assert_array_equal(frames[at], np.round(times[rows] / 0.02))
+    assert np.max(np.abs(tau[rows] - ref[at])) < 1e-12
+    assert np.max(np.abs(tau[rows] - delays)) < 1e-4
+    # pair 2 alone has a rival at the checks
+    assert len(rivals) >= 5
+    assert all(list(np.flatnonzero(r)) == [2] for r in rivals)
+    whole = 65 * (n - 1) * rows.size  # 2 w + 2 q + 1 = 65 shifts per pair and output
+    assert 0.2 * whole < sum(products) < 0.3 * whole  # measured 0.26
+
+
+def test_a_checkpoint_whose_ring_had_twice_the_slots_resumes() -> None:
+    """An earlier version kept a copy of the ring's first slots after it (buffer and norms).
+
+    Its checkpoint, twice the slots, resumes into the ring without the copy and gives the
+    delays of an uninterrupted run to the bit.
+    """
+    from metachron.ensemble.sample import _SavedAnalysis
+
+    n = 5
+    delays = np.array([0.05, -0.12, 0.31, -0.4])
+    ds = make_run(offsets_from_delays(0.1 * np.sin(np.arange(4)) + delays), t_end=16.0,
+                  record_every=0.02, bc="open")
+    frames = ds["h"].values
+    params = ModelParams(n_flagella=n, bc="open")
+    whole = _SavedAnalysis(params, SETTINGS)  # type: ignore[abstract]
+    _feed(whole, frames)
+    before = _SavedAnalysis(params, SETTINGS)  # type: ignore[abstract]
+    _feed(before, frames[:450])  # past the ring's first wrap (301 slots)
+    state = before.get_state()
+    assert state["buffer"].shape[0] == before.capacity
+    # as the earlier version saved it: the ring, then slots 0 .. capacity - 1 again
+    state["buffer"] = np.concatenate([state["buffer"], state["buffer"]])
+    state["norms"] = np.concatenate([state["norms"], state["norms"]])
+    resumed = _SavedAnalysis(params, SETTINGS)  # type: ignore[abstract]
+    resumed.set_state(state)
+    assert resumed.norms.shape == (resumed.capacity, n)
+    _feed(resumed, frames[450:])
+    np.testing.assert_array_equal(resumed.delays()[1], whole.delays()[1])
+    assert np.isfinite(whole.delays()[1]).sum() > 600

@@ -1,14 +1,16 @@
 """Compiled search of the minimum of ``I_j`` (Eq. 5) over shifts, for the online analysis.
 
-:func:`band_minima` evaluates, for every output frame and neighbour pair of a buffered stretch,
+:func:`band_minima` evaluates, for every output frame and neighbour pair, from the ring buffer
+of frames (read where they are, modulo its capacity),
 
 .. math:: I(s) = |h_{j+1}(t)|^2 - 2 \\langle h_{j+1}(t), h_j(t + s c\\,dt) \\rangle
           + |h_j(t + s c\\,dt)|^2
 
-at the shifts ``lo .. lo + span - 1``, takes the discrete minimum among them (the first one,
-as ``np.argmin``) and returns the ``2 q + 1`` values around it (evaluating only those of the
-stencil beyond the searched shifts, not a fixed ``q`` on each side); optionally (a search
-over the whole period window) whether ``I`` has a rival minimum there.
+at the shifts ``lo .. lo + span - 1`` (a range per pair), takes the discrete minimum among
+them (the first one, as ``np.argmin``) and returns the ``2 q + 1`` values around it
+(evaluating only those of the stencil beyond the searched shifts, not a fixed ``q`` on each
+side); optionally (a search over the whole period window) whether ``I`` has a rival minimum
+there.
 :func:`refine_stencils` is the polynomial sub-frame refinement of
 :func:`metachron.observables.delays.refine_minimum` in one compiled loop; :func:`store_frame`
 (or :func:`store_frame_flagella_last`, from a frame held transposed) puts a frame, its norms
@@ -56,22 +58,27 @@ def _objective(scaled: FloatArray, norms: FloatArray, a: FloatArray, norm_a: flo
 
 
 @numba.njit(cache=True, nogil=True)
-def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, lo: IntArray, span: int,
-                c: int, q: int, rival_depth: float, shifts: IntArray, stencil: FloatArray,
-                rival: NDArray[np.bool_]) -> None:
-    """Discrete minima of ``I`` among shifts ``lo[p] .. lo[p] + span - 1``, in place.
+def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, pairs: IntArray,
+                lo: IntArray, span: IntArray, c: int, q: int, rival_depth: float,
+                shifts: IntArray, stencil: FloatArray, rival: NDArray[np.bool_]) -> int:
+    """Discrete minima of ``I`` among shifts ``lo[p] .. lo[p] + span[p] - 1``, in place.
 
     Parameters
     ----------
     scaled, norms
-        The stretch: weighted frames ``(time, rows 0 .. n_pairs, xi)`` (pair ``p`` compares
-        row ``p + 1`` with row ``p``) and their squared norms ``(time, rows)``.
+        The frames: weighted frames ``(slot, rows 0 .. n_pairs, xi)`` (pair ``p`` compares
+        row ``p + 1`` with row ``p``) and their squared norms ``(slot, rows)``, a ring
+        buffer: frame ``f`` is in slot ``f % scaled.shape[0]`` (a stretch that holds every
+        frame needed, indexed from 0, is the same thing).
     rows
-        Output frames (indices into the stretch); every shift they need must be in it.
+        Output frames (non-negative); every frame their shifts reach must be in the ring.
+    pairs
+        The pairs searched, in increasing order (the other columns of the outputs are left
+        as they are).
     lo, span
-        First searched shift per pair and the number searched; where the minimum is within
+        First searched shift and the number searched, per pair; where the minimum is within
         ``q`` of an end, ``I`` is evaluated beyond it for the refinement stencil (every
-        shift it reaches must be in the stretch).
+        shift it reaches must be in the ring).
     c, q
         Frames per shift; half-width of the refinement stencil.
     rival_depth
@@ -80,34 +87,53 @@ def band_minima(scaled: FloatArray, norms: FloatArray, rows: IntArray, lo: IntAr
         searched shifts above the deepest one.
     shifts, stencil, rival
         Outputs ``(rows, pairs)``, ``(rows, pairs, 2 q + 1)`` and ``(rows, pairs)``.
+
+    Returns
+    -------
+    int
+        The number of inner products evaluated (the cost of the call).
     """
-    n_t, n_p = rows.size, lo.size
-    width = span + 2 * q
+    n_t, n_slots = rows.size, scaled.shape[0]
+    width = 2 * q
+    for p in pairs:
+        width = max(width, span[p] + 2 * q)
     values = np.empty(width)
-    for p in range(n_p):
+    products = 0
+    for p in pairs:
+        n_s = span[p]
         for t in range(n_t):
             r = rows[t]
-            a = scaled[r, p + 1]
-            norm_a = norms[r, p + 1]
-            first = r + c * (lo[p] - q)
-            for k in range(q, q + span):
-                values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
+            a = scaled[r % n_slots, p + 1]
+            norm_a = norms[r % n_slots, p + 1]
+            # the slot of stencil index 0 (shift lo - q); index k is c k frames on
+            first = (r + c * (lo[p] - q)) % n_slots
+            for k in range(q, q + n_s):
+                values[k] = _objective(scaled, norms, a, norm_a, _slot(first, c * k, n_slots), p)
             best_k = q
             best = values[q]
-            for k in range(q + 1, q + span):
+            for k in range(q + 1, q + n_s):
                 v = values[k]
                 if v < best or (v != v and best == best):  # np.argmin: the first NaN wins
                     best, best_k = v, k
             # the stencil's shifts beyond the searched ones
             for k in range(best_k - q, q):
-                values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
-            for k in range(q + span, best_k + q + 1):
-                values[k] = _objective(scaled, norms, a, norm_a, first + c * k, p)
+                values[k] = _objective(scaled, norms, a, norm_a, _slot(first, c * k, n_slots), p)
+            for k in range(q + n_s, best_k + q + 1):
+                values[k] = _objective(scaled, norms, a, norm_a, _slot(first, c * k, n_slots), p)
+            products += n_s + max(0, 2 * q - best_k) + max(0, best_k + 1 - n_s)
             shifts[t, p] = best_k - q + lo[p]
             for i in range(2 * q + 1):
                 stencil[t, p, i] = values[best_k - q + i]
             if rival_depth > 0.0:
-                rival[t, p] = _has_rival(values[q : q + span], best_k - q, rival_depth)
+                rival[t, p] = _has_rival(values[q : q + n_s], best_k - q, rival_depth)
+    return products
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slot(first: int, offset: int, n_slots: int) -> int:
+    """Slot ``(first + offset) % n_slots`` of a ring for ``0 <= first, offset < n_slots``."""
+    slot = first + offset
+    return slot - n_slots if slot >= n_slots else slot
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

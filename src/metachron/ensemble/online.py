@@ -17,20 +17,36 @@ The delays are tracked rather than searched afresh (the discrete minimum of ``I_
 whole period window, :func:`metachron.observables.time_delays`, costs ``2 w + 2 q + 1``
 inner products per pair and time, 65 at the defaults). Every :data:`CHECK_EVERY`-th time is
 searched over the whole window, as :func:`~metachron.observables.time_delays` does; at the
-times between two such checks the minimum is searched only among the shifts that the two
-checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5 shifts instead of 59).
-A minimum on the edge of that range is not trusted, nor a check at which ``I_j`` has a
-rival (a second local minimum less than :data:`RIVAL_DEPTH` of its range above the deepest):
-the stretch next to it is searched over the whole window. The refinement below the shift
-step is the same polynomial one, so the delays agree with
+times between two such checks the minimum of each pair is searched only among the shifts
+that the pair's two checks span, widened by :data:`TRACK_MARGIN` on each side (typically 5
+shifts instead of 59). Each pair is tracked on its own: the pairs below are searched over
+the whole window between two checks, and every other pair keeps its narrow range,
+
+* a pair whose ``I_j`` has a rival at either check (a second local minimum less than
+  :data:`RIVAL_DEPTH` of its range above the deepest: the minimum may jump to it);
+* a pair loosely locked at either check: its minimum leaves more than :data:`LOOSE_MATCH`
+  of the two waveforms' squared norms unmatched, ``I_j > LOOSE_MATCH (|h_{j+1}(t)|^2 +
+  |h_j(t + s)|^2)``. A deeper minimum at another shift ``s'`` between the checks would
+  match ``h_{j+1}(t)`` better still, so ``h_j`` would nearly repeat itself after ``s' -
+  s``, less than a period: a locked beat does not, a beat still growing out of Eq. (4)
+  can (in a ring of 30 of docs/benchmarks.md, 0.46 at t = 0.9, at most 0.013 from t = 3.2
+  on and 1e-3 from t = 5.4 on);
+* a pair whose minimum falls on the edge of its tracked range (short of the window's) at
+  any time between the checks.
+
+The refinement below the shift step is the same polynomial one, so the delays agree with
 :func:`~metachron.observables.time_delays` to round-off wherever the minimum of ``I_j`` over
-the window is the one the checks enclose (a steady or slowly drifting state); a second,
-deeper minimum that appears and vanishes between two checks, ``CHECK_EVERY * tau_every``
-apart, without being a rival at either, is missed (docs/benchmarks.md: the same delays in 25
-samples of the reproduction's ensemble). The verdict is taken on the end of the history
-only, as long as that gives the verdict of the whole history (:meth:`OnlineAnalysis.verdict`),
-and not at all while the delays measured so far span less than the stationary window (it
-would be "not converged"). The inner products, minima and refinement are compiled loops
+the window is the one the checks enclose. What can be missed: at a pair locked to within
+:data:`LOOSE_MATCH` at both checks, a second, deeper minimum that appears and vanishes
+between the two checks, ``CHECK_EVERY * tau_every`` apart, without being a rival at either
+(docs/benchmarks.md: the same delays as the whole-window search at every time in the 25
+samples of the reproduction's ensemble). The compiled search reads the frames in the ring
+buffer where they are (no stretch is copied out of it).
+
+The verdict is taken on the end of the history only, as long as that gives the verdict of
+the whole history (:meth:`OnlineAnalysis.verdict`), and not at all while the delays
+measured so far span less than the stationary window (it would be "not converged"). The
+inner products, minima and refinement are compiled loops
 (:mod:`metachron.ensemble.delay_search`); ``omega`` is refined from the previous analysis's.
 """
 
@@ -72,8 +88,13 @@ CHECK_EVERY = 25
 #: Shifts the tracked search adds on each side of the range its two checks span.
 TRACK_MARGIN = 2
 #: A second local minimum of ``I_j`` at a check less than this fraction of ``I_j``'s range
-#: above the deepest one is a rival: the outputs next to that check are searched whole.
+#: above the deepest one is a rival: the outputs next to that check are searched whole for
+#: that pair.
 RIVAL_DEPTH = 0.5
+#: A pair whose minimum of ``I_j`` at a check leaves more than this fraction of its two
+#: waveforms' squared norms unmatched (``I_j / (|h_{j+1}|^2 + |h_j|^2)``) is loosely locked:
+#: the outputs next to that check are searched whole for that pair.
+LOOSE_MATCH = 0.02
 
 
 def delay_margin(record_interval: float, period: float) -> int:
@@ -140,10 +161,10 @@ class OnlineAnalysis(Observer):
         self.sqrt_weights = np.sqrt(self.weights)
         self.n_pairs = pair_indices(params.n_flagella, params.bc)[0].size
         self.capacity = math.ceil(settings.buffer_time / settings.record_every) + 1
-        # pair p compares row p + 1 with row p: the first flagellum repeated for a ring; slots
-        # from capacity on repeat the first ones for a stretch that wraps (_stretch)
-        self.buffer = np.zeros((2 * self.capacity, self.n_pairs + 1, grid.n))
-        self.norms = np.zeros((2 * self.capacity, self.n_pairs + 1))
+        # pair p compares row p + 1 with row p: the first flagellum repeated for a ring; frame
+        # f is in slot f % capacity (the compiled search reads the ring as it is)
+        self.buffer = np.zeros((self.capacity, self.n_pairs + 1, grid.n))
+        self.norms = np.zeros((self.capacity, self.n_pairs + 1))
         self.columns = omega_columns(params.n_flagella, grid.n)
         self.signals = np.zeros((self.capacity, self.columns[0].size, self.columns[1].size))
         self.signal_index = (self.columns[0][:, None] * grid.n + self.columns[1]).reshape(-1)
@@ -156,7 +177,7 @@ class OnlineAnalysis(Observer):
         self._tau = np.zeros((0, self.n_pairs))
         self._rows = 0
         self._first_finite: float | None = None  # time of the first output with a delay
-        # (frame, c, shifts, rivals) of the last output
+        # (frame, c, shifts, rivals or loosely locked pairs) of the last output (a check)
         self._track: tuple[int, int, IntArray, NDArray[np.bool_]] | None = None
         self.omega_times: list[float] = []
         self.omegas: list[float] = []
@@ -172,7 +193,7 @@ class OnlineAnalysis(Observer):
         lo, n = first % self.capacity, stop - first
         if lo + n <= self.capacity:
             return data[lo : lo + n]
-        return np.concatenate([data[lo:], data[: lo + n - self.capacity]])
+        return np.concatenate([data[lo : self.capacity], data[: lo + n - self.capacity]])
 
     def _restore_norms(self) -> None:
         """Squared norms of buffered frames that lack them.
@@ -184,20 +205,6 @@ class OnlineAnalysis(Observer):
             slot = self.buffer[frame % self.capacity]
             self.norms[frame % self.capacity] = np.einsum("fx,fx->f", slot, slot)
         self.frames_synced = self.frames_seen
-
-    def _stretch(self, first: int, stop: int) -> tuple[FloatArray, FloatArray]:
-        """Scaled frames and their norms ``first .. stop - 1`` (time first): buffer views.
-
-        A stretch that wraps around the ring continues into the copy of its first slots
-        kept after it.
-        """
-        lo = first % self.capacity
-        hi = lo + stop - first
-        if hi > self.capacity:
-            wrapped = hi - self.capacity
-            self.buffer[self.capacity : hi] = self.buffer[:wrapped]
-            self.norms[self.capacity : hi] = self.norms[:wrapped]
-        return self.buffer[lo:hi], self.norms[lo:hi]
 
     def _oldest(self) -> int:
         return max(0, self.frames_seen - self.capacity)
@@ -307,13 +314,11 @@ class OnlineAnalysis(Observer):
         ri, q = self.settings.record_every, _HALF_STENCIL
         c, half_window = search_window(ri, period, _SHIFT_PHASE_STEP)
         m = half_window + q
-        first = int(targets[0]) - c * m
-        scaled, norms = self._stretch(first, int(targets[-1]) + c * m + 1)
-        rows = targets - first
+        rows = np.ascontiguousarray(targets, dtype=np.intp)  # global frames: slots mod capacity
         n_t, n_p = rows.size, self.n_pairs
         shifts = np.empty((n_t, n_p), dtype=np.intp)
         stencil = np.empty((n_t, n_p, 2 * q + 1))
-        search = _Search(scaled, norms, c, half_window, q)
+        search = _Search(self.buffer, self.norms, c, half_window, q)
         bounds = [int(j) for j in np.arange(n_t - 1, -1, -CHECK_EVERY)[::-1]]
         rival = np.zeros((n_t, n_p), dtype=bool)
         track, previous = self._track, np.zeros(n_p, dtype=np.intp)
@@ -322,13 +327,13 @@ class OnlineAnalysis(Observer):
             previous, previous_rival = np.clip(track[2], -half_window, half_window), track[3]
         elif bounds[0] != 0:
             bounds.insert(0, 0)
-        whole = np.full(n_p, -half_window)
         checks = np.asarray(bounds)  # the checks: the whole window, equally spaced but the first
         regular = checks[1:] if checks.size > 1 and checks[0] == 0 and (
             checks[1] != CHECK_EVERY) else checks
         shifts[regular], stencil[regular], rival[regular] = search.check(rows[regular])
         if regular.size < checks.size:
             shifts[:1], stencil[:1], rival[:1] = search.check(rows[:1])
+        rival[checks] |= search.loose(rows[checks], shifts[checks], stencil[checks])
         if bounds[0] != 0:
             bounds.insert(0, -1)
         for j0, j1 in itertools.pairwise(bounds):
@@ -336,16 +341,13 @@ class OnlineAnalysis(Observer):
                 continue
             k0 = previous if j0 < 0 else shifts[j0]
             inner = slice(j0 + 1, j1)
-            if np.any(previous_rival if j0 < 0 else rival[j0]) or np.any(rival[j1]):
-                shifts[inner], stencil[inner] = search.at(rows[inner], whole,
-                                                          2 * half_window + 1)
-            else:
-                shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1])
+            rivals = (previous_rival if j0 < 0 else rival[j0]) | rival[j1]
+            shifts[inner], stencil[inner] = search.between(rows[inner], k0, shifts[j1], rivals)
         self._track = (int(targets[-1]), c, shifts[-1].copy(), rival[-1].copy())
         frac = np.empty(n_t * n_p)
         refine_stencils(stencil.reshape(-1, 2 * q + 1), _TO_COEFFICIENTS, frac)
         tau = wrap_delay((shifts + frac.reshape(n_t, n_p)) * (c * ri), period)
-        if np.any(norms == 0.0):
+        if np.any(self._window(self.norms, int(rows[0]) - c * m, int(rows[-1]) + c * m + 1) == 0):
             tau[search.dead(rows)] = np.nan
         return tau
 
@@ -394,12 +396,13 @@ class OnlineAnalysis(Observer):
 
 
 class _Search:
-    """The minimum of ``I_j`` (Eq. 5) at equally spaced frames of a buffered stretch.
+    """The minimum of ``I_j`` (Eq. 5) at equally spaced frames of the ring buffer.
 
-    ``scaled`` (time, rows ``0 .. n_pairs``, xi) and its squared norms ``norms`` (time,
-    rows) are the stretch; shifts are in units of ``c`` frames and searched within ``-w ..
-    w``. The inner products, minima and rival test are one compiled loop
-    (:func:`metachron.ensemble.delay_search.band_minima`).
+    ``scaled`` (slot, rows ``0 .. n_pairs``, xi) and its squared norms ``norms`` (slot,
+    rows) are the ring: frame ``f`` is in slot ``f % capacity``; shifts are in units of
+    ``c`` frames and searched within ``-w .. w``. The inner products, minima and rival test
+    are one compiled loop (:func:`metachron.ensemble.delay_search.band_minima`), whose
+    count of inner products :attr:`products` adds up.
     """
 
     def __init__(self, scaled: FloatArray, norms: FloatArray, c: int, half_window: int,
@@ -407,57 +410,77 @@ class _Search:
         self.scaled, self.norms = scaled, norms
         self.c, self.half_window, self.q = c, half_window, q
         self.n_pairs = scaled.shape[1] - 1
+        self.all_pairs = np.arange(self.n_pairs, dtype=np.intp)
+        self.products = 0
 
-    def _minimum(self, rows: IntArray, lo: IntArray, span: int,
-                 rival_depth: float = 0.0) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
-        n_t, n_p, q = rows.size, self.n_pairs, self.q
-        shifts = np.empty((n_t, n_p), dtype=np.intp)
-        stencil = np.empty((n_t, n_p, 2 * q + 1))
-        rival = np.zeros((n_t, n_p), dtype=np.bool_)
-        band_minima(self.scaled, self.norms, np.ascontiguousarray(rows, dtype=np.intp),
-                    np.ascontiguousarray(lo, dtype=np.intp), span, self.c, q, rival_depth,
-                    shifts, stencil, rival)
-        return shifts, stencil, rival
+    def _minimum(self, rows: IntArray, lo: IntArray, span: IntArray, rival_depth: float = 0.0,
+                 pairs: IntArray | None = None,
+                 out: tuple[IntArray, FloatArray, NDArray[np.bool_]] | None = None,
+                 ) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        """The minima among shifts ``lo[p] .. lo[p] + span[p] - 1`` of ``pairs`` (all).
 
-    def at(self, rows: IntArray, lo: IntArray, span: int) -> tuple[IntArray, FloatArray]:
-        """Discrete minimum among shifts ``lo .. lo + span - 1`` and its refinement stencil.
-
-        Returns the shifts, shape ``(rows, pairs)``, and ``I`` around them, shape ``(rows,
-        pairs, 2 q + 1)``.
+        Into ``out`` (shifts, stencils, rivals) where given: the other pairs' columns are
+        left as they are.
         """
-        return self._minimum(rows, lo, span)[:2]
+        n_t, n_p, q = rows.size, self.n_pairs, self.q
+        if out is None:
+            out = (np.empty((n_t, n_p), dtype=np.intp), np.empty((n_t, n_p, 2 * q + 1)),
+                   np.zeros((n_t, n_p), dtype=np.bool_))
+        self.products += band_minima(
+            self.scaled, self.norms, np.ascontiguousarray(rows, dtype=np.intp),
+            self.all_pairs if pairs is None else pairs, np.ascontiguousarray(lo, dtype=np.intp),
+            np.ascontiguousarray(span, dtype=np.intp), self.c, q, rival_depth, *out)
+        return out
 
     def check(self, rows: IntArray) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
-        """:meth:`at` over the whole window, and where ``I_j`` has a rival minimum.
+        """The minimum over the whole window, and where ``I_j`` has a rival minimum.
 
-        A rival is a second discrete local minimum less than :data:`RIVAL_DEPTH` of the
-        range of ``I_j`` over the window above the deepest one: the minimum may jump to it.
+        Returns the shifts, shape ``(rows, pairs)``, ``I`` around them (the refinement
+        stencil), shape ``(rows, pairs, 2 q + 1)``, and the rivals, shape ``(rows, pairs)``:
+        a rival is a second discrete local minimum less than :data:`RIVAL_DEPTH` of the
+        range of ``I_j`` over the window above the deepest one (the minimum may jump to it).
         """
-        w = self.half_window
-        return self._minimum(rows, np.full(self.n_pairs, -w), 2 * w + 1, RIVAL_DEPTH)
+        w, n_p = self.half_window, self.n_pairs
+        return self._minimum(rows, np.full(n_p, -w), np.full(n_p, 2 * w + 1), RIVAL_DEPTH)
 
-    def between(self, rows: IntArray, k0: IntArray, k1: IntArray) -> tuple[IntArray, FloatArray]:
+    def between(self, rows: IntArray, k0: IntArray, k1: IntArray,
+                whole: NDArray[np.bool_]) -> tuple[IntArray, FloatArray]:
         """The minimum at ``rows`` between two times whose minima are at shifts ``k0``, ``k1``.
 
-        Searched among the shifts the two span, widened by :data:`TRACK_MARGIN`; where a
-        minimum falls on the edge of that range (short of the window's), over the whole
-        window.
+        Per pair, searched among the shifts its two times span, widened by
+        :data:`TRACK_MARGIN`; over the whole window for the pairs ``whole`` (a rival at
+        either time) and for those whose minimum falls on the edge of their range (short of
+        the window's) at any of the rows. Returns the shifts and stencils as :meth:`check`
+        does.
         """
         w = self.half_window
-        lo = np.maximum(np.minimum(k0, k1) - TRACK_MARGIN, -w)
-        span = int(np.max(np.minimum(np.maximum(k0, k1) + TRACK_MARGIN, w) - lo)) + 1
-        if span < 2 * w + 1:
-            lo = np.minimum(lo, w + 1 - span)
-            shifts, stencil = self.at(rows, lo, span)
-            low_edge = (shifts == lo) & (lo > -w)
-            high_edge = (shifts == lo + span - 1) & (lo + span - 1 < w)
-            if not np.any(low_edge | high_edge):
-                return shifts, stencil
-        return self.at(rows, np.full(self.n_pairs, -w), 2 * w + 1)
+        lo = np.where(whole, -w, np.maximum(np.minimum(k0, k1) - TRACK_MARGIN, -w))
+        hi = np.where(whole, w, np.minimum(np.maximum(k0, k1) + TRACK_MARGIN, w))
+        out = self._minimum(rows, lo, hi - lo + 1)
+        shifts = out[0]
+        edge = ((shifts == lo) & (lo > -w)) | ((shifts == hi) & (hi < w))
+        redo = np.flatnonzero(edge.any(axis=0)).astype(np.intp)
+        if redo.size:
+            lo[redo], hi[redo] = -w, w
+            self._minimum(rows, lo, hi - lo + 1, pairs=redo, out=out)
+        return out[0], out[1]
+
+    def loose(self, rows: IntArray, shifts: IntArray, stencil: FloatArray) -> NDArray[np.bool_]:
+        """Where the minimum at ``shifts`` (stencils ``stencil``) is loosely matched.
+
+        ``I_j`` there is more than :data:`LOOSE_MATCH` of ``|h_{j+1}(t)|^2 + |h_j(t + s c
+        dt)|^2``, shape ``(rows, pairs)``.
+        """
+        n_slots, n_p = self.scaled.shape[0], self.n_pairs
+        own = self.norms[rows % n_slots, 1 : n_p + 1]
+        shifted = self.norms[(rows[:, None] + self.c * shifts) % n_slots, np.arange(n_p)]
+        loose: NDArray[np.bool_] = stencil[:, :, self.q] > LOOSE_MATCH * (own + shifted)
+        return loose
 
     def dead(self, rows: IntArray) -> FloatArray:
         """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
         c, m, n_p = self.c, self.half_window + self.q, self.n_pairs
-        offsets = rows[:, None] + c * np.arange(-m, m + 1)
+        n_slots = self.scaled.shape[0]
+        offsets = (rows[:, None] + c * np.arange(-m, m + 1)) % n_slots
         window_max = self.norms[offsets, :n_p].max(axis=1)
-        return (self.norms[rows, 1:] == 0.0) | (window_max == 0.0)
+        return (self.norms[rows % n_slots, 1:] == 0.0) | (window_max == 0.0)

@@ -66,11 +66,11 @@ class _SavedAnalysis(OnlineAnalysis):
     freshly constructed observer, each to its type there. Floats round-trip exactly.
 
     The delay history is saved without its spare rows, and the frame buffer, most of a
-    checkpoint's bytes, without what no later analysis reads before rewriting it: the copy
-    of its first slots kept after the ring (refreshed by every stretch that wraps), and, in
-    the checkpoint of a sample that has ended (converged, or at ``t_max``: resumed from it,
-    the run stops at once and only the history is read), the whole buffer. Restored, those
-    slots are zeros, as in a fresh observer.
+    checkpoint's bytes, is left out of the checkpoint of a sample that has ended (converged,
+    or at ``t_max``: resumed from it, the run stops at once and only the history is read).
+    Restored, its slots are zeros, as in a fresh observer. The checkpoints of an earlier
+    version, whose ring was followed by a copy of its first slots (twice the slots, of the
+    buffer and its norms), are read without the copy.
     """
 
     state_key = "online"
@@ -136,7 +136,7 @@ class _SavedAnalysis(OnlineAnalysis):
         for name, value in scalars.items():
             if "." not in name:
                 setattr(self, name, value)
-        saved = state["buffer"]  # the ring's slots, or none (get_state)
+        saved = state["buffer"][: self.capacity]  # the ring's slots, or none (get_state)
         self.buffer[: len(saved)] = saved
         self._without_frames = len(saved) == 0
         for name, array in state.items():
@@ -150,6 +150,7 @@ class _SavedAnalysis(OnlineAnalysis):
                         else deque(items, maxlen=current.maxlen))
             else:
                 setattr(self, name, np.array(array))
+        self.norms = self.norms[: self.capacity]  # an earlier version's: twice the slots
 
 
 class SampleInterrupted(Exception):
