@@ -324,3 +324,56 @@ def test_a_checkpoint_whose_ring_had_twice_the_slots_resumes() -> None:
     _feed(resumed, frames[450:])
     np.testing.assert_array_equal(resumed.delays()[1], whole.delays()[1])
     assert np.isfinite(whole.delays()[1]).sum() > 600
+
+
+def test_the_growing_ring_of_30_keeps_the_jump_of_its_minimum(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Sample 38 of the ensemble's ring of 30: a minimum that appears between two checks.
+
+    At t = 1.06-1.30, still growing out of Eq. (4), pair 8's ``I_j`` has a second minimum
+    that becomes the deeper one (shift about 21 instead of -7) and vanishes again, with no
+    rival at either check (t = 0.92, 1.42). The pair's waveforms match loosely there (0.46
+    and 0.18 of their norms unmatched), so it is searched whole and its delays are those of
+    ``time_delays`` on the same frames (to 1e-12) at every output of the first analyses;
+    without the loose-match rule the tracked pair misses the jump (by more than 0.4).
+    """
+    from metachron.ensemble import sample
+    from metachron.ensemble.spec import EnsembleSpec
+
+    spec = EnsembleSpec(n_flagella=(30,), bcs=("periodic",), samples=39,
+                        master_seed=0).sample_specs()[38]
+    weights = FlagellumGrid(12.0, 0.15).quadrature_weights()
+
+    def errors() -> list[float]:
+        frames: list[np.ndarray] = []
+        calls: list[tuple[np.ndarray, float, np.ndarray]] = []
+
+        class Recording(OnlineAnalysis):
+            def observe(self, run):  # type: ignore[no-untyped-def]
+                h, flagella_last = run.stepper.physical_view()
+                frames.append(np.array(h.T if flagella_last else h))
+                super().observe(run)
+
+            def _delays_at(self, targets, period):  # type: ignore[no-untyped-def]
+                tau = super()._delays_at(targets, period)
+                calls.append((targets.copy(), period, tau))
+                return tau
+
+        monkeypatch.setattr(sample, "OnlineAnalysis", Recording)
+        sample.simulate_sample(spec, t_end=4.0)
+        record = np.array(frames)
+        worst = []
+        for targets, period, tau in calls:
+            m = online.delay_margin(0.02, period)
+            first = int(targets[0]) - m
+            at, ref = time_delays(record[first : int(targets[-1]) + m + 1], weights, 0.02,
+                                  period, "periodic")
+            np.testing.assert_array_equal(at + first, targets)
+            worst.append(float(np.max(np.abs(tau - ref))))
+        return worst
+
+    worst = errors()
+    assert len(worst) == 2  # the analyses at t = 2 and 4
+    assert max(worst) < 1e-12
+    monkeypatch.setattr(online, "LOOSE_MATCH", math.inf)
+    assert errors()[0] > 0.4  # the jump missed, as the tracked search alone would
