@@ -332,8 +332,8 @@ def test_the_growing_ring_of_30_keeps_the_jump_of_its_minimum(
 
     At t = 1.06-1.30, still growing out of Eq. (4), pair 8's ``I_j`` has a second minimum
     that becomes the deeper one (shift about 21 instead of -7) and vanishes again, with no
-    rival at either check (t = 0.92, 1.42). The pair's waveforms match loosely there (0.46
-    and 0.18 of their norms unmatched), so it is searched whole and its delays are those of
+    rival at either check (t = 0.92, 1.42). The pair's waveforms match loosely there (they
+    differ in shape by 0.17 and 0.15), so it is searched whole and its delays are those of
     ``time_delays`` on the same frames (to 1e-12) at every output of the first analyses;
     without the loose-match rule the tracked pair misses the jump (by more than 0.4).
     """

@@ -24,13 +24,15 @@ the whole window between two checks, and every other pair keeps its narrow range
 
 * a pair whose ``I_j`` has a rival at either check (a second local minimum less than
   :data:`RIVAL_DEPTH` of its range above the deepest: the minimum may jump to it);
-* a pair loosely locked at either check: its minimum leaves more than :data:`LOOSE_MATCH`
-  of the two waveforms' squared norms unmatched, ``I_j > LOOSE_MATCH (|h_{j+1}(t)|^2 +
-  |h_j(t + s)|^2)``. A deeper minimum at another shift ``s'`` between the checks would
-  match ``h_{j+1}(t)`` better still, so ``h_j`` would nearly repeat itself after ``s' -
-  s``, less than a period: a locked beat does not, a beat still growing out of Eq. (4)
-  can (in a ring of 30 of docs/benchmarks.md, 0.46 at t = 0.9, at most 0.013 from t = 3.2
-  on and 1e-3 from t = 5.4 on);
+* a pair loosely locked at either check: at its minimum ``s`` the two waveforms differ in
+  shape by more than :data:`LOOSE_MATCH`, ``1 - cos(angle of h_{j+1}(t), h_j(t + s)) >
+  LOOSE_MATCH`` (from ``I_j`` and the two norms; a difference of amplitude alone, as at
+  the ends of a chain, does not count). A deeper minimum at another shift ``s'`` between
+  the checks, where ``|h_j|`` is about the same over a period, would be a smaller angle to
+  ``h_{j+1}(t)`` still, so ``h_j`` would nearly repeat its shape after ``s' - s``, less
+  than a period: a locked beat does not, a beat still growing out of Eq. (4) can (in a
+  ring of 30 of docs/benchmarks.md, 0.17 and 0.15 at the two checks around the pair whose
+  minimum jumps, 0.01 or less at every pair from t = 2.4 on);
 * a pair whose minimum falls on the edge of its tracked range (short of the window's) at
   any time between the checks.
 
@@ -91,9 +93,9 @@ TRACK_MARGIN = 2
 #: above the deepest one is a rival: the outputs next to that check are searched whole for
 #: that pair.
 RIVAL_DEPTH = 0.5
-#: A pair whose minimum of ``I_j`` at a check leaves more than this fraction of its two
-#: waveforms' squared norms unmatched (``I_j / (|h_{j+1}|^2 + |h_j|^2)``) is loosely locked:
-#: the outputs next to that check are searched whole for that pair.
+#: A pair whose two waveforms at the minimum of ``I_j`` at a check differ in shape by more
+#: than this (one minus the cosine of their angle) is loosely locked: the outputs next to
+#: that check are searched whole for that pair.
 LOOSE_MATCH = 0.02
 
 
@@ -466,15 +468,17 @@ class _Search:
         return out[0], out[1]
 
     def loose(self, rows: IntArray, shifts: IntArray, stencil: FloatArray) -> NDArray[np.bool_]:
-        """Where the minimum at ``shifts`` (stencils ``stencil``) is loosely matched.
+        """Where the minimum at ``shifts`` (stencils ``stencil``) is loosely locked.
 
-        ``I_j`` there is more than :data:`LOOSE_MATCH` of ``|h_{j+1}(t)|^2 + |h_j(t + s c
-        dt)|^2``, shape ``(rows, pairs)``.
+        The two waveforms there, ``a = h_{j+1}(t)`` and ``b = h_j(t + s c dt)``, differ in
+        shape by more than :data:`LOOSE_MATCH`: ``1 - a.b / (|a| |b|)``, with ``2 a.b =
+        |a|^2 + |b|^2 - I_j``. Shape ``(rows, pairs)``; False where a waveform vanishes.
         """
         n_slots, n_p = self.scaled.shape[0], self.n_pairs
         own = self.norms[rows % n_slots, 1 : n_p + 1]
         shifted = self.norms[(rows[:, None] + self.c * shifts) % n_slots, np.arange(n_p)]
-        loose: NDArray[np.bool_] = stencil[:, :, self.q] > LOOSE_MATCH * (own + shifted)
+        twice_dot = own + shifted - stencil[:, :, self.q]
+        loose: NDArray[np.bool_] = twice_dot < 2.0 * (1.0 - LOOSE_MATCH) * np.sqrt(own * shifted)
         return loose
 
     def dead(self, rows: IntArray) -> FloatArray:
