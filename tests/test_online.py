@@ -326,27 +326,34 @@ def test_a_checkpoint_whose_ring_had_twice_the_slots_resumes() -> None:
     assert np.isfinite(whole.delays()[1]).sum() > 600
 
 
-def test_the_growing_ring_of_30_keeps_the_jump_of_its_minimum(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """Sample 38 of the ensemble's ring of 30: a minimum that appears between two checks.
+@pytest.mark.parametrize(("n", "bc", "k", "t_jump"), [(30, "periodic", 38, 1.14),
+                                                  (50, "open", 0, 1.72)])
+def test_a_growing_beat_keeps_the_jump_of_its_minimum(n: int, bc: str, k: int, t_jump: float,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ensemble samples whose ``I_j`` grows a deeper minimum between two checks and loses it.
 
-    At t = 1.06-1.30, still growing out of Eq. (4), pair 8's ``I_j`` has a second minimum
-    that becomes the deeper one (shift about 21 instead of -7) and vanishes again, with no
-    rival at either check (t = 0.92, 1.42). The pair's waveforms match loosely there (they
-    differ in shape by 0.17 and 0.15), so it is searched whole and its delays are those of
-    ``time_delays`` on the same frames (to 1e-12) at every output of the first analyses;
-    without the loose-match rule the tracked pair misses the jump (by more than 0.4).
+    Sample 38 of the ring of 30: at t = 1.06-1.30, still growing out of Eq. (4), pair 8's
+    ``I_j`` has a second minimum that becomes the deeper one (shift about 21 instead of -7,
+    t = 1.14-1.22), with no rival at either check (t = 0.92, 1.42). Sample 0 of the chain of
+    50: pair 21's, at shift 22-24 instead of -2 (t = 1.72-1.78), between the checks at 1.44
+    and 1.94. Neither pair is locked at its checks (their waveforms differ in shape, or their
+    norms still grow, :meth:`online._Search.unlocked`), so they are searched whole, and the
+    delays are those of ``time_delays`` on the same frames (to 1e-12) at every output of the
+    first two analyses; without those rules the tracked pair misses the jump (by more than
+    0.4).
     """
     from metachron.ensemble import sample
     from metachron.ensemble.spec import EnsembleSpec
 
-    spec = EnsembleSpec(n_flagella=(30,), bcs=("periodic",), samples=39,
-                        master_seed=0).sample_specs()[38]
+    spec = EnsembleSpec(n_flagella=(n,), bcs=(bc,), samples=k + 1,
+                        master_seed=0).sample_specs()[k]
     weights = FlagellumGrid(12.0, 0.15).quadrature_weights()
+    jumps: list[float] = []  # the error at t_jump (of the analysis that has it)
 
     def errors() -> list[float]:
         frames: list[np.ndarray] = []
         calls: list[tuple[np.ndarray, float, np.ndarray]] = []
+        jumps.clear()
 
         class Recording(OnlineAnalysis):
             def observe(self, run):  # type: ignore[no-untyped-def]
@@ -367,13 +374,20 @@ def test_the_growing_ring_of_30_keeps_the_jump_of_its_minimum(
             m = online.delay_margin(0.02, period)
             first = int(targets[0]) - m
             at, ref = time_delays(record[first : int(targets[-1]) + m + 1], weights, 0.02,
-                                  period, "periodic")
+                                  period, bc)
             np.testing.assert_array_equal(at + first, targets)
-            worst.append(float(np.max(np.abs(tau - ref))))
+            error = np.abs(tau - ref)
+            assert np.isfinite(error).all()
+            worst.append(float(error.max()))
+            if round(t_jump / 0.02) in targets:
+                jumps.append(float(error[np.searchsorted(targets, round(t_jump / 0.02))].max()))
         return worst
 
     worst = errors()
     assert len(worst) == 2  # the analyses at t = 2 and 4
     assert max(worst) < 1e-12
+    assert len(jumps) == 1
     monkeypatch.setattr(online, "LOOSE_MATCH", math.inf)
-    assert errors()[0] > 0.4  # the jump missed, as the tracked search alone would
+    monkeypatch.setattr(online, "GROWTH", math.inf)
+    errors()
+    assert jumps[0] > 0.4  # the jump missed, as the tracked search alone would

@@ -24,22 +24,21 @@ the whole window between two checks, and every other pair keeps its narrow range
 
 * a pair whose ``I_j`` has a rival at either check (a second local minimum less than
   :data:`RIVAL_DEPTH` of its range above the deepest: the minimum may jump to it);
-* a pair loosely locked at either check: at its minimum ``s`` the two waveforms differ in
+* a pair not locked at either check: at its minimum ``s`` the two waveforms differ in
   shape by more than :data:`LOOSE_MATCH`, ``1 - cos(angle of h_{j+1}(t), h_j(t + s)) >
   LOOSE_MATCH`` (from ``I_j`` and the two norms; a difference of amplitude alone, as at
-  the ends of a chain, does not count). A deeper minimum at another shift ``s'`` between
-  the checks, where ``|h_j|`` is about the same over a period, would be a smaller angle to
-  ``h_{j+1}(t)`` still, so ``h_j`` would nearly repeat its shape after ``s' - s``, less
-  than a period: a locked beat does not, a beat still growing out of Eq. (4) can (in a
-  ring of 30 of docs/benchmarks.md, 0.17 and 0.15 at the two checks around the pair whose
-  minimum jumps, 0.01 or less at every pair from t = 2.4 on);
+  the ends of a chain, does not count), or the squared norm of ``h_j`` or ``h_{j+1}``
+  varies over the window by more than a factor :data:`GROWTH`. These are the signs of a
+  beat still growing out of Eq. (4), whose ``I_j`` can grow a deeper minimum far from the
+  tracked one and lose it again between two checks (two such jumps, in a ring of 30 and a
+  chain of 50, are in docs/benchmarks.md); they are heuristics, not a proof;
 * a pair whose minimum falls on the edge of its tracked range (short of the window's) at
   any time between the checks.
 
 The refinement below the shift step is the same polynomial one, so the delays agree with
 :func:`~metachron.observables.time_delays` to round-off wherever the minimum of ``I_j`` over
-the window is the one the checks enclose. What can be missed: at a pair locked to within
-:data:`LOOSE_MATCH` at both checks, a second, deeper minimum that appears and vanishes
+the window is the one the checks enclose. What can be missed: at a pair locked at both
+checks (in shape and in amplitude), a second, deeper minimum that appears and vanishes
 between the two checks, ``CHECK_EVERY * tau_every`` apart, without being a rival at either
 (docs/benchmarks.md: the same delays as the whole-window search at every time in the 25
 samples of the reproduction's ensemble). The compiled search reads the frames in the ring
@@ -94,9 +93,13 @@ TRACK_MARGIN = 2
 #: that pair.
 RIVAL_DEPTH = 0.5
 #: A pair whose two waveforms at the minimum of ``I_j`` at a check differ in shape by more
-#: than this (one minus the cosine of their angle) is loosely locked: the outputs next to
-#: that check are searched whole for that pair.
+#: than this (one minus the cosine of their angle) is not locked: the outputs next to that
+#: check are searched whole for that pair.
 LOOSE_MATCH = 0.02
+#: Nor is a pair one of whose waveforms' squared norm varies over the check's window by
+#: more than this factor (a beat still growing out of Eq. 4; a steady one's varies by about
+#: 1.5 within a period).
+GROWTH = 3.0
 
 
 def delay_margin(record_interval: float, period: float) -> int:
@@ -179,7 +182,7 @@ class OnlineAnalysis(Observer):
         self._tau = np.zeros((0, self.n_pairs))
         self._rows = 0
         self._first_finite: float | None = None  # time of the first output with a delay
-        # (frame, c, shifts, rivals or loosely locked pairs) of the last output (a check)
+        # (frame, c, shifts, rivals or pairs not locked) of the last output (a check)
         self._track: tuple[int, int, IntArray, NDArray[np.bool_]] | None = None
         self.omega_times: list[float] = []
         self.omegas: list[float] = []
@@ -335,7 +338,7 @@ class OnlineAnalysis(Observer):
         shifts[regular], stencil[regular], rival[regular] = search.check(rows[regular])
         if regular.size < checks.size:
             shifts[:1], stencil[:1], rival[:1] = search.check(rows[:1])
-        rival[checks] |= search.loose(rows[checks], shifts[checks], stencil[checks])
+        rival[checks] |= search.unlocked(rows[checks], shifts[checks], stencil[checks])
         if bounds[0] != 0:
             bounds.insert(0, -1)
         for j0, j1 in itertools.pairwise(bounds):
@@ -467,19 +470,26 @@ class _Search:
             self._minimum(rows, lo, hi - lo + 1, pairs=redo, out=out)
         return out[0], out[1]
 
-    def loose(self, rows: IntArray, shifts: IntArray, stencil: FloatArray) -> NDArray[np.bool_]:
-        """Where the minimum at ``shifts`` (stencils ``stencil``) is loosely locked.
+    def unlocked(self, rows: IntArray, shifts: IntArray,
+                 stencil: FloatArray) -> NDArray[np.bool_]:
+        """Where the pair at ``rows``, minimum at ``shifts`` (stencils ``stencil``), is not locked.
 
         The two waveforms there, ``a = h_{j+1}(t)`` and ``b = h_j(t + s c dt)``, differ in
-        shape by more than :data:`LOOSE_MATCH`: ``1 - a.b / (|a| |b|)``, with ``2 a.b =
-        |a|^2 + |b|^2 - I_j``. Shape ``(rows, pairs)``; False where a waveform vanishes.
+        shape by more than :data:`LOOSE_MATCH` (``1 - a.b / (|a| |b|)``, with ``2 a.b =
+        |a|^2 + |b|^2 - I_j``), or the squared norm of either flagellum's waveform varies
+        over the window by more than a factor :data:`GROWTH` (so also where it vanishes
+        somewhere in the window). Shape ``(rows, pairs)``.
         """
-        n_slots, n_p = self.scaled.shape[0], self.n_pairs
+        n_slots, n_p, m = self.scaled.shape[0], self.n_pairs, self.half_window + self.q
         own = self.norms[rows % n_slots, 1 : n_p + 1]
         shifted = self.norms[(rows[:, None] + self.c * shifts) % n_slots, np.arange(n_p)]
         twice_dot = own + shifted - stencil[:, :, self.q]
-        loose: NDArray[np.bool_] = twice_dot < 2.0 * (1.0 - LOOSE_MATCH) * np.sqrt(own * shifted)
-        return loose
+        unlocked: NDArray[np.bool_] = twice_dot < 2.0 * (1.0 - LOOSE_MATCH) * np.sqrt(
+            own * shifted)
+        window = self.norms[(rows[:, None] + self.c * np.arange(-m, m + 1)) % n_slots]
+        growing = window.max(axis=1) > GROWTH * window.min(axis=1)  # (rows, pairs + 1)
+        unlocked |= growing[:, :n_p] | growing[:, 1 : n_p + 1]
+        return unlocked
 
     def dead(self, rows: IntArray) -> FloatArray:
         """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
