@@ -40,9 +40,10 @@ The refinement below the shift step is the same polynomial one, so the delays ag
 the window is the one the checks enclose. What can be missed: at a pair locked at both
 checks (in shape and in amplitude), a second, deeper minimum that appears and vanishes
 between the two checks, ``CHECK_EVERY * tau_every`` apart, without being a rival at either
-(docs/benchmarks.md: the same delays as the whole-window search at every time in the 25
-samples of the reproduction's ensemble). The compiled search reads the frames in the ring
-buffer where they are (no stretch is copied out of it).
+(docs/benchmarks.md: the same delays as the whole-window search at every time, to 1e-13, in
+all 1000 samples of the reproduction's ensemble with ``sbdf3`` at ``dt = 0.01`` and in 125
+with its default scheme). The compiled search reads the frames in the ring buffer where
+they are (no stretch is copied out of it).
 
 The verdict is taken on the end of the history only, as long as that gives the verdict of
 the whole history (:meth:`OnlineAnalysis.verdict`), and not at all while the delays
