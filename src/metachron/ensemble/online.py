@@ -41,7 +41,7 @@ the window is the one the checks enclose. What can be missed: at a pair locked a
 checks (in shape and in amplitude), a second, deeper minimum that appears and vanishes
 between the two checks, ``CHECK_EVERY * tau_every`` apart, without being a rival at either
 (docs/benchmarks.md: the same delays as the whole-window search at every time, to 1e-13, in
-all 1000 samples of the reproduction's ensemble with ``sbdf3`` at ``dt = 0.01`` and in 125
+all 1000 samples of the reproduction's ensemble with ``sbdf3`` at ``dt = 0.01`` and in 104
 with its default scheme). The compiled search reads the frames in the ring buffer where
 they are (no stretch is copied out of it).
 
