@@ -52,6 +52,9 @@ TOTAL_STEPS = 20_000  # t_end / dt = 40 / 2e-3
 ENS_ARGS = ["ensemble", "--n-flagella", "6", "--samples", "12", "--t-max", "30", "--no-stop",
             "--seed", "3", "--no-progress"]  # about 0.4 s a sample
 N_SAMPLES = 12
+#: Samples twice as long: the parent writes its first sample files in a burst (its first
+#: netCDF write imports the writer), and the kill must come while samples are still running.
+PART_WAY_ARGS = [*ENS_ARGS[:5], "--t-max", "60", *ENS_ARGS[7:]]
 TEMPORARY = re.compile(r"^\.(.+)\.[a-z0-9_]+\.tmp$")  # atomic_path's temporary files
 
 
@@ -140,12 +143,15 @@ def test_simulate_killed_three_times_resumes_byte_identical(
 
 
 def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # every periodic checkpoint written (no wall pacing): the samples killed in their run
+    # resume from t = 20, and the samples take as long as the kill's timing was made for
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
     rng = random.Random(os.getpid() + 1)
     kill_after = rng.randint(1, 4)
     out = tmp_path / "killed"
-    proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
+    proc = start([*PART_WAY_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
     samples = out / "samples"
     deadline = time.monotonic() + 240
     checked: set[Path] = set()
@@ -172,11 +178,11 @@ def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
     print(f"killed with {finished} of {N_SAMPLES} samples written")
     capsys.readouterr()
 
-    assert main([*ENS_ARGS, "--workers", "2", "--json", "--out", str(out)]) == 0
+    assert main([*PART_WAY_ARGS, "--workers", "2", "--json", "--out", str(out)]) == 0
     report = json.loads(capsys.readouterr().out)
     assert (report["skipped"], report["computed"]) == (finished, N_SAMPLES - finished)
     assert report["failed"] == 0
-    assert main([*ENS_ARGS, "--workers", "1", "--out", str(tmp_path / "whole")]) == 0
+    assert main([*PART_WAY_ARGS, "--workers", "1", "--out", str(tmp_path / "whole")]) == 0
     capsys.readouterr()
     resumed, whole = read_summary(out), read_summary(tmp_path / "whole")
     assert len(resumed) == N_SAMPLES
@@ -227,6 +233,41 @@ def test_local_worker_killed_its_samples_are_retried(
     # look_resumes_bit_identical)
     pd.testing.assert_frame_equal(result.summary.drop(columns="wall_seconds"),
                                   whole.drop(columns="wall_seconds"))
+
+
+def test_the_worker_beside_a_killed_one_exits_and_the_pool_does_not_hang(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the broken pool SIGTERMs the other worker; its time loop turned that into a stop of its
+    # sample (checkpointed) and it went back to the pool's loop, took the tasks queued for it
+    # and wrote their results into a pipe nobody read: the pool's shutdown waited for it for
+    # good (2 of 3 tries on the former code; once in CI, a 300 s join that ran out)
+    psutil = pytest.importorskip("psutil")
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
+    spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=8, master_seed=13,
+                        t_max=120.0, analysis=AnalysisSettings(stop_on_convergence=False))
+    out = tmp_path / "ens"
+    outcome: dict[str, EnsembleResult] = {}
+    thread = threading.Thread(
+        target=lambda: outcome.update(r=run_ensemble(spec, out, workers=2, progress=False)),
+        daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 240
+    while not (out / "samples").exists() or not any((out / "samples").glob("*.nc")):
+        assert thread.is_alive()
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    workers = [p for p in psutil.Process().children(recursive=True)
+               if "--multiprocessing-fork" in " ".join(p.cmdline())]
+    assert len(workers) == 2
+    os.kill(workers[0].pid, signal.SIGKILL)
+    thread.join(timeout=120)
+    if thread.is_alive():  # release the hung pool before failing
+        for proc in psutil.Process().children(recursive=True):
+            with contextlib.suppress(psutil.Error):
+                proc.kill()
+        pytest.fail("the ensemble hung after one of its workers was killed")
+    result = outcome["r"]
+    assert (result.computed, result.failed) == (8, 0)
 
 
 def test_a_task_that_always_kills_its_worker_fails_after_the_retries(

@@ -194,7 +194,7 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
             yield spec, dataset
         return
     tasks = [(spec, path(spec)) for spec in specs]
-    with contextlib.closing(run_tasks(compute_sample, tasks, n)) as finished:
+    with contextlib.closing(run_tasks(compute_in_worker, tasks, n)) as finished:
         for i, fut in finished:
             try:
                 dataset = fut.result()
@@ -202,6 +202,23 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                 yield specs[i], _failed(specs[i], exc)
             else:
                 yield specs[i], dataset
+
+
+def compute_in_worker(spec: SampleSpec, checkpoint: Path | None) -> xr.Dataset:
+    """:func:`~metachron.ensemble.sample.compute_sample` in a pool worker, which a SIGTERM ends.
+
+    The parent stops its workers through their stop event (:func:`_stop_pool`). A SIGTERM
+    sent to the worker itself (the pool breaking when another worker died, a straggler of
+    :func:`_stop_pool`, ``kill -TERM``) is turned by the time loop into a stop of the running
+    sample, which writes its checkpoint; the worker then exits at once (status 128 +
+    signal), and the sample runs again as a killed worker's does. Returning to the pool's
+    loop instead, it took the tasks still queued for it and wrote their results into a pipe
+    that the broken pool no longer reads: the pool's shutdown then waited for it for good.
+    """
+    try:
+        return compute_sample(spec, checkpoint)
+    except Interrupted as exc:
+        os._exit(128 + exc.signum)
 
 
 def _init_task_worker(stop: Any, initializer: Callable[..., None] | None,
