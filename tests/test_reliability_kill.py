@@ -193,17 +193,17 @@ def test_ensemble_killed_part_way_and_rerun_equals_uninterrupted(
     check_names(samples, names)
 
 
-def test_local_worker_killed_its_samples_are_retried(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def _kill_a_worker_after_the_first_sample(
+        spec: EnsembleSpec, out: Path) -> tuple[threading.Thread, dict[str, EnsembleResult]]:
+    """Run the ensemble in a thread (2 workers); SIGKILL one worker once a sample file exists.
+
+    Returns the thread and the dict that receives its :class:`EnsembleResult` as ``"r"``.
+    """
     psutil = pytest.importorskip("psutil")
-    # every periodic checkpoint written (no wall pacing): a killed sample resumes from t = 20
-    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
-    spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=12, master_seed=13,
-                        t_max=30.0, analysis=AnalysisSettings(stop_on_convergence=False))
-    out = tmp_path / "ens"
     outcome: dict[str, EnsembleResult] = {}
     thread = threading.Thread(
-        target=lambda: outcome.update(r=run_ensemble(spec, out, workers=2, progress=False)))
+        target=lambda: outcome.update(r=run_ensemble(spec, out, workers=2, progress=False)),
+        daemon=True)
     thread.start()
     deadline = time.monotonic() + 240
     while not (out / "samples").exists() or not any((out / "samples").glob("*.nc")):
@@ -214,6 +214,17 @@ def test_local_worker_killed_its_samples_are_retried(
                if "--multiprocessing-fork" in " ".join(p.cmdline())]
     assert len(workers) == 2
     os.kill(workers[0].pid, signal.SIGKILL)  # a pool worker this test started
+    return thread, outcome
+
+
+def test_local_worker_killed_its_samples_are_retried(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # every periodic checkpoint written (no wall pacing): a killed sample resumes from t = 20
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
+    spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=12, master_seed=13,
+                        t_max=30.0, analysis=AnalysisSettings(stop_on_convergence=False))
+    out = tmp_path / "ens"
+    thread, outcome = _kill_a_worker_after_the_first_sample(spec, out)
     if len(list((out / "samples").glob("*.nc"))) > 8:
         thread.join(timeout=300)
         pytest.skip("the machine was too slow to kill the worker part-way")
@@ -245,21 +256,7 @@ def test_the_worker_beside_a_killed_one_exits_and_the_pool_does_not_hang(
     monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
     spec = EnsembleSpec(n_flagella=(6,), bcs=("periodic",), samples=8, master_seed=13,
                         t_max=120.0, analysis=AnalysisSettings(stop_on_convergence=False))
-    out = tmp_path / "ens"
-    outcome: dict[str, EnsembleResult] = {}
-    thread = threading.Thread(
-        target=lambda: outcome.update(r=run_ensemble(spec, out, workers=2, progress=False)),
-        daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 240
-    while not (out / "samples").exists() or not any((out / "samples").glob("*.nc")):
-        assert thread.is_alive()
-        assert time.monotonic() < deadline
-        time.sleep(0.005)
-    workers = [p for p in psutil.Process().children(recursive=True)
-               if "--multiprocessing-fork" in " ".join(p.cmdline())]
-    assert len(workers) == 2
-    os.kill(workers[0].pid, signal.SIGKILL)
+    thread, outcome = _kill_a_worker_after_the_first_sample(spec, tmp_path / "ens")
     thread.join(timeout=120)
     if thread.is_alive():  # release the hung pool before failing
         for proc in psutil.Process().children(recursive=True):
