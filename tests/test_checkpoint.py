@@ -385,3 +385,31 @@ def test_an_ensemble_sample_stopped_at_its_first_look_resumes_bit_identical(
     skip = {"wall_seconds", "checksum"}
     assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
         k: v for k, v in whole.attrs.items() if k not in skip}
+
+
+def test_a_blow_up_names_the_checkpoint_only_if_one_exists(tmp_path: Path) -> None:
+    # before the first checkpoint (or, with an ensemble's wall pacing, before its 30 s) the
+    # message said "last checkpoint kept at PATH" of a file that did not exist
+    import types
+
+    from metachron.errors import SimulationBlowUp
+    from metachron.observers import FiniteGuard
+
+    class Blown:
+        name = "sbdf2"
+        model = types.SimpleNamespace(params=CHAIN)
+
+        def is_finite(self) -> bool:
+            return False
+
+    run = RunContext(stepper=Blown(), dt=1e-3, total_steps=10, step=5)  # type: ignore[arg-type]
+    ckpt = tmp_path / "run.checkpoint.npz"
+    guard = FiniteGuard(1e-3, ckpt)
+    with pytest.raises(SimulationBlowUp) as none:
+        guard.observe(run)
+    assert "checkpoint" not in str(none.value)
+    assert "t = 0.005" in str(none.value)
+    ckpt.write_bytes(b"a checkpoint")
+    with pytest.raises(SimulationBlowUp) as kept:
+        guard.observe(run)
+    assert f"; last checkpoint kept at {ckpt};" in str(kept.value)

@@ -116,7 +116,10 @@ class FiniteGuard(Observer):
     def observe(self, run: RunContext) -> None:
         if run.stepper.is_finite():
             return
-        kept = f"; last checkpoint kept at {self.checkpoint}" if self.checkpoint else ""
+        # only a checkpoint that exists is named (none is written before the first interval,
+        # nor, with wall pacing, before its seconds have passed)
+        kept = (f"; last checkpoint kept at {self.checkpoint}"
+                if self.checkpoint is not None and self.checkpoint.exists() else "")
         raise SimulationBlowUp(
             f"the solution became non-finite by t = {run.t:.6g} (scheme {run.stepper.name!r}, "
             f"dt = {run.dt:g}, {run.stepper.model.params}){kept}; try a smaller dt"
