@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import functools
 import multiprocessing
 import os
 import queue
@@ -194,7 +195,7 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
             yield spec, dataset
         return
     tasks = [(spec, path(spec)) for spec in specs]
-    with contextlib.closing(run_tasks(compute_in_worker, tasks, n)) as finished:
+    with contextlib.closing(run_tasks(compute_sample, tasks, n)) as finished:
         for i, fut in finished:
             try:
                 dataset = fut.result()
@@ -204,21 +205,26 @@ def run_local(specs: Sequence[SampleSpec], workers: int | None = None,
                 yield specs[i], dataset
 
 
-def compute_in_worker(spec: SampleSpec, checkpoint: Path | None) -> xr.Dataset:
-    """:func:`~metachron.ensemble.sample.compute_sample` in a pool worker, which a SIGTERM ends.
+def _ended_by_sigterm(fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)`` in a pool worker of :func:`run_tasks`, which a SIGTERM ends.
 
     The parent stops its workers through their stop event (:func:`_stop_pool`). A SIGTERM
-    sent to the worker itself (the pool breaking when another worker died, a straggler of
+    sent to a worker itself (the pool breaking when another worker died, a straggler of
     :func:`_stop_pool`, ``kill -TERM``) is turned by the time loop into a stop of the running
-    sample, which writes its checkpoint; the worker then exits at once (status 128 +
-    signal), and the sample runs again as a killed worker's does. Returning to the pool's
-    loop instead, it took the tasks still queued for it and wrote their results into a pipe
-    that the broken pool no longer reads: the pool's shutdown then waited for it for good.
+    sample, which writes its checkpoint and raises :class:`~metachron.errors.Interrupted` (a
+    sweep point's ensemble, run in the worker, turns that into :class:`Terminated`); the
+    worker then exits at once (status 128 + signal), and its task runs again as a killed
+    worker's does. Returning to the pool's loop instead, it took the tasks still queued for it
+    and wrote their results into a pipe that the broken pool no longer reads: the pool's
+    shutdown then waited for it for good. (A ``SystemExit`` would be caught by that loop and
+    sent to the parent as the task's error.)
     """
     try:
-        return compute_sample(spec, checkpoint)
-    except Interrupted as exc:
+        return fn(*args)
+    except Interrupted as exc:  # a sample's time loop stopped at the signal, checkpointed
         os._exit(128 + exc.signum)
+    except KeyboardInterrupt:  # Terminated (SIGINT is blocked in the workers)
+        os._exit(128 + signal.SIGTERM)
 
 
 def _init_task_worker(stop: Any, initializer: Callable[..., None] | None,
@@ -236,7 +242,8 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], workers:
     Yields ``(index of the task, its finished future)``. Workers are started with ``spawn``,
     one thread per numerical library and SIGINT blocked (:func:`_signals_deferred`); each is
     given its pool's stop event (:func:`~metachron.ensemble.sample.set_stop_event`), then
-    runs ``initializer(*initargs)``. A worker that dies (OOM killer, SIGKILL) breaks the
+    runs ``initializer(*initargs)``. A worker that a SIGTERM reaches exits once its work is
+    checkpointed (:func:`_ended_by_sigterm`). A worker that dies (OOM killer, SIGKILL) breaks the
     pool: every task it took down with it (those running or queued) is submitted again in a
     new pool, each up to :data:`MAX_TASK_RETRIES` times; after that its future, holding the
     ``BrokenProcessPool``, is yielded. The parent waits with signals held back
@@ -258,7 +265,8 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], workers:
                                         initializer=_init_task_worker,
                                         initargs=(stop, initializer, initargs)) as pool:
                 with _signals_deferred():  # the workers start with SIGINT blocked
-                    futures = {pool.submit(fn, *tasks[i]): i for i in pending}
+                    task = functools.partial(_ended_by_sigterm, fn)
+                    futures = {pool.submit(task, *tasks[i]): i for i in pending}
                 finished: queue.SimpleQueue[cf.Future[Any]] = queue.SimpleQueue()
                 for submitted in futures:
                     submitted.add_done_callback(finished.put)

@@ -123,24 +123,6 @@ def _run_point(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None
     run_ensemble(ensemble, folder, workers=1, progress=False, retry_failed=retry_failed)
 
 
-def _run_point_in_worker(ensemble: EnsembleSpec, folder: Path, retry_failed: bool) -> None:
-    """:func:`_run_point` in a pool worker, which a SIGTERM ends once its sample checkpointed.
-
-    The parent stops its workers through their stop event (Ctrl-C, an error: the ensemble's
-    :func:`~metachron.ensemble.executors.run_tasks`): the running sample checkpoints and
-    raises, the worker leaves through the pool's shutdown. A SIGTERM sent to the worker
-    itself (``kill -TERM``, the pool breaking when another worker died, a worker that did not
-    stop in time) is turned by the time loop into a stop of the running sample, which writes
-    its checkpoint; the worker then exits at once (status 143, no traceback) instead of taking
-    the next point, and its point is run again as a killed worker's is. (A ``SystemExit``
-    would be caught by the pool's worker loop and sent to the parent as the point's error.)
-    """
-    try:
-        _run_point(ensemble, folder, retry_failed)
-    except KeyboardInterrupt:  # executors.Terminated (SIGTERM), or SIGINT
-        os._exit(128 + signal.SIGTERM)
-
-
 def _watch_parent(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(1.0)
@@ -170,7 +152,7 @@ def _run_pool(points: Sequence[SweepPoint], out: Path, retry_failed: bool,
     """
     jobs = [(p.ensemble, p.path(out), retry_failed) for p in points]
     lost: list[str] = []
-    with contextlib.closing(run_tasks(_run_point_in_worker, jobs, workers,
+    with contextlib.closing(run_tasks(_run_point, jobs, workers,
                                       initializer=_init_worker, initargs=(os.getpid(),),
                                       )) as finished:
         for i, fut in finished:
