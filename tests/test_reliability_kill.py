@@ -338,11 +338,16 @@ def _check_stopped(proc: subprocess.Popen[bytes], stderr: bytes, code: int, word
 @pytest.mark.parametrize(("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"),
                                                       (signal.SIGINT, 130, "interrupted")])
 def test_ensemble_signalled_stops_its_workers_keeps_samples_and_resumes(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: int, code: int, word: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+    signum: int, code: int, word: str
 ) -> None:
     # the signal goes to the main process only (kill -TERM PID; a batch system's SIGTERM),
     # not to its process group: the workers must be stopped by the parent
     psutil = pytest.importorskip("psutil")
+    # every final checkpoint written (no wall pacing), as the partial/ checks below expect:
+    # with the 30 s pacing a sample finished in a worker whose file the parent had not
+    # written has none, and this ensemble's fast samples were often all finished at the stop
+    monkeypatch.setenv("METACHRON_CHECKPOINT_SECONDS", "0")
     out = tmp_path / "ens"
     proc = start([*ENS_ARGS, "--workers", "2", "--out", str(out)], tmp_path)
     workers: list[int] = []
