@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _samples import assert_same_sample
 from metachron.errors import RunFileError
 from metachron.io import (
     checkpoint_path_for,
@@ -380,11 +381,7 @@ def test_an_ensemble_sample_stopped_at_its_first_look_resumes_bit_identical(
     resumed = sample_module.compute_sample(spec, path)
     whole = sample_module.compute_sample(spec)
     assert resumed.attrs["tau_s"] == whole.attrs["tau_s"] == pytest.approx(-2.411398e-7, rel=1e-6)
-    for name in whole.variables:
-        assert resumed[name].values.tobytes() == whole[name].values.tobytes(), name
-    skip = {"wall_seconds", "checksum"}
-    assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
-        k: v for k, v in whole.attrs.items() if k not in skip}
+    assert_same_sample(resumed, whole)
 
 
 def test_a_blow_up_names_the_checkpoint_only_if_one_exists(tmp_path: Path) -> None:

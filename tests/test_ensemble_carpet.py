@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import metachron.ensemble.sample as sample_module
+from _samples import assert_same_sample
 from metachron.cli.main import main
 from metachron.ensemble import (
     AnalysisSettings,
@@ -78,14 +79,6 @@ def test_carpet_ensemble_writes_its_keys_seeds_and_columns(carpet: Path) -> None
     assert stats[0]["wave_vectors"] == [{"wave_vector": [0, 0], "count": 2}]
 
 
-def _same(a: Any, b: Any) -> None:
-    for name in b.variables:
-        assert a[name].values.tobytes() == b[name].values.tobytes(), name
-    skip = {"wall_seconds", "checksum"}  # repr: NaN (tau_s_diag) equals itself
-    assert {k: repr(v) for k, v in a.attrs.items() if k not in skip} == {
-        k: repr(v) for k, v in b.attrs.items() if k not in skip}
-
-
 def test_carpet_ensemble_resumes_bit_identically(tmp_path: Path, carpet: Path) -> None:
     out = tmp_path / "ens"
     shutil.copytree(carpet, out)
@@ -95,7 +88,7 @@ def test_carpet_ensemble_resumes_bit_identically(tmp_path: Path, carpet: Path) -
     spec.path(out).unlink()
     result = run_ensemble(CARPET, out, workers=1, progress=False)
     assert (result.computed, result.skipped) == (1, 1)
-    _same(read_sample(spec.path(out), spec), before)
+    assert_same_sample(read_sample(spec.path(out), spec), before, by_repr=True)
 
 
 class _StopAfter:
@@ -123,7 +116,7 @@ def test_carpet_sample_stopped_mid_run_resumes_bit_identically(
     whole = compute_sample(spec)
     assert whole.attrs["stop_reason"] == "converged"
     assert resumed.attrs["steps"] == whole.attrs["steps"]
-    _same(resumed, whole)
+    assert_same_sample(resumed, whole, by_repr=True)  # repr: NaN (tau_s_diag) equals itself
 
 
 def test_carpet_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
@@ -139,8 +132,8 @@ def test_carpet_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
     assert first.attrs["stop_reason"] == "converged"
     assert read_checkpoint(path)[0]["step"] == first.attrs["steps"]
     again = compute_sample(spec, path)
-    _same(again, first)
-    _same(compute_sample(spec), first)
+    assert_same_sample(again, first, by_repr=True)
+    assert_same_sample(compute_sample(spec), first, by_repr=True)
 
 
 def _analyze_json(ds: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:

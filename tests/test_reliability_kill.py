@@ -32,6 +32,7 @@ from typing import Any
 import pandas as pd
 import pytest
 
+from _samples import assert_same_sample
 from metachron.cli.main import main
 from metachron.ensemble import (
     AnalysisSettings,
@@ -436,11 +437,7 @@ def test_sample_stopped_in_a_worker_resumes_bit_identical(
     whole = compute_sample(spec)
     assert resumed.attrs["status"] == whole.attrs["status"] == "done"
     assert resumed.attrs["steps"] == total
-    for name in whole.variables:
-        assert resumed[name].values.tobytes() == whole[name].values.tobytes(), name
-    skip = {"wall_seconds", "checksum"}
-    assert {k: v for k, v in resumed.attrs.items() if k not in skip} == {
-        k: v for k, v in whole.attrs.items() if k not in skip}
+    assert_same_sample(resumed, whole)
 
 
 def test_ctrl_c_to_the_process_group_while_workers_start_prints_one_line(tmp_path: Path) -> None:
@@ -492,11 +489,7 @@ def test_sample_resumed_from_its_final_checkpoint_gives_the_same_file(
     again = compute_sample(spec, path)
     whole = compute_sample(spec)
     for other in (first, again):
-        for name in whole.variables:
-            assert other[name].values.tobytes() == whole[name].values.tobytes(), name
-        skip = {"wall_seconds", "checksum"}
-        assert {k: v for k, v in other.attrs.items() if k not in skip} == {
-            k: v for k, v in whole.attrs.items() if k not in skip}
+        assert_same_sample(other, whole)
 
 
 def test_checkpoint_of_a_sample_ended_at_t_max_is_not_continued_without_frames(
