@@ -481,21 +481,26 @@ class _Search:
         over the window by more than a factor :data:`GROWTH` (so also where it vanishes
         somewhere in the window). Shape ``(rows, pairs)``.
         """
-        n_slots, n_p, m = self.scaled.shape[0], self.n_pairs, self.half_window + self.q
+        n_slots, n_p = self.scaled.shape[0], self.n_pairs
         own = self.norms[rows % n_slots, 1 : n_p + 1]
         shifted = self.norms[(rows[:, None] + self.c * shifts) % n_slots, np.arange(n_p)]
         twice_dot = own + shifted - stencil[:, :, self.q]
         unlocked: NDArray[np.bool_] = twice_dot < 2.0 * (1.0 - LOOSE_MATCH) * np.sqrt(
             own * shifted)
-        window = self.norms[(rows[:, None] + self.c * np.arange(-m, m + 1)) % n_slots]
+        window = self._window_norms(rows)
         growing = window.max(axis=1) > GROWTH * window.min(axis=1)  # (rows, pairs + 1)
         unlocked |= growing[:, :n_p] | growing[:, 1 : n_p + 1]
         return unlocked
 
     def dead(self, rows: IntArray) -> FloatArray:
         """Where a waveform of the pair vanishes over the window: ``(rows, pairs)`` booleans."""
-        c, m, n_p = self.c, self.half_window + self.q, self.n_pairs
-        n_slots = self.scaled.shape[0]
-        offsets = (rows[:, None] + c * np.arange(-m, m + 1)) % n_slots
-        window_max = self.norms[offsets, :n_p].max(axis=1)
-        return (self.norms[rows % n_slots, 1:] == 0.0) | (window_max == 0.0)
+        window_max = self._window_norms(rows)[:, :, : self.n_pairs].max(axis=1)
+        return (self.norms[rows % self.scaled.shape[0], 1:] == 0.0) | (window_max == 0.0)
+
+    def _window_norms(self, rows: IntArray) -> FloatArray:
+        """The squared norms over each row's window (every shift and the stencil's reach),
+        shape ``(rows, 2 (w + q) + 1, pairs + 1)``."""
+        m = self.half_window + self.q
+        window: FloatArray = self.norms[
+            (rows[:, None] + self.c * np.arange(-m, m + 1)) % self.scaled.shape[0]]
+        return window
