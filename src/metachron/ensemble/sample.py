@@ -65,8 +65,6 @@ CHECKPOINT_SECONDS = 30.0
 #: The environment variable that overrides :data:`CHECKPOINT_SECONDS` (read as each sample
 #: starts, so that spawned workers see it; 0 checkpoints every interval and at the end).
 CHECKPOINT_SECONDS_VARIABLE = "METACHRON_CHECKPOINT_SECONDS"
-#: ``stop_reason`` of a sample stopped by its parent (it always writes its checkpoint).
-INTERRUPTED = STOPPED_TO_RESUME
 #: Attributes of :class:`OnlineAnalysis` fixed by its constructor's arguments (not saved).
 _CONSTRUCTED = ("params", "settings", "interval", "weights", "sqrt_weights", "n_pairs",
                 "capacity", "columns", "signal_index", "stride", "analysis_frames")
@@ -210,14 +208,18 @@ def set_stop_event(event: Any) -> None:
 
 
 class _StopOnRequest(Observer):
-    """Ask the loop to stop (:data:`INTERRUPTED`) once the parent sets :data:`_STOP`."""
+    """Ask the loop to stop once the parent sets :data:`_STOP`.
+
+    With :data:`~metachron.observers.STOPPED_TO_RESUME`, so that the checkpoint is always
+    written.
+    """
 
     def __init__(self, interval: float) -> None:
         self.interval = interval
 
     def observe(self, run: RunContext) -> None:
         if _STOP is not None and _STOP.is_set():
-            run.request_stop(INTERRUPTED)
+            run.request_stop(STOPPED_TO_RESUME)
 
 
 @dataclasses.dataclass
@@ -319,7 +321,7 @@ def simulate_sample(
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
                       observers=[obs, _StopOnRequest(settings.record_every)],
                       initial_state=initial_state, **kwargs)
-    if result.diagnostics.get("stop_reason") == INTERRUPTED:
+    if result.diagnostics.get("stop_reason") == STOPPED_TO_RESUME:
         return SampleOutcome(xr.Dataset(), interrupted=True)
     omega = obs.current_omega()
     if omega is None:
