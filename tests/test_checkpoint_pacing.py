@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 
+from _samples import assert_same_sample
 from metachron import observers
 from metachron.ensemble import AnalysisSettings, EnsembleSpec, run_ensemble, sample
 from metachron.ensemble.spec import SampleSpec
@@ -24,7 +25,7 @@ from metachron.observers import Observer, RunContext
 from metachron.params import ModelParams
 from metachron.simulate import simulate
 from metachron.sweep import SweepSpec, run_sweep
-from test_ensemble_carpet import _same, _StopAfter  # sample datasets equal; a stop mid-run
+from test_ensemble_carpet import _StopAfter  # a stop mid-run
 
 VARIABLE = "METACHRON_CHECKPOINT_SECONDS"
 
@@ -58,7 +59,7 @@ def test_short_sample_with_the_default_pacing_writes_no_checkpoint(
     assert done.attrs["status"] == "done"
     assert steps == []
     assert not path.exists()
-    _same(done, sample.compute_sample(_spec()))
+    assert_same_sample(done, sample.compute_sample(_spec()), by_repr=True)
 
 
 def test_pacing_zero_writes_every_interval_and_at_the_end(
@@ -114,7 +115,7 @@ def test_a_stop_by_the_parent_always_writes_and_the_resume_is_bit_identical(
     monkeypatch.setattr(sample, "_STOP", None)
     resumed = sample.compute_sample(spec, path)
     assert len(steps) == 1  # resumed to its end: no further checkpoint due
-    _same(resumed, sample.compute_sample(spec))
+    assert_same_sample(resumed, sample.compute_sample(spec), by_repr=True)
 
 
 class _Signal(Observer):
