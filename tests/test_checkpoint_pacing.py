@@ -105,12 +105,13 @@ def test_a_stop_by_the_parent_always_writes_and_the_resume_is_bit_identical(
     monkeypatch.setenv(VARIABLE, "1e9")  # no periodic or final checkpoint is ever due
     steps = _written(monkeypatch)
     spec, path = _spec(t_max=60.0), tmp_path / "s.checkpoint.npz"
-    # looked at before the sample starts, then every record_every (0.02) from t = 0: the 401st
-    # look, at t = 7.98 (step 1995), stops it
-    monkeypatch.setattr(sample, "_STOP", _StopAfter(400))
+    # looked at before the sample starts, then every STOP_CHECK_FRAMES = 10 frames (0.2) from
+    # t = 0: the 41st look, at t = 7.8 (step 1950), stops it
+    assert sample.STOP_CHECK_FRAMES == 10
+    monkeypatch.setattr(sample, "_STOP", _StopAfter(40))
     with pytest.raises(sample.SampleInterrupted):
         sample.compute_sample(spec, path)
-    assert steps == [1995]
+    assert steps == [1950]
     assert read_checkpoint(path)[0]["step"] == steps[0]
     monkeypatch.setattr(sample, "_STOP", None)
     resumed = sample.compute_sample(spec, path)

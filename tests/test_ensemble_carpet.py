@@ -106,8 +106,8 @@ def test_carpet_sample_stopped_mid_run_resumes_bit_identically(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     spec = CARPET.sample_specs()[0]
     path = tmp_path / "partial" / "s.checkpoint.npz"
-    # compute_sample checks once before it starts; then every record_every (0.02): t ~ 7.3
-    monkeypatch.setattr(sample_module, "_STOP", _StopAfter(367))
+    # compute_sample checks once before it starts; then every 10 frames (0.2): t = 7.2
+    monkeypatch.setattr(sample_module, "_STOP", _StopAfter(37))
     with pytest.raises(SampleInterrupted):
         compute_sample(spec, path)
     assert path.exists()

@@ -24,7 +24,7 @@ from metachron.schemes import get_scheme, register, scheme_names
 from metachron.schemes.base import Stepper
 from metachron.schemes.explicit import ExplicitEuler
 from metachron.schemes.imex import MAX_IMEX_DT
-from metachron.schemes.kernels import banded_lu, banded_solve, interleave_bands
+from metachron.schemes.kernels import banded_factors, banded_lu, banded_solve, interleave_bands
 from metachron.simulate import simulate
 
 SCHEMES = scheme_names()
@@ -287,6 +287,35 @@ def test_banded_kernels_equal_dense_solve() -> None:
     M[0, 3] = 1.0
     with pytest.raises(ValueError, match="pentadiagonal"):
         banded_lu(M)
+
+
+@pytest.mark.parametrize("bc", ["open", "periodic"])
+def test_banded_factors_are_banded_lu_of_each_matrix_to_the_bit(bc: str) -> None:
+    # the one compiled loop forms each band entry as numpy's d * eye - s * L does, then the
+    # same elimination: the schemes' factors are unchanged bit for bit
+    model = ArrayModel(ModelParams(n_flagella=12, bc=bc))
+    gains = np.unique(np.round(model.gains, 14))
+    eye = np.eye(model.grid.n)
+    for a, b_dt in ((11.0, 6.0 * 0.01), (3.0, 2.0 * 4e-3)):
+        expected = np.stack([banded_lu(a * eye - b_dt * g * model.linear) for g in gains])
+        got = banded_factors(a, b_dt * gains, model.linear)
+        assert got.shape == (gains.size, model.grid.n, 5)
+        np.testing.assert_array_equal(got.view(np.uint64), expected.view(np.uint64))
+    # a diagonal per matrix and one scale (the ring embedding's and the torus's form)
+    diag = np.array([2.5, 11.0, -3.0])
+    expected = np.stack([banded_lu(d * eye - 0.07 * model.linear) for d in diag])
+    np.testing.assert_array_equal(banded_factors(diag, 0.07, model.linear).view(np.uint64),
+                                  expected.view(np.uint64))
+
+
+def test_banded_factors_refuse_what_banded_lu_refuses() -> None:
+    L = np.diag(np.ones(6), 0) + np.diag(np.ones(5), 1) + np.diag(np.ones(5), -1)
+    wide = L.copy()
+    wide[0, 3] = 1.0
+    with pytest.raises(ValueError, match="pentadiagonal"):
+        banded_factors([1.0], [0.5], wide)
+    with pytest.raises(ValueError, match="zero pivot"):
+        banded_factors([1.0, 0.0], [0.0, 0.0], L)  # the second matrix is all zero
 
 
 def test_fft_sized_ring_in_phase_equals_single_flagellum_ring() -> None:

@@ -106,6 +106,78 @@ def test_observers_are_called_at_their_steps() -> None:
     np.testing.assert_array_equal(np.stack(every.states[::5]), r.h)
 
 
+class Logging(Observer):
+    """Appends ``(name, step)`` to a log shared with other observers."""
+
+    def __init__(self, name: str, interval: float, log: list[tuple[str, int]]) -> None:
+        self.name, self.interval, self.log = name, interval, log
+
+    def observe(self, run: RunContext) -> None:
+        self.log.append((self.name, run.step))
+
+
+def _expected_calls(strides: dict[str, int], first: int, last: int) -> list[tuple[str, int]]:
+    """Each observer at every multiple of its stride in ``first .. last``, in list order."""
+    return [(name, step) for step in range(first, last + 1)
+            for name, stride in strides.items() if step % stride == 0]
+
+
+def test_observers_due_together_are_called_in_their_order() -> None:
+    # strides of 3, 2 and 5 steps: the loop keeps each one's next step instead of recomputing
+    # it, and at a step where several are due they are called in the list's order
+    log: list[tuple[str, int]] = []
+    observers = [Logging("c", 3 * DT, log), Logging("a", 2 * DT, log),
+                 Logging("e", 5 * DT, log)]
+    simulate(PAIR, 40 * DT, dt=DT, record_every=40 * DT, observers=observers)
+    assert log == _expected_calls({"c": 3, "a": 2, "e": 5}, 0, 40)
+
+
+def test_run_loop_resumed_off_a_multiple_calls_each_observer_at_its_next_multiple() -> None:
+    from metachron.simulate import run_loop
+
+    model = ArrayModel(PAIR)
+    stepper = get_scheme("sbdf2")(model, DT, model.initial_condition(np.zeros(2)))
+    run = RunContext(stepper=stepper, dt=DT, total_steps=31, step=7)
+    log: list[tuple[str, int]] = []
+    run_loop(run, [Logging("c", 3 * DT, log), Logging("a", 4 * DT, log)], fresh=False)
+    assert run.step == 31
+    assert log == _expected_calls({"c": 3, "a": 4}, 8, 31)
+
+
+def test_single_threaded_blas_limits_blas_and_rescans_after_an_import(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+    import types
+
+    from threadpoolctl import ThreadpoolController, threadpool_info
+
+    import metachron.simulate as simulate_module
+
+    def blas_threads() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    made: list[int] = []
+
+    class Counted(ThreadpoolController):
+        def __init__(self) -> None:
+            made.append(1)
+            super().__init__()
+
+    monkeypatch.setattr(simulate_module, "ThreadpoolController", Counted)
+    monkeypatch.setattr(simulate_module, "_blas_controller", None)
+    before = blas_threads()
+    assert before  # numpy's BLAS is loaded
+    for _ in range(3):
+        with simulate_module.single_threaded_blas():
+            assert blas_threads() == [1] * len(before)
+        assert blas_threads() == before
+    assert len(made) == 1  # one scan of the loaded libraries for the three limits
+    monkeypatch.setitem(sys.modules, "_metachron_test_new_module", types.ModuleType("m"))
+    with simulate_module.single_threaded_blas():
+        assert blas_threads() == [1] * len(before)
+    assert len(made) == 2  # an import since: scanned again
+
+
 def test_observer_interval_must_be_a_multiple_of_dt() -> None:
     obs = Counting(0.003)
     with pytest.raises(ParameterError, match=r"Counting\.interval"):

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import math
 import signal
+import sys
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from metachron import __version__
 from metachron.errors import Interrupted, ParameterError, RunFileError
@@ -49,14 +50,25 @@ from metachron.timegrid import (
 )
 from metachron.types import FloatArray
 
+#: The controller of :func:`single_threaded_blas`, with ``len(sys.modules)`` when it was made.
+_blas_controller: tuple[int, ThreadpoolController] | None = None
 
-def single_threaded_blas() -> threadpool_limits:
+
+def single_threaded_blas() -> contextlib.AbstractContextManager[object]:
     """Limit BLAS to one thread: the loop's small products only lose from threading.
 
     Measured on 2 cores: a ``100 x 100`` by ``100 x 80`` product slows ten-fold when OpenBLAS
     threads compete with another process; parallelism comes from running samples side by side.
+
+    The controller that finds the loaded BLAS libraries is made again only after an import
+    (``sys.modules`` changed size), the way a BLAS library gets loaded: its scan of every
+    loaded shared library took 1-3 ms, repeated twice for each ensemble sample.
     """
-    return threadpool_limits(limits=1, user_api="blas")
+    global _blas_controller
+    modules = len(sys.modules)
+    if _blas_controller is None or _blas_controller[0] != modules:
+        _blas_controller = (modules, ThreadpoolController())
+    return _blas_controller[1].limit(limits=1, user_api="blas")
 
 
 def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True) -> RunContext:
@@ -84,14 +96,19 @@ def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True)
         for obs, stride in zip(observers, strides, strict=True):
             if stride is not None:
                 obs.observe(run)
+    # each observer's next step, kept rather than recomputed: this loop turns once per frame
+    timed = [(obs, stride) for obs, stride in zip(observers, strides, strict=True)
+             if stride is not None]
+    due = [run.step + stride - run.step % stride for _, stride in timed]
+    advance = run.stepper.advance
     while run.step < run.total_steps and run.stop_reason is None and run.interrupted is None:
-        due = [run.step + s - run.step % s for s in strides if s is not None]
-        target = min([*due, run.total_steps])
-        run.stepper.advance(target - run.step)
+        target = min(min(due, default=run.total_steps), run.total_steps)
+        advance(target - run.step)
         run.step = target
-        for obs, stride in zip(observers, strides, strict=True):
-            if stride is not None and run.step % stride == 0:
+        for i, (obs, stride) in enumerate(timed):
+            if due[i] == target:  # in the observers' order, as each one's multiple comes
                 obs.observe(run)
+                due[i] = target + stride
     for obs in observers:
         obs.finish(run)
     return run

@@ -207,6 +207,12 @@ def set_stop_event(event: Any) -> None:
     _STOP = event
 
 
+#: Recorded frames between two looks at the parent's stop request: a look takes the
+#: event's lock, so it is not made every frame; a stop waits at most this many frames (0.2
+#: time units by default, tens of milliseconds of a sample's wall time).
+STOP_CHECK_FRAMES = 10
+
+
 class _StopOnRequest(Observer):
     """Ask the loop to stop once the parent sets :data:`_STOP`.
 
@@ -319,7 +325,7 @@ def simulate_sample(
                   "checkpoint_every": settings.analysis_every * CHECKPOINT_ANALYSES,
                   "checkpoint_seconds": checkpoint_seconds()}
     result = simulate(params, t_stop, scheme=spec.scheme, dt=spec.dt, record_every=record,
-                      observers=[obs, _StopOnRequest(settings.record_every)],
+                      observers=[obs, _StopOnRequest(STOP_CHECK_FRAMES * settings.record_every)],
                       initial_state=initial_state, **kwargs)
     if result.diagnostics.get("stop_reason") == STOPPED_TO_RESUME:
         return SampleOutcome(xr.Dataset(), interrupted=True)

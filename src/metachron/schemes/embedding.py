@@ -40,7 +40,7 @@ from metachron.model import ArrayModel
 from metachron.schemes.kernels import (
     SBDF2_A,
     SBDF2_B,
-    banded_lu,
+    banded_factors,
     interleave_bands,
     inverse_modes,
     sbdf2_physical_advance,
@@ -141,8 +141,7 @@ class RingEmbedding:
         lam = 2.0 * np.cos(2.0 * np.pi * np.arange(half) / ring)
         diag = np.round(a * (1.0 - eps * lam), 14)
         unique, index = np.unique(diag, return_inverse=True)
-        eye = np.eye(n)
-        factors = interleave_bands(np.stack([banded_lu(d * eye - b * linear) for d in unique]))
+        factors = interleave_bands(banded_factors(unique, b, linear))
         if ring < MIRRORED_FROM:  # every mode's factors, mode k > ring // 2 a copy of ring - k's
             k = np.arange(ring)
             index = index[np.minimum(k, ring - k)]
@@ -155,7 +154,7 @@ class RingEmbedding:
         for i, j, w in links:
             E[position[i], position[j]] += w
             E[position[j], position[i]] += w
-        C = np.kron(a * eps * E, eye)
+        C = np.kron(a * eps * E, np.eye(n))
         correction = np.linalg.solve(np.eye(F * n) + C @ G, C)
         return cls(n_flagella, bc == "periodic", ring, cut, np.ascontiguousarray(cas_cut),
                    bands_h, np.ascontiguousarray(correction))

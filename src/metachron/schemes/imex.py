@@ -23,7 +23,7 @@ from metachron.schemes.embedding import PhysicalSBDF2, PhysicalSBDF3, PhysicalSt
 from metachron.schemes.kernels import (
     SBDF2_A,
     SBDF2_B,
-    banded_lu,
+    banded_factors,
     banded_solve,
     interleave_bands,
     sbdf2_advance,
@@ -54,8 +54,7 @@ class _ModalSolver:
     def __init__(self, model: ArrayModel, a: float, b_dt: float) -> None:
         gains = model.gains
         unique, index = np.unique(np.round(gains, 14), return_inverse=True)
-        eye = np.eye(model.grid.n)
-        factors = np.stack([banded_lu(a * eye - b_dt * g * model.linear) for g in unique])
+        factors = banded_factors(a, b_dt * unique, model.linear)
         #: The factors interleaved for :func:`~metachron.schemes.kernels.solve_modes`.
         self.bands_t: FloatArray = np.ascontiguousarray(interleave_bands(factors)[:, :, index])
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from metachron.explicit_term import cubic_rows, curvature_cubed, curvature_cubed_at_hinge
 from metachron.transforms import DENSE, hartley_last, transform_rows
@@ -46,6 +47,62 @@ def banded_lu(matrix: FloatArray) -> FloatArray:
     if not _eliminate(A, bands):
         raise ValueError("zero pivot in banded LU")
     return bands
+
+
+def banded_factors(diag: ArrayLike, scale: ArrayLike, linear: FloatArray) -> FloatArray:
+    """:func:`banded_lu` of ``d_g I - s_g L`` for every ``g``, in one compiled loop.
+
+    The same arithmetic, entry by entry, as ``np.stack([banded_lu(d * np.eye(n) - s *
+    linear) for d, s in zip(diag, scale)])``, so the factors are bit-identical to it; the
+    per-matrix numpy work (about 30 us for ``n = 80``, a tenth of a small ensemble sample's
+    CPU before its loop) is gone.
+
+    Parameters
+    ----------
+    diag, scale
+        ``d_g`` and ``s_g``, shape ``(G,)`` (broadcast against each other).
+    linear
+        ``L``, a pentadiagonal ``(n, n)`` matrix.
+
+    Returns
+    -------
+    ndarray, shape (G, n, 5)
+        The packed factors of each matrix (:func:`banded_lu`).
+
+    Raises
+    ------
+    ValueError
+        If a matrix is not pentadiagonal or a pivot vanishes.
+    """
+    d, s = np.broadcast_arrays(np.asarray(diag, dtype=float), np.asarray(scale, dtype=float))
+    d, s = np.ascontiguousarray(d.reshape(-1)), np.ascontiguousarray(s.reshape(-1))
+    L = np.ascontiguousarray(linear, dtype=float)
+    i, j = np.indices(L.shape)
+    if np.any(L[np.abs(i - j) > BANDWIDTH] != 0.0) and np.any(s != 0.0):
+        raise ValueError("matrix is not pentadiagonal")
+    bands = np.zeros((d.size, L.shape[0], 5))
+    if _factor_each(d, s, L, bands) >= 0:
+        raise ValueError("zero pivot in banded LU")
+    return bands
+
+
+@numba.njit(cache=True, nogil=True)
+def _factor_each(diag: FloatArray, scale: FloatArray, linear: FloatArray,
+                 bands: FloatArray) -> int:
+    """:func:`_eliminate` of ``diag[g] * I - scale[g] * linear`` into ``bands[g]`` for every
+    ``g``, each band entry formed as numpy forms it (``d * eye - s * L``, ``eye`` holding 1.0
+    and 0.0); the first ``g`` with a zero pivot, or -1. (The elimination reads only the
+    band, so only the band is formed.)"""
+    n = linear.shape[0]
+    A = np.zeros((n, n))
+    for g in range(diag.size):
+        d, s = diag[g], scale[g]
+        for r in range(n):
+            for c in range(max(0, r - BANDWIDTH), min(n, r + BANDWIDTH + 1)):
+                A[r, c] = d * (1.0 if r == c else 0.0) - s * linear[r, c]
+        if not _eliminate(A, bands[g]):
+            return g
+    return -1
 
 
 @numba.njit(cache=True, nogil=True)

@@ -46,7 +46,7 @@ from metachron.schemes.kernels import (
     SBDF2_B,
     _eliminate,
     ab2_extrapolation,
-    banded_lu,
+    banded_factors,
     cubic_and_history_row,
     interleave_bands,
     solve_modes,
@@ -361,8 +361,6 @@ def _mode_factors(factors: FloatArray, model: ArrayModel, dt: float) -> FloatArr
     """Banded factors of ``3 f_k - 2 dt L`` for real ``f_k = 1 - eps lambda_k``, one per
     distinct ``f_k``, interleaved (:func:`~metachron.schemes.kernels.interleave_bands`)."""
     unique, index = np.unique(np.round(factors, 14), return_inverse=True)
-    eye = np.eye(model.grid.n)
-    bands = np.stack([banded_lu(SBDF2_A * f * eye - SBDF2_B * dt * model.linear)
-                      for f in unique])
+    bands = banded_factors(SBDF2_A * unique, SBDF2_B * dt, model.linear)
     result: FloatArray = interleave_bands(np.ascontiguousarray(bands[index]))
     return result
