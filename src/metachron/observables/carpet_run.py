@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal
 import xarray as xr
 
 from metachron.errors import ParameterError, RunFileError
@@ -76,6 +75,8 @@ def free_end_phases(h_end: FloatArray, times: FloatArray,
                            f"(two beat periods, sampled, and two more)")
     window = np.sin(np.pi * step * np.arange(width) / span) ** 2
     window /= window.sum()
+    import scipy.signal  # here: with scipy.stats it took 0.7 s of every ensemble import
+
     rotated = x * np.exp(-1j * omega * t)[:, None]
     z = scipy.signal.fftconvolve(rotated, window[::-1, None], mode="valid", axes=0)
     centres = t[: z.shape[0]] + 0.5 * span
