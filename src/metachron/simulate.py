@@ -62,7 +62,7 @@ def single_threaded_blas() -> contextlib.AbstractContextManager[object]:
 
     The controller that finds the loaded BLAS libraries is made again only after an import
     (``sys.modules`` changed size), the way a BLAS library gets loaded: its scan of every
-    loaded shared library took 1-3 ms, repeated twice for each ensemble sample.
+    loaded shared library took 0.5-1.5 ms, twice for each ensemble sample.
     """
     global _blas_controller
     modules = len(sys.modules)
