@@ -84,21 +84,14 @@ def run_loop(run: RunContext, observers: Sequence[Observer], fresh: bool = True)
         Whether this is the start of a run (observers then also see step 0).
     """
     run.observers = tuple(observers)
-    strides = [
-        steps_per_interval(f"{type(o).__name__}.interval", o.interval, run.dt)
-        if o.interval is not None
-        else None
-        for o in observers
-    ]
+    timed = [(o, steps_per_interval(f"{type(o).__name__}.interval", o.interval, run.dt))
+             for o in observers if o.interval is not None]
     for obs in observers:
         obs.start(run)
     if fresh and run.step == 0:
-        for obs, stride in zip(observers, strides, strict=True):
-            if stride is not None:
-                obs.observe(run)
+        for obs, _ in timed:
+            obs.observe(run)
     # each observer's next step, kept rather than recomputed: this loop turns once per frame
-    timed = [(obs, stride) for obs, stride in zip(observers, strides, strict=True)
-             if stride is not None]
     due = [run.step + stride - run.step % stride for _, stride in timed]
     advance = run.stepper.advance
     while run.step < run.total_steps and run.stop_reason is None and run.interrupted is None:

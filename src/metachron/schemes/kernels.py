@@ -40,13 +40,18 @@ def banded_lu(matrix: FloatArray) -> FloatArray:
         If the matrix is not pentadiagonal or a pivot vanishes.
     """
     A = np.array(matrix, dtype=float)
-    i, j = np.indices(A.shape)
-    if np.any(A[np.abs(i - j) > BANDWIDTH] != 0.0):
-        raise ValueError("matrix is not pentadiagonal")
+    _check_pentadiagonal(A)
     bands = np.zeros((A.shape[0], 5))
     if not _eliminate(A, bands):
         raise ValueError("zero pivot in banded LU")
     return bands
+
+
+def _check_pentadiagonal(matrix: FloatArray) -> None:
+    """Refuse a matrix with a non-zero entry beyond :data:`BANDWIDTH` of the diagonal."""
+    i, j = np.indices(matrix.shape)
+    if np.any(matrix[np.abs(i - j) > BANDWIDTH] != 0.0):
+        raise ValueError("matrix is not pentadiagonal")
 
 
 def banded_factors(diag: ArrayLike, scale: ArrayLike, linear: FloatArray) -> FloatArray:
@@ -77,9 +82,8 @@ def banded_factors(diag: ArrayLike, scale: ArrayLike, linear: FloatArray) -> Flo
     d, s = np.broadcast_arrays(np.asarray(diag, dtype=float), np.asarray(scale, dtype=float))
     d, s = np.ascontiguousarray(d.reshape(-1)), np.ascontiguousarray(s.reshape(-1))
     L = np.ascontiguousarray(linear, dtype=float)
-    i, j = np.indices(L.shape)
-    if np.any(L[np.abs(i - j) > BANDWIDTH] != 0.0) and np.any(s != 0.0):
-        raise ValueError("matrix is not pentadiagonal")
+    if np.any(s != 0.0):  # an off-band entry of L is one of d I - s L unless s = 0
+        _check_pentadiagonal(L)
     bands = np.zeros((d.size, L.shape[0], 5))
     if _factor_each(d, s, L, bands) >= 0:
         raise ValueError("zero pivot in banded LU")
